@@ -1,0 +1,513 @@
+"""Polygon networks: the one data structure that simulated and imaged tissues share.
+
+A :class:`Network` is a set of vertices and cells given as vertex loops, either in a
+periodic box (simulated tissues) or open (segmented images, in pixel coordinates with
+x = column and y = row). It is stored in the network file format of ``DESIGN.md``:
+
+======================  ====================  ===================================================
+array                   dtype, shape          meaning
+======================  ====================  ===================================================
+``vertices``            float64 (V, 2)        vertex positions (x, y)
+``cell_vertices``       int64 (M,)            every cell's vertex indices, concatenated,
+                                              counter-clockwise (positive shoelace area)
+``cell_offsets``        int64 (C+1,)          cell c is ``cell_vertices[cell_offsets[c]:cell_offsets[c+1]]``
+``box``                 float64 (2,)          periodic box (Lx, Ly); absent for an open network
+``border``              bool (C,)             optional: cell cut by the image edge / touching background
+``meta``                str (JSON)            optional: scene, p0, e, seed, version, pixel size ...
+======================  ====================  ===================================================
+
+In a periodic network, consecutive vertices of a cell are joined by the minimum-image
+vector, so every edge must be shorter than half the box. All geometry below works on
+cells *unwrapped* that way, so periodicity is handled once, here, and never tested
+inside the observables.
+
+Examples
+--------
+>>> import numpy as np
+>>> from cvtinfer.network import Network
+>>> square = [[0, 0], [1, 0], [1, 1], [0, 1]]
+>>> net = Network.from_polygons([square])
+>>> float(net.cell_area()[0]), float(net.cell_perimeter()[0])
+(1.0, 4.0)
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from functools import cached_property
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from cvtinfer._atomic import atomic_path
+from cvtinfer.errors import InputError, NetworkError
+
+__all__ = ["Network", "load_network"]
+
+_REQUIRED = ("vertices", "cell_vertices", "cell_offsets")
+_OPTIONAL = ("box", "border", "meta")
+
+
+def _segment_sum(values: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Sum ``values`` (M, ...) over the segments given by ``offsets`` (C+1,)."""
+    csum = np.concatenate([np.zeros((1,) + values.shape[1:]), np.cumsum(values, axis=0)])
+    return csum[offsets[1:]] - csum[offsets[:-1]]
+
+
+class Network:
+    """A polygonal tiling: vertices, cells as vertex loops, optionally a periodic box.
+
+    Parameters
+    ----------
+    vertices : (V, 2) array_like of float
+        Vertex positions (x, y).
+    cell_vertices : (M,) array_like of int
+        Vertex indices of all cells, concatenated.
+    cell_offsets : (C+1,) array_like of int
+        Start of every cell in ``cell_vertices``; ``cell_offsets[-1] == M``.
+    box : (2,) array_like of float, optional
+        Periodic box (Lx, Ly). ``None`` for an open (image) network.
+    border : (C,) array_like of bool, optional
+        Cells cut by the image edge or touching background. Defaults to all False.
+    meta : dict or str, optional
+        Free-form, JSON-serialisable metadata (a JSON string is parsed).
+    orient : {"fix", "check"}, default "fix"
+        What to do with a cell whose vertex loop is clockwise (negative shoelace area):
+        reverse it, or raise :class:`~cvtinfer.errors.NetworkError`.
+
+    Raises
+    ------
+    NetworkError
+        If the arrays are inconsistent (shapes, dtypes, out-of-range indices, cells with
+        fewer than three vertices, non-finite coordinates, a non-positive box).
+
+    Notes
+    -----
+    Arrays are stored read-only; geometric quantities are computed lazily and cached.
+    """
+
+    def __init__(
+        self,
+        vertices: Any,
+        cell_vertices: Any,
+        cell_offsets: Any,
+        *,
+        box: Any = None,
+        border: Any = None,
+        meta: dict | str | None = None,
+        orient: str = "fix",
+    ) -> None:
+        vertices = np.array(vertices, dtype=np.float64, copy=True)
+        if vertices.ndim != 2 or vertices.shape[1] != 2:
+            raise NetworkError(f"vertices must have shape (V, 2), got {vertices.shape}")
+        if not np.all(np.isfinite(vertices)):
+            bad = int(np.flatnonzero(~np.isfinite(vertices).all(axis=1))[0])
+            raise NetworkError(f"vertex {bad} is not finite: {vertices[bad].tolist()}")
+        cell_vertices = self._as_index(cell_vertices, "cell_vertices")
+        cell_offsets = self._as_index(cell_offsets, "cell_offsets")
+        if cell_offsets.size < 1 or cell_offsets[0] != 0 or cell_offsets[-1] != cell_vertices.size:
+            raise NetworkError(
+                f"cell_offsets must start at 0 and end at len(cell_vertices) = {cell_vertices.size}, "
+                f"got {cell_offsets[:1].tolist()} ... {cell_offsets[-1:].tolist()}"
+            )
+        sides = np.diff(cell_offsets)
+        if np.any(sides < 3):
+            bad = int(np.flatnonzero(sides < 3)[0])
+            raise NetworkError(f"cell {bad} has {int(sides[bad])} vertices; every cell needs at least 3")
+        if cell_vertices.size and (cell_vertices.min() < 0 or cell_vertices.max() >= len(vertices)):
+            raise NetworkError(
+                f"cell_vertices must index vertices 0..{len(vertices) - 1}, "
+                f"got range {int(cell_vertices.min())}..{int(cell_vertices.max())}"
+            )
+        if box is not None:
+            box = np.array(box, dtype=np.float64).reshape(-1)
+            if box.shape != (2,) or not np.all(np.isfinite(box)) or np.any(box <= 0):
+                raise NetworkError(f"box must be two positive finite lengths (Lx, Ly), got {box.tolist()}")
+        n_cells = sides.size
+        if border is None:
+            border = np.zeros(n_cells, dtype=bool)
+        else:
+            border = np.array(border, dtype=bool).reshape(-1)
+            if border.shape != (n_cells,):
+                raise NetworkError(f"border must have one flag per cell ({n_cells}), got {border.shape[0]}")
+        if isinstance(meta, (str, bytes)):
+            try:
+                meta = json.loads(meta)
+            except json.JSONDecodeError as exc:
+                raise NetworkError(f"meta is not valid JSON: {exc}") from None
+        meta = dict(meta or {})
+
+        self.vertices = vertices
+        self.cell_vertices = cell_vertices
+        self.cell_offsets = cell_offsets
+        self.box = box
+        self.border = border
+        self.meta = meta
+        if orient not in ("fix", "check"):
+            raise ValueError(f"orient must be 'fix' or 'check', got {orient!r}")
+        negative = self.cell_signed_area() < 0
+        if np.any(negative):
+            if orient == "check":
+                bad = int(np.flatnonzero(negative)[0])
+                raise NetworkError(f"cell {bad} is ordered clockwise (negative area); cells must be counter-clockwise")
+            self.cell_vertices = self._reverse_cells(negative)
+            for name in ("edge_vectors", "_unwrapped", "_cell_geometry"):
+                self.__dict__.pop(name, None)
+        for arr in (self.vertices, self.cell_vertices, self.cell_offsets, self.border):
+            arr.setflags(write=False)
+        if self.box is not None:
+            self.box.setflags(write=False)
+
+    # ------------------------------------------------------------------ construction
+    @staticmethod
+    def _as_index(a: Any, name: str) -> np.ndarray:
+        a = np.asarray(a)
+        if a.ndim != 1:
+            raise NetworkError(f"{name} must be one-dimensional, got shape {a.shape}")
+        if a.size and not np.issubdtype(a.dtype, np.integer):
+            if np.issubdtype(a.dtype, np.floating) and np.all(a == np.round(a)):
+                a = a.astype(np.int64)
+            else:
+                raise NetworkError(f"{name} must be integers, got dtype {a.dtype}")
+        return np.array(a, dtype=np.int64, copy=True)
+
+    def _reverse_cells(self, which: np.ndarray) -> np.ndarray:
+        cv = self.cell_vertices.copy()
+        for c in np.flatnonzero(which):
+            s, t = self.cell_offsets[c], self.cell_offsets[c + 1]
+            cv[s:t] = cv[s:t][::-1]
+        return cv
+
+    @classmethod
+    def from_polygons(
+        cls,
+        polygons: Iterable[Sequence[Sequence[float]]],
+        *,
+        box: Any = None,
+        border: Any = None,
+        meta: dict | None = None,
+        tol: float = 1e-9,
+    ) -> "Network":
+        """Build a network from one vertex list per cell, merging coincident vertices.
+
+        Parameters
+        ----------
+        polygons : iterable of (k, 2) array_like
+            Cell outlines; orientation is fixed to counter-clockwise. A closing vertex equal
+            to the first one is dropped.
+        box : (2,) array_like, optional
+            Periodic box; vertices are wrapped into it before merging.
+        border, meta
+            As in :class:`Network`.
+        tol : float, default 1e-9
+            Vertices closer than ``tol`` (absolute units) become one vertex.
+
+        Returns
+        -------
+        Network
+        """
+        from scipy.spatial import cKDTree
+
+        polys = []
+        for i, p in enumerate(polygons):
+            p = np.asarray(p, dtype=np.float64)
+            if p.ndim != 2 or p.shape[1] != 2:
+                raise NetworkError(f"polygon {i} must have shape (k, 2), got {p.shape}")
+            if len(p) > 1 and np.allclose(p[0], p[-1], atol=tol, rtol=0):
+                p = p[:-1]
+            polys.append(p)
+        if not polys:
+            raise NetworkError("no polygons given")
+        points = np.concatenate(polys)
+        if box is not None:
+            box_arr = np.asarray(box, dtype=np.float64)
+            points = np.mod(points, box_arr)
+            # Points within tol of the far box edge are the same as those at 0.
+            points[np.isclose(points, box_arr, atol=tol, rtol=0)] = 0.0
+        tree = cKDTree(points, boxsize=None if box is None else np.asarray(box, dtype=np.float64) + 0.0)
+        pairs = tree.query_pairs(tol, output_type="ndarray")
+        # Union-find over the close pairs gives one representative per merged vertex.
+        parent = np.arange(len(points))
+
+        def find(i: int) -> int:
+            while parent[i] != i:
+                parent[i] = parent[parent[i]]
+                i = parent[i]
+            return i
+
+        for a, b in pairs:
+            ra, rb = find(a), find(b)
+            if ra != rb:
+                parent[max(ra, rb)] = min(ra, rb)
+        roots = np.array([find(i) for i in range(len(points))])
+        uniq, inverse = np.unique(roots, return_inverse=True)
+        vertices = points[uniq]
+        offsets = np.concatenate([[0], np.cumsum([len(p) for p in polys])])
+        return cls(vertices, inverse.astype(np.int64), offsets, box=box, border=border, meta=meta)
+
+    @classmethod
+    def from_tissue(cls, tissue: Any) -> "Network":
+        """Wrap a simulated :class:`sim.Tissue` (anything with the network arrays) as a network."""
+        return cls(
+            tissue.vertices,
+            tissue.cell_vertices,
+            tissue.cell_offsets,
+            box=getattr(tissue, "box", None),
+            meta=dict(getattr(tissue, "meta", {}) or {}),
+        )
+
+    # ------------------------------------------------------------------ file format
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "Network":
+        """Read a network ``.npz`` file (never unpickles).
+
+        Raises
+        ------
+        InputError
+            If the file is missing, not an npz archive, or lacks / mangles the arrays.
+        """
+        path = Path(path)
+        if not path.exists():
+            raise InputError("no such file", path=path)
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                arrays = {k: data[k] for k in data.files}
+        except ValueError as exc:
+            raise InputError(f"not a network file (object arrays are refused: {exc})", path=path) from None
+        except Exception as exc:  # zipfile.BadZipFile, OSError, EOFError ...
+            raise InputError(f"not a readable .npz network file ({type(exc).__name__}: {exc})", path=path) from None
+        missing = [k for k in _REQUIRED if k not in arrays]
+        if missing:
+            raise InputError(
+                f"missing array(s) {', '.join(missing)}; a network file needs {', '.join(_REQUIRED)}", path=path
+            )
+        meta = arrays.get("meta")
+        if meta is not None:
+            meta = str(meta.item() if meta.ndim == 0 else meta.reshape(-1)[0])
+        try:
+            return cls(
+                arrays["vertices"],
+                arrays["cell_vertices"],
+                arrays["cell_offsets"],
+                box=arrays.get("box"),
+                border=arrays.get("border"),
+                meta=meta,
+            )
+        except NetworkError as exc:
+            raise NetworkError(exc.message, path=path) from None
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the network file atomically (temporary name, then rename).
+
+        Returns
+        -------
+        pathlib.Path
+            The path written.
+        """
+        path = Path(path)
+        arrays: dict[str, np.ndarray] = {
+            "vertices": np.ascontiguousarray(self.vertices, dtype=np.float64),
+            "cell_vertices": np.ascontiguousarray(self.cell_vertices, dtype=np.int64),
+            "cell_offsets": np.ascontiguousarray(self.cell_offsets, dtype=np.int64),
+            "border": np.ascontiguousarray(self.border, dtype=bool),
+            "meta": np.array(json.dumps(self.meta, sort_keys=True, default=_json_default)),
+        }
+        if self.box is not None:
+            arrays["box"] = np.ascontiguousarray(self.box, dtype=np.float64)
+        with atomic_path(path, suffix=".npz") as tmp:
+            np.savez(tmp, **arrays)
+        return path
+
+    # ------------------------------------------------------------------ sizes
+    @property
+    def periodic(self) -> bool:
+        """True for a network on a periodic box."""
+        return self.box is not None
+
+    @property
+    def n_cells(self) -> int:
+        """Number of cells C."""
+        return int(self.cell_offsets.size - 1)
+
+    @property
+    def n_vertices(self) -> int:
+        """Number of vertices V."""
+        return int(self.vertices.shape[0])
+
+    @cached_property
+    def cell_sides(self) -> np.ndarray:
+        """(C,) int: number of vertices of every cell."""
+        return np.diff(self.cell_offsets)
+
+    @cached_property
+    def cell_of_entry(self) -> np.ndarray:
+        """(M,) int: the cell each entry of ``cell_vertices`` belongs to."""
+        return np.repeat(np.arange(self.n_cells), self.cell_sides)
+
+    @cached_property
+    def next_entry(self) -> np.ndarray:
+        """(M,) int: index in ``cell_vertices`` of the next vertex of the same cell (cyclic)."""
+        idx = np.arange(self.cell_vertices.size) + 1
+        ends = self.cell_offsets[1:] - 1
+        idx[ends] = self.cell_offsets[:-1]
+        return idx
+
+    def cell(self, c: int) -> np.ndarray:
+        """Vertex indices of cell ``c``."""
+        return self.cell_vertices[self.cell_offsets[c] : self.cell_offsets[c + 1]]
+
+    # ------------------------------------------------------------------ geometry
+    def minimum_image(self, d: np.ndarray) -> np.ndarray:
+        """Map displacement vectors ``d`` (..., 2) to their minimum image (identity if open)."""
+        d = np.asarray(d, dtype=np.float64)
+        if self.box is None:
+            return d
+        return d - self.box * np.round(d / self.box)
+
+    @cached_property
+    def edge_vectors(self) -> np.ndarray:
+        """(M, 2) float: vector from each cell vertex to the next one, minimum image."""
+        v = self.vertices
+        return self.minimum_image(v[self.cell_vertices[self.next_entry]] - v[self.cell_vertices])
+
+    @cached_property
+    def _unwrapped(self) -> np.ndarray:
+        """(M, 2) cell vertices relative to each cell's first vertex, unwrapped."""
+        d = self.edge_vectors
+        # Cumulative sum within each cell, shifted so the first vertex sits at the origin.
+        csum = np.cumsum(d, axis=0)
+        start = self.cell_offsets[:-1]
+        seg_base = np.concatenate([np.zeros((1, 2)), csum])[start]
+        rel = np.concatenate([np.zeros((1, 2)), csum[:-1]]) - np.repeat(seg_base, self.cell_sides, axis=0)
+        return rel
+
+    def cell_coordinates(self, c: int) -> np.ndarray:
+        """(k, 2) coordinates of cell ``c``, unwrapped into one image (first vertex as stored)."""
+        s, t = self.cell_offsets[c], self.cell_offsets[c + 1]
+        return self._unwrapped[s:t] + self.vertices[self.cell_vertices[s]]
+
+    def cell_signed_area(self) -> np.ndarray:
+        """(C,) float: shoelace area of every cell (positive for counter-clockwise loops)."""
+        r = self._unwrapped
+        rn = r[self.next_entry]
+        cross = r[:, 0] * rn[:, 1] - rn[:, 0] * r[:, 1]
+        return 0.5 * _segment_sum(cross, self.cell_offsets)
+
+    @cached_property
+    def _cell_geometry(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        r = self._unwrapped
+        rn = r[self.next_entry]
+        cross = r[:, 0] * rn[:, 1] - rn[:, 0] * r[:, 1]
+        area = 0.5 * _segment_sum(cross, self.cell_offsets)
+        perim = _segment_sum(np.hypot(*self.edge_vectors.T), self.cell_offsets)
+        moment = _segment_sum((r + rn) * cross[:, None], self.cell_offsets)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rel_centroid = moment / (6.0 * area[:, None])
+        centroid = rel_centroid + self.vertices[self.cell_vertices[self.cell_offsets[:-1]]]
+        if self.box is not None:
+            centroid = np.mod(centroid, self.box)
+        for a in (area, perim, centroid):
+            a.setflags(write=False)
+        return area, perim, centroid
+
+    def cell_area(self) -> np.ndarray:
+        """(C,) float: cell areas (shoelace, counter-clockwise positive)."""
+        return self._cell_geometry[0]
+
+    def cell_perimeter(self) -> np.ndarray:
+        """(C,) float: cell perimeters."""
+        return self._cell_geometry[1]
+
+    def cell_centroid(self) -> np.ndarray:
+        """(C, 2) float: area centroids (wrapped into the box for periodic networks).
+
+        A cell of zero area has a non-finite centroid; observables report such cells.
+        """
+        return self._cell_geometry[2]
+
+    # ------------------------------------------------------------------ topology
+    @cached_property
+    def _edges(self) -> tuple[np.ndarray, np.ndarray]:
+        u = self.cell_vertices
+        w = self.cell_vertices[self.next_entry]
+        lo, hi = np.minimum(u, w), np.maximum(u, w)
+        key = lo * np.int64(self.n_vertices) + hi
+        order = np.argsort(key, kind="stable")
+        skey = key[order]
+        starts = np.flatnonzero(np.concatenate([[True], skey[1:] != skey[:-1]]))
+        counts = np.diff(np.concatenate([starts, [skey.size]]))
+        if np.any(counts > 2):
+            bad = order[starts[np.argmax(counts > 2)]]
+            raise NetworkError(
+                f"edge between vertices {int(lo[bad])} and {int(hi[bad])} belongs to more than two cells"
+            )
+        first = order[starts]
+        second = np.where(counts == 2, order[np.minimum(starts + 1, skey.size - 1)], -1)
+        edge_vertices = np.stack([u[first], w[first]], axis=1)
+        cells = self.cell_of_entry
+        edge_cells = np.stack([cells[first], np.where(second >= 0, cells[np.maximum(second, 0)], -1)], axis=1)
+        return edge_vertices, edge_cells
+
+    @property
+    def edge_vertices(self) -> np.ndarray:
+        """(E, 2) int: the two vertices of every edge (in the order of the first cell listing it)."""
+        return self._edges[0]
+
+    @property
+    def edge_cells(self) -> np.ndarray:
+        """(E, 2) int: the cells on either side of every edge (``-1`` where there is none)."""
+        return self._edges[1]
+
+    @property
+    def n_edges(self) -> int:
+        """Number of distinct edges E."""
+        return int(self._edges[0].shape[0])
+
+    def edge_length(self) -> np.ndarray:
+        """(E,) float: edge lengths (minimum image)."""
+        ev = self.edge_vertices
+        return np.hypot(*self.minimum_image(self.vertices[ev[:, 1]] - self.vertices[ev[:, 0]]).T)
+
+    @cached_property
+    def vertex_n_cells(self) -> np.ndarray:
+        """(V,) int: number of cells meeting at each vertex (3 in a vertex model, 4+ in images)."""
+        return np.bincount(self.cell_vertices, minlength=self.n_vertices)
+
+    @cached_property
+    def cell_neighbours(self) -> tuple[np.ndarray, np.ndarray]:
+        """Cells sharing an edge with each cell, as CSR ``(indices, offsets)``."""
+        ec = self.edge_cells
+        inner = ec[(ec[:, 1] >= 0) & (ec[:, 0] != ec[:, 1])]
+        a = np.concatenate([inner[:, 0], inner[:, 1]])
+        b = np.concatenate([inner[:, 1], inner[:, 0]])
+        pairs = np.unique(np.stack([a, b], axis=1), axis=0) if a.size else np.zeros((0, 2), np.int64)
+        offsets = np.searchsorted(pairs[:, 0], np.arange(self.n_cells + 1))
+        return pairs[:, 1].astype(np.int64), offsets.astype(np.int64)
+
+    # ------------------------------------------------------------------ misc
+    def __repr__(self) -> str:
+        kind = f"periodic box {self.box[0]:g} x {self.box[1]:g}" if self.periodic else "open"
+        return f"Network({self.n_cells} cells, {self.n_vertices} vertices, {kind})"
+
+    def with_border(self, border: Any) -> "Network":
+        """A copy of this network with new border flags."""
+        return Network(
+            self.vertices, self.cell_vertices, self.cell_offsets, box=self.box, border=border, meta=self.meta
+        )
+
+
+def load_network(path: str | os.PathLike) -> Network:
+    """Read a network ``.npz`` file; see :meth:`Network.load`."""
+    return Network.load(path)
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"meta value of type {type(obj).__name__} is not JSON-serialisable")
