@@ -1,0 +1,1 @@
+"""Shipped calibration libraries (CSV tables + JSON model cards), installed as package data."""
