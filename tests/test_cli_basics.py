@@ -1,0 +1,21 @@
+"""The command line starts fast: ``--help`` imports neither numba nor the image stack."""
+
+import subprocess
+import sys
+
+
+def test_help_does_not_import_heavy_modules():
+    code = (
+        "import sys; from cvtinfer.cli import app; from typer.testing import CliRunner; "
+        "r = CliRunner().invoke(app, ['--help']); assert r.exit_code == 0, r.output; "
+        "heavy = [m for m in ('numba', 'skimage', 'cv2', 'sklearn', 'matplotlib', 'dask') if m in sys.modules]; "
+        "print(','.join(heavy))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "", f"cvtinfer --help imported {out.stdout.strip()}"
+
+
+def test_import_cvtinfer_is_light():
+    code = "import sys, cvtinfer; print(','.join(m for m in ('numba', 'skimage', 'cv2', 'sklearn', 'scipy') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""
