@@ -1,0 +1,127 @@
+"""Numba kernels behind :mod:`cvtinfer.render` (private: call the wrappers there).
+
+Pixel convention: pixel ``(row, col)`` has its centre at ``(x, y) = (col, row)``.
+The kernels trust their inputs: C-contiguous float64 / int64 arrays of the shapes stated.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def junction_field(shape_hw, segments, brightness, line_width, sigma, reach):  # pragma: no cover - numba
+    """Distance to the nearest segment and the blurred junction signal at every pixel centre.
+
+    Parameters
+    ----------
+    shape_hw : (2,) int64
+        Image height and width.
+    segments : (E, 4) float64
+        ``x0, y0, x1, y1`` of every junction in pixel coordinates.
+    brightness : (E,) float64
+        Peak brightness of every junction.
+    line_width : float
+        Width of the junction (a box profile across the line) in pixels.
+    sigma : float
+        Standard deviation of the Gaussian blur in pixels (> 0).
+    reach : float
+        Pixels farther than ``reach`` from a segment are not visited for it.
+
+    Returns
+    -------
+    dist : (H, W) float64
+        Distance from each pixel centre to the nearest segment (``inf`` beyond ``reach``).
+    signal : (H, W) float64
+        ``max_e brightness_e * g(d_e) / g(0)`` where ``g`` is the box profile of width
+        ``line_width`` blurred by a Gaussian of s.d. ``sigma``.
+    """
+    h, w = shape_hw[0], shape_hw[1]
+    dist = np.full((h, w), np.inf)
+    signal = np.zeros((h, w))
+    half = 0.5 * line_width
+    s2 = math.sqrt(2.0) * sigma
+    g0 = math.erf(half / s2)
+    for e in range(segments.shape[0]):
+        x0, y0, x1, y1 = segments[e, 0], segments[e, 1], segments[e, 2], segments[e, 3]
+        dx, dy = x1 - x0, y1 - y0
+        ll = dx * dx + dy * dy
+        c0 = max(0, int(math.floor(min(x0, x1) - reach)))
+        c1 = min(w - 1, int(math.ceil(max(x0, x1) + reach)))
+        r0 = max(0, int(math.floor(min(y0, y1) - reach)))
+        r1 = min(h - 1, int(math.ceil(max(y0, y1) + reach)))
+        b = brightness[e]
+        for r in range(r0, r1 + 1):
+            for c in range(c0, c1 + 1):
+                px, py = c - x0, r - y0
+                t = 0.0
+                if ll > 0.0:
+                    t = (px * dx + py * dy) / ll
+                    t = min(1.0, max(0.0, t))
+                qx, qy = px - t * dx, py - t * dy
+                d = math.sqrt(qx * qx + qy * qy)
+                if d > reach:
+                    continue
+                if d < dist[r, c]:
+                    dist[r, c] = d
+                g = 0.5 * (math.erf((half - d) / s2) + math.erf((half + d) / s2)) / g0
+                v = b * g
+                if v > signal[r, c]:
+                    signal[r, c] = v
+    return dist, signal
+
+
+@njit(cache=True)
+def fill_polygons(labels, xy, offsets, values):  # pragma: no cover - numba
+    """Write ``values[k]`` into every pixel whose centre lies inside polygon ``k``.
+
+    Parameters
+    ----------
+    labels : (H, W) int32
+        Written in place; pixels outside every polygon are left as they are.
+    xy : (M, 2) float64
+        Polygon vertices, concatenated, in pixel coordinates (x = col, y = row).
+    offsets : (K+1,) int64
+        Polygon ``k`` is ``xy[offsets[k]:offsets[k+1]]``.
+    values : (K,) int32
+        Label of every polygon.
+
+    Notes
+    -----
+    Even-odd (crossing number) rule on pixel centres; polygons are assumed not to overlap,
+    so a pixel centre exactly on a shared edge goes to one of the two (it is a junction
+    pixel anyway once junctions at least 1 px wide are drawn).
+    """
+    h, w = labels.shape
+    for k in range(offsets.size - 1):
+        s, t = offsets[k], offsets[k + 1]
+        xmin, xmax = xy[s, 0], xy[s, 0]
+        ymin, ymax = xy[s, 1], xy[s, 1]
+        for i in range(s, t):
+            xmin = min(xmin, xy[i, 0])
+            xmax = max(xmax, xy[i, 0])
+            ymin = min(ymin, xy[i, 1])
+            ymax = max(ymax, xy[i, 1])
+        c0 = max(0, int(math.ceil(xmin)))
+        c1 = min(w - 1, int(math.floor(xmax)))
+        r0 = max(0, int(math.ceil(ymin)))
+        r1 = min(h - 1, int(math.floor(ymax)))
+        for r in range(r0, r1 + 1):
+            y = float(r)
+            for c in range(c0, c1 + 1):
+                x = float(c)
+                inside = False
+                j = t - 1
+                for i in range(s, t):
+                    yi, yj = xy[i, 1], xy[j, 1]
+                    if (yi > y) != (yj > y):
+                        xc = xy[i, 0] + (y - yi) * (xy[j, 0] - xy[i, 0]) / (yj - yi)
+                        if x < xc:
+                            inside = not inside
+                    j = i
+                if inside:
+                    labels[r, c] = values[k]
+    return labels
