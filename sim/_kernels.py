@@ -1,0 +1,709 @@
+"""Numba kernels of the vertex model (private).
+
+Everything here trusts its inputs; :mod:`sim._engine` validates and wraps. Conventions:
+
+* ``pos`` (V, 2) float64, vertex positions wrapped into the box ``[0, Lx) x [0, Ly)``;
+* ``cv`` (C, MAXN) int64, cell vertex loops in counter-clockwise order, ``cn`` (C,) their lengths;
+* ``vc`` (V, 3) int64, the three cells meeting at every vertex (vertices are always 3-fold);
+* ``box`` (2,) float64, current periodic box; differences use the minimum image.
+
+Status codes returned by the step loops (``info = [status, step, cell]``):
+
+0 ok, 1 non-finite value, 2 inverted cell (simple polygon with area <= 0), 3 a vertex moved
+farther than ``max_disp`` in one step (time step too large), 4 a self-intersecting cell that
+could not be repaired, 5 too many crossing repairs in one step, 6 energy above ``e_limit``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+OK = 0
+NONFINITE = 1
+INVERTED = 2
+STEP_TOO_LARGE = 3
+UNREPAIRABLE = 4
+TOO_MANY_REPAIRS = 5
+ENERGY_BLOWUP = 6
+
+# counters layout
+C_T1 = 0
+C_T1_REFUSED = 1
+C_REPAIR = 2
+C_REPAIR_STEPS = 3
+N_COUNTERS = 4
+
+
+@njit(cache=True, inline="always")
+def _mi(d, L):
+    return d - L * np.floor(d / L + 0.5)
+
+
+@njit(cache=True, inline="always")
+def _wrap(x, L):
+    x = x - L * np.floor(x / L)
+    if x >= L:
+        x -= L
+    return x
+
+
+@njit(cache=True)
+def scale_factor(t, skind, se, sper):
+    """Stretch factor s(t) at integer phase step ``t`` (s(0) = 1)."""
+    if skind == 1:  # linear ramp to 1 + e over sper steps, then held
+        if t >= sper:
+            return 1.0 + se
+        return 1.0 + se * t / sper
+    if skind == 2:  # sinusoid between 1 and 1 + e, period sper steps
+        return 1.0 + 0.5 * se * (1.0 - np.cos(2.0 * np.pi * t / sper))
+    return 1.0
+
+
+@njit(cache=True)
+def p0_at(t, p0a, p0b, p0_ramp):
+    """Target shape index at integer phase step ``t``: ramp from p0a to p0b over p0_ramp steps."""
+    if p0_ramp <= 0:
+        return p0a
+    if t >= p0_ramp:
+        return p0b
+    return p0a + (p0b - p0a) * t / p0_ramp
+
+
+@njit(cache=True)
+def geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags):
+    """Areas, perimeters, forces F = -grad E and the energy; flag cells that are not convex.
+
+    ``flags[c]`` is 1 when cell c is not strictly convex with winding one (it then needs the
+    full self-intersection test), else 0. Returns the total energy.
+    """
+    C = cn.shape[0]
+    Lx = box[0]
+    Ly = box[1]
+    force[:, :] = 0.0
+    energy = 0.0
+    maxn = cv.shape[1]
+    dx = np.empty(maxn)
+    dy = np.empty(maxn)
+    ln = np.empty(maxn)
+    for c in range(C):
+        n = cn[c]
+        # edge vectors d_k = r_{k+1} - r_k (minimum image)
+        for k in range(n):
+            a = cv[c, k]
+            b = cv[c, k + 1] if k + 1 < n else cv[c, 0]
+            ex = _mi(pos[b, 0] - pos[a, 0], Lx)
+            ey = _mi(pos[b, 1] - pos[a, 1], Ly)
+            dx[k] = ex
+            dy[k] = ey
+            ln[k] = np.sqrt(ex * ex + ey * ey)
+        # shoelace on the unwrapped loop, perimeter, convexity
+        X = 0.0
+        Y = 0.0
+        A2 = 0.0
+        P = 0.0
+        convex = True
+        signchanges = 0
+        prev_up = dy[n - 1] >= 0.0
+        for k in range(n):
+            A2 += X * dy[k] - Y * dx[k]
+            X += dx[k]
+            Y += dy[k]
+            P += ln[k]
+            km = k - 1 if k > 0 else n - 1
+            if dx[km] * dy[k] - dy[km] * dx[k] <= 0.0:
+                convex = False
+            up = dy[k] >= 0.0
+            if up != prev_up:
+                signchanges += 1
+            prev_up = up
+        A = 0.5 * A2
+        area[c] = A
+        perim[c] = P
+        flags[c] = 0 if (convex and signchanges == 2 and A > 0.0) else 1
+        dA = A - a0
+        dP = P - P0
+        energy += ka * dA * dA + kp * dP * dP
+        ca = 2.0 * ka * dA
+        cp = 2.0 * kp * dP
+        for k in range(n):
+            km = k - 1 if k > 0 else n - 1
+            v = cv[c, k]
+            # dA/dx_k = (y_{k+1} - y_{k-1}) / 2, dA/dy_k = (x_{k-1} - x_{k+1}) / 2
+            gax = 0.5 * (dy[k] + dy[km])
+            gay = -0.5 * (dx[k] + dx[km])
+            # dP/dr_k = u_{k-1} - u_k, u = unit edge vector
+            gpx = dx[km] / ln[km] - dx[k] / ln[k]
+            gpy = dy[km] / ln[km] - dy[k] / ln[k]
+            force[v, 0] -= ca * gax + cp * gpx
+            force[v, 1] -= ca * gay + cp * gpy
+    return energy
+
+
+@njit(cache=True)
+def energy_only(pos, cv, cn, box, ka, kp, a0, P0):
+    """Total energy (used by tests for finite differences)."""
+    C = cn.shape[0]
+    e = 0.0
+    for c in range(C):
+        n = cn[c]
+        X = 0.0
+        Y = 0.0
+        A2 = 0.0
+        P = 0.0
+        for k in range(n):
+            a = cv[c, k]
+            b = cv[c, k + 1] if k + 1 < n else cv[c, 0]
+            ex = _mi(pos[b, 0] - pos[a, 0], box[0])
+            ey = _mi(pos[b, 1] - pos[a, 1], box[1])
+            A2 += X * ey - Y * ex
+            X += ex
+            Y += ey
+            P += np.sqrt(ex * ex + ey * ey)
+        dA = 0.5 * A2 - a0
+        dP = P - P0
+        e += ka * dA * dA + kp * dP * dP
+    return e
+
+
+@njit(cache=True)
+def _find(row, n, v):
+    for k in range(n):
+        if row[k] == v:
+            return k
+    return -1
+
+
+@njit(cache=True)
+def _remove_at(cv, cn, c, k):
+    n = cn[c]
+    for m in range(k, n - 1):
+        cv[c, m] = cv[c, m + 1]
+    cv[c, n - 1] = -1
+    cn[c] = n - 1
+
+
+@njit(cache=True)
+def _insert_at(cv, cn, c, k, v):
+    n = cn[c]
+    for m in range(n, k, -1):
+        cv[c, m] = cv[c, m - 1]
+    cv[c, k] = v
+    cn[c] = n + 1
+
+
+@njit(cache=True)
+def t1(i, j, A, pos, cv, cn, vc, box, new_len):
+    """T1 transition on the edge i -> j of cell A (i followed by j in A's loop).
+
+    Before: cells A (… p, i, j, q …), B (… r, j, i, s …), C at i only, D at j only.
+    After: A (… p, i, q …), B (… r, j, s …), C (… s, j, i, p …), D (… q, i, j, r …); the new
+    edge i–j, of length ``new_len``, is centred on the old midpoint and points from B's side
+    (j) to A's side (i). Refused (returns False, nothing changed) when A or B has only three
+    sides, C or D would overflow the row capacity, or the neighbourhood is degenerate.
+    """
+    maxn = cv.shape[1]
+    B = -1
+    C = -1
+    D = -1
+    for m in range(3):
+        c = vc[i, m]
+        if c != A and _find(cv[c], cn[c], j) >= 0:
+            B = c
+    if B < 0 or B == A:
+        return False
+    for m in range(3):
+        c = vc[i, m]
+        if c != A and c != B:
+            C = c
+        c = vc[j, m]
+        if c != A and c != B:
+            D = c
+    if C < 0 or D < 0 or C == D:
+        return False
+    if cn[A] <= 3 or cn[B] <= 3 or cn[C] >= maxn or cn[D] >= maxn:
+        return False
+    nA = cn[A]
+    ia = _find(cv[A], nA, i)
+    ja = ia + 1 if ia + 1 < nA else 0
+    if ia < 0 or cv[A, ja] != j:
+        return False
+    p = cv[A, ia - 1 if ia > 0 else nA - 1]
+    q = cv[A, ja + 1 if ja + 1 < nA else 0]
+    nB = cn[B]
+    jb = _find(cv[B], nB, j)
+    ib = jb + 1 if jb + 1 < nB else 0
+    if jb < 0 or cv[B, ib] != i:
+        return False
+    r = cv[B, jb - 1 if jb > 0 else nB - 1]
+    s = cv[B, ib + 1 if ib + 1 < nB else 0]
+    ic = _find(cv[C], cn[C], i)
+    jd = _find(cv[D], cn[D], j)
+    if ic < 0 or jd < 0:
+        return False
+    Lx = box[0]
+    Ly = box[1]
+    # geometry, relative to vertex i
+    ex = _mi(pos[j, 0] - pos[i, 0], Lx)
+    ey = _mi(pos[j, 1] - pos[i, 1], Ly)
+    mx = pos[i, 0] + 0.5 * ex
+    my = pos[i, 1] + 0.5 * ey
+    ax = 0.5 * (_mi(pos[p, 0] - mx, Lx) + _mi(pos[q, 0] - mx, Lx))
+    ay = 0.5 * (_mi(pos[p, 1] - my, Ly) + _mi(pos[q, 1] - my, Ly))
+    bx = 0.5 * (_mi(pos[r, 0] - mx, Lx) + _mi(pos[s, 0] - mx, Lx))
+    by = 0.5 * (_mi(pos[r, 1] - my, Ly) + _mi(pos[s, 1] - my, Ly))
+    nx = ax - bx
+    ny = ay - by
+    nn = np.sqrt(nx * nx + ny * ny)
+    if nn < 1e-12:
+        # fall back on the left normal of the old edge (A lies to its left)
+        nx = -ey
+        ny = ex
+        nn = np.sqrt(nx * nx + ny * ny)
+        if nn < 1e-300:
+            nx = 1.0
+            ny = 0.0
+            nn = 1.0
+    nx /= nn
+    ny /= nn
+    h = 0.5 * new_len
+    pos[i, 0] = _wrap(mx + h * nx, Lx)
+    pos[i, 1] = _wrap(my + h * ny, Ly)
+    pos[j, 0] = _wrap(mx - h * nx, Lx)
+    pos[j, 1] = _wrap(my - h * ny, Ly)
+    # topology
+    _remove_at(cv, cn, A, ja)
+    _remove_at(cv, cn, B, ib)
+    _insert_at(cv, cn, C, ic, j)  # j before i in C
+    jd = _find(cv[D], cn[D], j)
+    _insert_at(cv, cn, D, jd, i)  # i before j in D
+    for m in range(3):
+        if vc[i, m] == B:
+            vc[i, m] = D
+        if vc[j, m] == A:
+            vc[j, m] = C
+    return True
+
+
+@njit(cache=True)
+def t1_pass(pos, cv, cn, vc, box, thr, new_len, counters):
+    """T1 on every edge shorter than ``thr``; each edge is visited once (in the cell where the
+    smaller vertex index comes first)."""
+    C = cn.shape[0]
+    thr2 = thr * thr
+    Lx = box[0]
+    Ly = box[1]
+    for c in range(C):
+        k = 0
+        while k < cn[c]:
+            n = cn[c]
+            a = cv[c, k]
+            b = cv[c, k + 1] if k + 1 < n else cv[c, 0]
+            if a < b:
+                ex = _mi(pos[b, 0] - pos[a, 0], Lx)
+                ey = _mi(pos[b, 1] - pos[a, 1], Ly)
+                if ex * ex + ey * ey < thr2:
+                    if t1(a, b, c, pos, cv, cn, vc, box, new_len):
+                        counters[C_T1] += 1
+                        continue  # the edge leaving a has changed: look at it again
+                    counters[C_T1_REFUSED] += 1
+            k += 1
+
+
+@njit(cache=True)
+def find_crossing(c, pos, cv, cn, box, X, Y):
+    """First pair (k1, k2), k1 < k2, of non-adjacent edges of cell c that cross, else (-1, -1)."""
+    n = cn[c]
+    Lx = box[0]
+    Ly = box[1]
+    X[0] = 0.0
+    Y[0] = 0.0
+    for k in range(n - 1):
+        a = cv[c, k]
+        b = cv[c, k + 1]
+        X[k + 1] = X[k] + _mi(pos[b, 0] - pos[a, 0], Lx)
+        Y[k + 1] = Y[k] + _mi(pos[b, 1] - pos[a, 1], Ly)
+    for k1 in range(n):
+        a1x = X[k1]
+        a1y = Y[k1]
+        b1x = X[k1 + 1] if k1 + 1 < n else X[0]
+        b1y = Y[k1 + 1] if k1 + 1 < n else Y[0]
+        for k2 in range(k1 + 2, n):
+            if k1 == 0 and k2 == n - 1:
+                continue
+            a2x = X[k2]
+            a2y = Y[k2]
+            b2x = X[k2 + 1] if k2 + 1 < n else X[0]
+            b2y = Y[k2 + 1] if k2 + 1 < n else Y[0]
+            o1 = (b1x - a1x) * (a2y - a1y) - (b1y - a1y) * (a2x - a1x)
+            o2 = (b1x - a1x) * (b2y - a1y) - (b1y - a1y) * (b2x - a1x)
+            if o1 * o2 >= 0.0:
+                continue
+            o3 = (b2x - a2x) * (a1y - a2y) - (b2y - a2y) * (a1x - a2x)
+            o4 = (b2x - a2x) * (b1y - a2y) - (b2y - a2y) * (b1x - a2x)
+            if o3 * o4 < 0.0:
+                return k1, k2
+    return -1, -1
+
+
+@njit(cache=True)
+def repair_cell(c, pos, cv, cn, vc, box, new_len, X, Y, counters, max_attempts):
+    """Untangle a self-intersecting cell by forced T1s. Returns True when c is simple after."""
+    for _ in range(max_attempts):
+        k1, k2 = find_crossing(c, pos, cv, cn, box, X, Y)
+        if k1 < 0:
+            return True
+        n = cn[c]
+        # the edge chain strictly between the two crossing edges, on the shorter side
+        if k2 - k1 <= n - (k2 - k1):
+            first = k1 + 1
+            count = k2 - k1 - 1
+        else:
+            first = k2 + 1
+            count = n - (k2 - k1) - 1
+        # the shortest edge of that chain (for an inverted edge, the chain is that one edge)
+        best = -1
+        bestl = 1e300
+        for m in range(count):
+            e = (first + m) % n
+            a = cv[c, e]
+            b = cv[c, (e + 1) % n]
+            ex = _mi(pos[b, 0] - pos[a, 0], box[0])
+            ey = _mi(pos[b, 1] - pos[a, 1], box[1])
+            l2 = ex * ex + ey * ey
+            if l2 < bestl:
+                bestl = l2
+                best = e
+        done = False
+        if best >= 0:
+            a = cv[c, best]
+            b = cv[c, (best + 1) % n]
+            done = t1(a, b, c, pos, cv, cn, vc, box, new_len)
+        if not done:
+            # try every edge of the chain, shortest first failed: any that is allowed
+            for m in range(count):
+                e = (first + m) % n
+                a = cv[c, e]
+                b = cv[c, (e + 1) % n]
+                if t1(a, b, c, pos, cv, cn, vc, box, new_len):
+                    done = True
+                    break
+        if not done and best >= 0:
+            # no T1 allowed (a triangle next door): un-invert the shortest chain edge by
+            # swapping its end points, keeping the topology
+            a = cv[c, best]
+            b = cv[c, (best + 1) % n]
+            for d in range(2):
+                tmp = pos[a, d]
+                pos[a, d] = pos[b, d]
+                pos[b, d] = tmp
+            done = True
+        if not done:
+            return False
+        counters[C_REPAIR] += 1
+    k1, k2 = find_crossing(c, pos, cv, cn, box, X, Y)
+    return k1 < 0
+
+
+@njit(cache=True)
+def cell_area(c, pos, cv, cn, box):
+    """Signed shoelace area of cell c (minimum-image loop)."""
+    n = cn[c]
+    X = 0.0
+    Y = 0.0
+    A2 = 0.0
+    for k in range(n):
+        a = cv[c, k]
+        b = cv[c, k + 1] if k + 1 < n else cv[c, 0]
+        ex = _mi(pos[b, 0] - pos[a, 0], box[0])
+        ey = _mi(pos[b, 1] - pos[a, 1], box[1])
+        A2 += X * ey - Y * ex
+        X += ex
+        Y += ey
+    return 0.5 * A2
+
+
+@njit(cache=True)
+def repair_inverted(c, pos, cv, cn, vc, box, new_len, X, Y, counters):
+    """Un-invert a simple cell of non-positive area.
+
+    A cell with more than three sides gets a forced T1 on its shortest allowed edge; a
+    triangle (or a cell none of whose edges may flip) is redrawn as a small regular
+    counter-clockwise polygon of circumradius ``new_len`` about its vertex centroid, keeping
+    its vertex order."""
+    n = cn[c]
+    Lx = box[0]
+    Ly = box[1]
+    if n > 3:
+        tried = np.zeros(n, dtype=np.uint8)
+        for _ in range(n):
+            best = -1
+            bestl = 1e300
+            for e in range(n):
+                if tried[e]:
+                    continue
+                a = cv[c, e]
+                b = cv[c, (e + 1) % n]
+                ex = _mi(pos[b, 0] - pos[a, 0], Lx)
+                ey = _mi(pos[b, 1] - pos[a, 1], Ly)
+                l2 = ex * ex + ey * ey
+                if l2 < bestl:
+                    bestl = l2
+                    best = e
+            tried[best] = 1
+            if t1(cv[c, best], cv[c, (best + 1) % n], c, pos, cv, cn, vc, box, new_len):
+                counters[C_REPAIR] += 1
+                return True
+    X[0] = 0.0
+    Y[0] = 0.0
+    for k in range(n - 1):
+        a = cv[c, k]
+        b = cv[c, k + 1]
+        X[k + 1] = X[k] + _mi(pos[b, 0] - pos[a, 0], Lx)
+        Y[k + 1] = Y[k] + _mi(pos[b, 1] - pos[a, 1], Ly)
+    gx = 0.0
+    gy = 0.0
+    for k in range(n):
+        gx += X[k]
+        gy += Y[k]
+    gx /= n
+    gy /= n
+    phi = np.arctan2(Y[0] - gy, X[0] - gx)
+    v0 = cv[c, 0]
+    ox = pos[v0, 0]
+    oy = pos[v0, 1]
+    for k in range(n):
+        ang = phi + 2.0 * np.pi * k / n
+        v = cv[c, k]
+        pos[v, 0] = _wrap(ox + gx + new_len * np.cos(ang), Lx)
+        pos[v, 1] = _wrap(oy + gy + new_len * np.sin(ang), Ly)
+    counters[C_REPAIR] += 1
+    return True
+
+
+@njit(cache=True)
+def check_and_repair(pos, cv, cn, vc, box, area, flags, new_len, counters, info, max_repairs):
+    """Find self-intersecting or inverted cells among the flagged ones and repair them.
+
+    Returns the number of repairs made (>= 0) or -1 on failure (``info`` set)."""
+    C = cn.shape[0]
+    maxn = cv.shape[1]
+    X = np.empty(maxn + 1)
+    Y = np.empty(maxn + 1)
+    before = counters[C_REPAIR]
+    for c in range(C):
+        if flags[c] == 0:
+            continue
+        k1 = -1
+        if cn[c] > 3:
+            k1, k2 = find_crossing(c, pos, cv, cn, box, X, Y)
+            if k1 >= 0:
+                if not repair_cell(c, pos, cv, cn, vc, box, new_len, X, Y, counters, 8):
+                    info[0] = UNREPAIRABLE
+                    info[2] = c
+                    return -1
+        if k1 < 0 and cell_area(c, pos, cv, cn, box) <= 0.0:
+            repair_inverted(c, pos, cv, cn, vc, box, new_len, X, Y, counters)
+        if counters[C_REPAIR] - before > max_repairs:
+            info[0] = TOO_MANY_REPAIRS
+            info[2] = c
+            return -1
+    return counters[C_REPAIR] - before
+
+
+@njit(cache=True)
+def prepare_step(t, pos, cv, cn, vc, box, box_ref, force, area, perim, flags,
+                 ka, kp, a0, p0a, p0b, p0_ramp, skind, se, sper, t1_thr, t1_len,
+                 counters, info, max_repairs, e_limit):
+    """One step's work before integration: stretch, T1s, forces, crossing repair, checks.
+
+    Returns the energy (info[0] != 0 on failure)."""
+    # 1. stretch: scale coordinates and box to s(t + 1)
+    if skind != 0:
+        s_new = scale_factor(t + 1, skind, se, sper)
+        f = s_new * box_ref[0] / box[0]
+        if f != 1.0:
+            for v in range(pos.shape[0]):
+                pos[v, 0] *= f
+                pos[v, 1] *= f
+            box[0] = box_ref[0] * s_new
+            box[1] = box_ref[1] * s_new
+    P0 = p0_at(t + 1, p0a, p0b, p0_ramp) * np.sqrt(a0)
+    # 2. T1 transitions on short edges
+    t1_pass(pos, cv, cn, vc, box, t1_thr, t1_len, counters)
+    # 3. geometry and forces
+    energy = geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags)
+    # 4. crossings: repair, then recompute (repairs are rare)
+    for _ in range(8):
+        nrep = check_and_repair(pos, cv, cn, vc, box, area, flags, t1_len, counters, info,
+                                max_repairs)
+        if nrep < 0:
+            info[1] = t
+            return energy
+        if nrep == 0:
+            break
+        counters[C_REPAIR_STEPS] += 1
+        energy = geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags)
+    # 5. sanity
+    if not np.isfinite(energy):
+        info[0] = NONFINITE
+        info[1] = t
+        return energy
+    if energy > e_limit:
+        info[0] = ENERGY_BLOWUP
+        info[1] = t
+        return energy
+    for c in range(cn.shape[0]):
+        if area[c] <= 0.0:
+            info[0] = INVERTED
+            info[1] = t
+            info[2] = c
+            return energy
+    return energy
+
+
+@njit(cache=True)
+def _integrate(pos, vel, box, dt, max_disp, info, t):
+    Lx = box[0]
+    Ly = box[1]
+    md2 = max_disp * max_disp
+    for v in range(pos.shape[0]):
+        ux = dt * vel[v, 0]
+        uy = dt * vel[v, 1]
+        d2 = ux * ux + uy * uy
+        if not (d2 <= md2):  # also catches NaN
+            info[0] = STEP_TOO_LARGE if np.isfinite(d2) else NONFINITE
+            info[1] = t
+            return
+        pos[v, 0] = _wrap(pos[v, 0] + ux, Lx)
+        pos[v, 1] = _wrap(pos[v, 1] + uy, Ly)
+
+
+@njit(cache=True)
+def run_elastic(pos, cv, cn, vc, box, box_ref, t0, nsteps, dt, zeta,
+                ka, kp, a0, p0a, p0b, p0_ramp, skind, se, sper, t1_thr, t1_len,
+                max_disp, e_limit, max_repairs, counters, info):
+    """``nsteps`` overdamped Euler steps of the elastic model (no random numbers).
+
+    Steps are numbered ``t0 … t0 + nsteps - 1`` within the phase (for the schedules).
+    Returns the energy at the last step's force evaluation."""
+    V = pos.shape[0]
+    C = cn.shape[0]
+    force = np.empty((V, 2))
+    area = np.empty(C)
+    perim = np.empty(C)
+    flags = np.zeros(C, dtype=np.uint8)
+    inv = 1.0 / zeta
+    energy = 0.0
+    for t in range(t0, t0 + nsteps):
+        energy = prepare_step(t, pos, cv, cn, vc, box, box_ref, force, area, perim, flags,
+                              ka, kp, a0, p0a, p0b, p0_ramp, skind, se, sper, t1_thr, t1_len,
+                              counters, info, max_repairs, e_limit)
+        if info[0] != 0:
+            return energy
+        for v in range(V):
+            force[v, 0] *= inv
+            force[v, 1] *= inv
+        _integrate(pos, force, box, dt, max_disp, info, t)
+        if info[0] != 0:
+            return energy
+    return energy
+
+
+@njit(cache=True)
+def run_active(pos, cv, cn, vc, box, box_ref, t0, nsteps, dt, zeta,
+               ka, kp, a0, p0a, p0b, p0_ramp, skind, se, sper, t1_thr, t1_len,
+               max_disp, e_limit, max_repairs, counters, info,
+               rng, theta, v0, dr, temperature):
+    """As :func:`run_elastic` plus self-propulsion and/or thermal noise.
+
+    Cell a carries a polarity angle ``theta[a]`` with rotational diffusion
+    ``dtheta = sqrt(2 Dr dt) xi``; vertex i moves with ``v0`` times the mean polarity vector
+    of its three cells. Thermal noise adds ``sqrt(2 T dt / zeta) xi`` per coordinate."""
+    V = pos.shape[0]
+    C = cn.shape[0]
+    force = np.empty((V, 2))
+    area = np.empty(C)
+    perim = np.empty(C)
+    flags = np.zeros(C, dtype=np.uint8)
+    cx = np.empty(C)
+    cy = np.empty(C)
+    inv = 1.0 / zeta
+    sth = np.sqrt(2.0 * dr * dt)
+    snoise = np.sqrt(2.0 * temperature * dt * inv) / dt  # as a velocity, integrated with dt
+    third = v0 / 3.0
+    energy = 0.0
+    motile = v0 != 0.0
+    for t in range(t0, t0 + nsteps):
+        energy = prepare_step(t, pos, cv, cn, vc, box, box_ref, force, area, perim, flags,
+                              ka, kp, a0, p0a, p0b, p0_ramp, skind, se, sper, t1_thr, t1_len,
+                              counters, info, max_repairs, e_limit)
+        if info[0] != 0:
+            return energy
+        for v in range(V):
+            force[v, 0] *= inv
+            force[v, 1] *= inv
+        if motile:
+            for c in range(C):
+                cx[c] = np.cos(theta[c])
+                cy[c] = np.sin(theta[c])
+            for v in range(V):
+                a = vc[v, 0]
+                b = vc[v, 1]
+                d = vc[v, 2]
+                force[v, 0] += third * (cx[a] + cx[b] + cx[d])
+                force[v, 1] += third * (cy[a] + cy[b] + cy[d])
+            if dr != 0.0:
+                for c in range(C):
+                    theta[c] += sth * rng.standard_normal()
+        if temperature > 0.0:
+            for v in range(V):
+                force[v, 0] += snoise * rng.standard_normal()
+                force[v, 1] += snoise * rng.standard_normal()
+        _integrate(pos, force, box, dt, max_disp, info, t)
+        if info[0] != 0:
+            return energy
+    return energy
+
+
+@njit(cache=True)
+def finalize(pos, cv, cn, vc, box, ka, kp, a0, P0, t1_thr, t1_len, counters, info, max_repairs):
+    """Final T1 pass and crossing repair on the state that will be returned; energy out."""
+    V = pos.shape[0]
+    C = cn.shape[0]
+    force = np.empty((V, 2))
+    area = np.empty(C)
+    perim = np.empty(C)
+    flags = np.zeros(C, dtype=np.uint8)
+    t1_pass(pos, cv, cn, vc, box, t1_thr, t1_len, counters)
+    energy = geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags)
+    for _ in range(8):
+        nrep = check_and_repair(pos, cv, cn, vc, box, area, flags, t1_len, counters, info,
+                                max_repairs)
+        if nrep <= 0:
+            break
+        counters[C_REPAIR_STEPS] += 1
+        energy = geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags)
+    if info[0] == 0:
+        if not np.isfinite(energy):
+            info[0] = NONFINITE
+        for c in range(C):
+            if area[c] <= 0.0:
+                info[0] = INVERTED
+                info[2] = c
+                break
+    return energy
+
+
+@njit(cache=True)
+def count_self_intersecting(pos, cv, cn, box):
+    """Number of cells whose polygon is self-intersecting (O(n^2) test on every cell)."""
+    maxn = cv.shape[1]
+    X = np.empty(maxn + 1)
+    Y = np.empty(maxn + 1)
+    bad = 0
+    for c in range(cn.shape[0]):
+        k1, k2 = find_crossing(c, pos, cv, cn, box, X, Y)
+        if k1 >= 0:
+            bad += 1
+    return bad
