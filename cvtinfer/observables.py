@@ -1,0 +1,374 @@
+"""Observables of a polygon network, per cell and per tissue: one code path for simulations and images.
+
+:func:`measure` returns one flat row of plain Python numbers (a calibration-library row, the
+``observables`` block of an analysis), :func:`cell_table` the per-cell table, and
+:data:`OBSERVABLES` names and describes every key :func:`measure` returns, in order.
+
+Which cells count
+-----------------
+* **used** (statistics): cells that are complete — not flagged ``border`` and, on an open
+  network, with no edge facing the outside — and geometrically sound: simple (see
+  :func:`cvtinfer.polygon.polygon_is_simple`) and of non-zero area (``A > 1e-14 P²``).
+  Self-intersecting and zero-area cells are counted (``n_self_intersecting``,
+  ``n_degenerate``) and excluded, never measured with a signed shoelace area.
+  A periodic network uses every sound cell.
+* **Δ_CVT-eligible**: used cells whose network neighbours are all used
+  (see :func:`cvtinfer.cvt.delta_cvt`).
+
+Sides
+-----
+``n_sides`` counts a cell's *corners*: vertices where the neighbour across the edge changes.
+A vertex where only two cells meet (a point inside a junction, e.g. from a traced outline)
+is not a corner, so traced and tri-junction networks give the same ``n_sides``. On a
+vertex-model network every vertex is a corner and ``n_sides`` is the vertex count.
+
+Examples
+--------
+>>> import numpy as np
+>>> from cvtinfer.cvt import voronoi_network
+>>> from cvtinfer.observables import measure
+>>> g = np.stack(np.meshgrid(np.arange(6) + 0.5, np.arange(6) + 0.5), -1).reshape(-1, 2)
+>>> obs = measure(voronoi_network(g, box=[6, 6]))     # a periodic square lattice
+>>> obs["n_cells"], obs["mean_p"], obs["pn_4"], round(obs["eq"], 6), obs["delta_cvt"] < 1e-12
+(36, 4.0, 1.0, 0.166667, True)
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from cvtinfer.cvt import EQ_PAIRS, EQ_SIGMA, DeltaCVT, delta_cvt, eq_steepness
+from cvtinfer.errors import InputError
+from cvtinfer.polygon import polygon_is_simple, polygon_moments, ring_coordinates
+
+__all__ = ["measure", "cell_table", "OBSERVABLES", "as_network"]
+
+_QP = (10, 25, 50, 75, 90)
+_QD = (25, 50, 75)
+
+OBSERVABLES: dict[str, str] = {
+    "n_cells": "cells used in the statistics (complete, simple, non-zero area)",
+    "mean_p": "mean shape index <p>, p = P / sqrt(A), over used cells",
+    "var_p": "variance of p over used cells (population, ddof = 0)",
+    "p6": "fraction of used cells with 6 sides, P(6)",
+    "delta_cvt": "mean per-cell deviation from the Voronoi diagram of the centroids, Δ_CVT",
+    "eq": "quantizer energy of the cells about their centroids, Σ J_i / (N Ā²) (honeycomb 0.16038)",
+    **{f"pn_{k}": f"fraction of used cells with {k} sides" for k in range(4, 12)},
+    "pn_3": "fraction of used cells with 3 or fewer sides",
+    "pn_12": "fraction of used cells with 12 or more sides",
+    "mean_n": "mean number of sides over used cells",
+    "mu2": "variance of the number of sides (= of neighbours, in a confluent tiling) over used cells",
+    "area_cv": "coefficient of variation of cell area (std / mean, ddof = 0) over used cells",
+    "frac_4fold": "fraction of the junctions (>= 3 cells) of used cells where >= 4 cells meet",
+    "p_q10": "10th percentile of per-cell p",
+    "p_q25": "25th percentile of per-cell p",
+    "p_q50": "median of per-cell p",
+    "p_q75": "75th percentile of per-cell p",
+    "p_q90": "90th percentile of per-cell p",
+    "dcvt_q25": "25th percentile of per-cell Δ_CVT",
+    "dcvt_q50": "median of per-cell Δ_CVT",
+    "dcvt_q75": "75th percentile of per-cell Δ_CVT",
+    "p_nn_corr": "Pearson correlation of p between neighbouring used cells (0 if p is constant)",
+    "n_nn_corr": "Pearson correlation of the number of sides between neighbouring used cells (0 if constant)",
+    "aw_a": "Aboav-Weaire parameter a: least squares of n(m_n - 6) = -a (n - 6) + mu2 over used cells (0 if n is constant)",
+    "eq_voronoi": "quantizer energy of the Voronoi regions of the centroids about the centroids, / (N Ā²)",
+    "eq_curvature": "exact small-noise limit of eq_steepness / σ²: Ā Σ tr H_ii / (2 E_0), H the Hessian of the Voronoi quantizer energy",
+    "eq_steepness": "mean ΔE/E_0 of the Voronoi quantizer energy when every centroid moves by N(0, (σ√Ā)²) per axis, σ = 0.05, 4 antithetic pairs, seed 0 (Fig. S2)",
+    "n_cells_total": "cells in the network",
+    "n_border": "cells left out as border (flagged, or on an open network with an edge facing the outside)",
+    "n_self_intersecting": "cells whose outline crosses or touches itself (left out)",
+    "n_degenerate": "simple cells of zero area (left out)",
+    "n_dcvt_cells": "cells entering Δ_CVT",
+    "dcvt_frac_swapped": "fraction of Δ_CVT cell-vertex entries resolved by the swapped-junction rule",
+    "dcvt_frac_fallback": "fraction of Δ_CVT cell-vertex entries resolved by the nearest-Voronoi-vertex fallback",
+}
+OBSERVABLES = {k: OBSERVABLES[k] for k in (
+    "n_cells", "mean_p", "var_p", "p6", "delta_cvt", "eq",
+    *(f"pn_{k}" for k in range(3, 13)),
+    "mean_n", "mu2", "area_cv", "frac_4fold",
+    *(f"p_q{q}" for q in _QP), *(f"dcvt_q{q}" for q in _QD),
+    "p_nn_corr", "n_nn_corr", "aw_a", "eq_voronoi", "eq_curvature", "eq_steepness",
+    "n_cells_total", "n_border", "n_self_intersecting", "n_degenerate", "n_dcvt_cells",
+    "dcvt_frac_swapped", "dcvt_frac_fallback",
+)}  # fmt: skip
+"""Every key :func:`measure` returns, in order, with what it means."""
+
+_EXTENDED = ("eq_steepness",)
+
+
+def as_network(obj: Any) -> Any:
+    """A :class:`~cvtinfer.network.Network` from a network, a ``sim.Tissue`` or a ``.npz`` path."""
+    from cvtinfer.network import Network
+
+    if isinstance(obj, Network):
+        return obj
+    if isinstance(obj, (str, os.PathLike)):
+        return Network.load(obj)
+    if all(hasattr(obj, a) for a in ("vertices", "cell_vertices", "cell_offsets")):
+        return Network.from_tissue(obj)
+    raise TypeError(f"expected a Network, a sim.Tissue or a path to a network .npz, got {type(obj).__name__}")
+
+
+@dataclass
+class _Cells:
+    """Per-cell geometry and flags shared by :func:`measure` and :func:`cell_table`."""
+
+    area: np.ndarray
+    perimeter: np.ndarray
+    centroid: np.ndarray
+    polar: np.ndarray
+    n_sides: np.ndarray
+    entry_nb: np.ndarray
+    border: np.ndarray
+    simple: np.ndarray
+    degenerate: np.ndarray
+    used: np.ndarray
+
+
+def _entry_neighbours(net: Any) -> np.ndarray:
+    """(M,) the cell across the edge leaving every cell entry (-1 where none)."""
+    cv = np.asarray(net.cell_vertices)
+    w = cv[net.next_entry]
+    lo, hi = np.minimum(cv, w), np.maximum(cv, w)
+    key = lo * np.int64(net.n_vertices) + hi
+    order = np.argsort(key, kind="stable")
+    sk = key[order]
+    pair = np.flatnonzero(sk[1:] == sk[:-1])
+    coe = np.asarray(net.cell_of_entry)
+    nb = np.full(cv.size, -1, dtype=np.int64)
+    nb[order[pair]] = coe[order[pair + 1]]
+    nb[order[pair + 1]] = coe[order[pair]]
+    return nb
+
+
+def _cells(net: Any) -> _Cells:
+    offsets = np.asarray(net.cell_offsets)
+    rel = ring_coordinates(net)
+    area, cen_rel, polar = polygon_moments(rel, offsets)
+    perimeter = np.asarray(net.cell_perimeter())
+    first = np.asarray(net.vertices)[np.asarray(net.cell_vertices)[offsets[:-1]]]
+    centroid = cen_rel + first
+    if net.periodic:
+        centroid = np.mod(centroid, np.asarray(net.box))
+    simple = polygon_is_simple(rel, offsets)
+    with np.errstate(invalid="ignore"):
+        degenerate = simple & ~(area > 1e-14 * perimeter**2)
+    nb = _entry_neighbours(net)
+    # corner = the neighbour across the edge changes at this vertex
+    prev = np.empty_like(net.next_entry)
+    prev[net.next_entry] = np.arange(prev.size)
+    corner = nb[prev] != nb
+    n_sides = np.add.reduceat(corner.astype(np.int64), offsets[:-1])
+    n_sides = np.where(n_sides == 0, np.diff(offsets), n_sides)
+    border = np.asarray(net.border).copy()
+    if not net.periodic:
+        border |= np.add.reduceat((nb < 0).astype(np.int64), offsets[:-1]) > 0
+    used = ~border & simple & ~degenerate
+    bad = ~simple | degenerate
+    centroid[bad] = np.nan
+    polar = np.where(bad, np.nan, polar)
+    return _Cells(area, perimeter, centroid, polar, n_sides, nb, border, simple, degenerate, used)
+
+
+def _corr(x: np.ndarray, y: np.ndarray) -> float:
+    if x.size < 2:
+        return 0.0
+    sx, sy = x.std(), y.std()
+    scale = max(np.abs(x).max(), np.abs(y).max(), 1e-300)
+    if sx <= 1e-12 * scale or sy <= 1e-12 * scale:
+        return 0.0
+    return float(np.mean((x - x.mean()) * (y - y.mean())) / (sx * sy))
+
+
+def _dcvt(net: Any, cells: _Cells) -> DeltaCVT:
+    return delta_cvt(net, used=cells.used, centroids=cells.centroid, area=cells.area)
+
+
+def measure(
+    net: Any,
+    *,
+    extended: bool = True,
+    sigma: float = EQ_SIGMA,
+    pairs: int = EQ_PAIRS,
+    seed: int = 0,
+) -> dict[str, float | int]:
+    """Tissue observables of a network: one flat row of plain Python numbers.
+
+    Parameters
+    ----------
+    net : Network, sim.Tissue or path
+        A periodic (simulated) or open (image) network; see :func:`as_network`.
+    extended : bool, default True
+        Also compute the Monte-Carlo ``eq_steepness`` (2·``pairs`` extra Voronoi diagrams,
+        about 4× the time of the rest of the measurement). With False that key is absent;
+        ``eq_curvature``, its exact small-σ limit over σ², is always there.
+    sigma, pairs, seed
+        Noise (units of √Ā), antithetic pairs and seed of ``eq_steepness``; see
+        :func:`cvtinfer.cvt.eq_steepness`. Change them only together with the library you
+        compare against.
+
+    Returns
+    -------
+    dict
+        The keys of :data:`OBSERVABLES`, in order, with int or float values; never NaN.
+
+    Raises
+    ------
+    InputError
+        No cell is usable for the statistics, no cell is eligible for Δ_CVT, or the
+        centroids cannot be triangulated; the message says how many cells were left out why.
+
+    Notes
+    -----
+    On an open network the statistics use complete cells only and Δ_CVT only cells whose
+    neighbours are complete; on a periodic network every sound cell counts and the Voronoi
+    diagram is periodic. Translating, rotating (open networks) and scaling a network, or
+    relabelling its cells and vertices, changes none of the dimensionless observables
+    (``eq_steepness`` draws one noise vector per cell in cell order, so relabelling changes it
+    only within its Monte-Carlo error).
+    """
+    net = as_network(net)
+    cells = _cells(net)
+    u = cells.used
+    C = net.n_cells
+    n_used = int(u.sum())
+    if n_used == 0:
+        raise InputError(
+            f"no cell is usable for statistics: of {C} cells, {int(cells.border.sum())} are border cells "
+            f"(flagged or touching the outside), {int((~cells.simple).sum())} self-intersecting, "
+            f"{int(cells.degenerate.sum())} of zero area"
+        )
+    A = cells.area[u]
+    p = cells.perimeter[u] / np.sqrt(A)
+    n = cells.n_sides[u]
+    dc = _dcvt(net, cells)
+    dvals = dc.per_cell[dc.eligible]
+
+    out: dict[str, float | int] = {
+        "n_cells": n_used,
+        "mean_p": float(p.mean()),
+        "var_p": float(p.var()),
+        "p6": float(np.mean(n == 6)),
+        "delta_cvt": dc.value,
+        "eq": float(cells.polar[u].sum() / (n_used * A.mean() ** 2)),
+    }
+    counts = np.bincount(np.clip(n, 3, 12), minlength=13)[3:] / n_used
+    for k, f in zip(range(3, 13), counts):
+        out[f"pn_{k}"] = float(f)
+    out["mean_n"] = float(n.mean())
+    out["mu2"] = float(n.var())
+    out["area_cv"] = float(A.std() / A.mean())
+
+    cv = np.asarray(net.cell_vertices)
+    nvc = np.asarray(net.vertex_n_cells)
+    jmask = np.zeros(net.n_vertices, bool)
+    jmask[cv[u[net.cell_of_entry]]] = True
+    n3, n4 = int(np.sum(jmask & (nvc >= 3))), int(np.sum(jmask & (nvc >= 4)))
+    out["frac_4fold"] = n4 / n3 if n3 else 0.0
+
+    for q, v in zip(_QP, np.percentile(p, _QP)):
+        out[f"p_q{q}"] = float(v)
+    for q, v in zip(_QD, np.percentile(dvals, _QD)):
+        out[f"dcvt_q{q}"] = float(v)
+
+    ec = np.asarray(net.edge_cells)
+    ec = ec[(ec[:, 1] >= 0) & (ec[:, 0] != ec[:, 1])]
+    ec = ec[u[ec[:, 0]] & u[ec[:, 1]]]
+    si = np.concatenate([ec[:, 0], ec[:, 1]])  # neighbours across every shared edge, both ways
+    sj = np.concatenate([ec[:, 1], ec[:, 0]])
+    pc = np.full(C, np.nan)
+    pc[u] = p
+    out["p_nn_corr"] = _corr(pc[si], pc[sj])
+    nn = cells.n_sides.astype(np.float64)
+    out["n_nn_corr"] = _corr(nn[si], nn[sj])
+    deg = np.bincount(si, minlength=C)
+    have = deg > 0
+    m = np.bincount(si, weights=nn[sj], minlength=C)[have] / deg[have]
+    x = nn[have] - 6.0
+    y = nn[have] * (m - 6.0)
+    vx = x.var()
+    out["aw_a"] = float(-np.mean((x - x.mean()) * (y - y.mean())) / vx) if x.size > 1 and vx > 1e-12 else 0.0
+
+    steep, curv, eqv = eq_steepness(
+        dc.voronoi.points,
+        box=net.box,
+        which=dc.eligible[dc.sites],
+        sigma=sigma,
+        pairs=pairs if extended else 0,
+        seed=seed,
+        vor=dc.voronoi,
+    )
+    out["eq_voronoi"] = eqv
+    out["eq_curvature"] = curv
+    if extended:
+        out["eq_steepness"] = steep
+
+    out["n_cells_total"] = C
+    out["n_border"] = int(cells.border.sum())
+    out["n_self_intersecting"] = int((~cells.simple).sum())
+    out["n_degenerate"] = int(cells.degenerate.sum())
+    out["n_dcvt_cells"] = int(dc.eligible.sum())
+    n_entries = max(dc.n_matched + dc.n_swapped + dc.n_fallback, 1)
+    out["dcvt_frac_swapped"] = dc.n_swapped / n_entries
+    out["dcvt_frac_fallback"] = dc.n_fallback / n_entries
+    keys = [k for k in OBSERVABLES if extended or k not in _EXTENDED]
+    out = {k: out[k] for k in keys}
+    bad = [k for k, v in out.items() if not np.isfinite(v)]
+    if bad:  # pragma: no cover - a bug, not an input problem
+        raise RuntimeError(f"non-finite observables {bad}; please report this network")
+    return out
+
+
+def cell_table(net: Any) -> Any:
+    """Per-cell observables as a :class:`pandas.DataFrame`, one row per cell.
+
+    Parameters
+    ----------
+    net : Network, sim.Tissue or path
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``cell, n_sides, area, perimeter, shape_index, centroid_x, centroid_y,
+        delta_cvt, border`` (as in ``DESIGN.md``), then ``self_intersecting, degenerate, used,
+        dcvt_eligible, eq_cell`` (``J / A²``, the cell's dimensionless second moment).
+        ``area, shape_index, centroid_*`` and ``eq_cell`` are NaN for self-intersecting
+        cells, ``shape_index`` and ``eq_cell`` for zero-area cells, ``delta_cvt`` for cells
+        not eligible. ``border`` includes cells with an edge facing the outside.
+    """
+    import pandas as pd
+
+    net = as_network(net)
+    cells = _cells(net)
+    bad = ~cells.simple | cells.degenerate
+    try:
+        dc = _dcvt(net, cells)
+        dcvt, elig = dc.per_cell, dc.eligible
+    except InputError:
+        dcvt, elig = np.full(net.n_cells, np.nan), np.zeros(net.n_cells, bool)
+    area = np.where(cells.simple, cells.area, np.nan)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        shape = np.where(bad, np.nan, cells.perimeter / np.sqrt(np.abs(cells.area)))
+        eqc = np.where(bad, np.nan, cells.polar / cells.area**2)
+    return pd.DataFrame(
+        {
+            "cell": np.arange(net.n_cells),
+            "n_sides": cells.n_sides,
+            "area": area,
+            "perimeter": cells.perimeter,
+            "shape_index": shape,
+            "centroid_x": cells.centroid[:, 0],
+            "centroid_y": cells.centroid[:, 1],
+            "delta_cvt": dcvt,
+            "border": cells.border,
+            "self_intersecting": ~cells.simple,
+            "degenerate": cells.degenerate,
+            "used": cells.used,
+            "dcvt_eligible": elig,
+            "eq_cell": eqc,
+        }
+    )
