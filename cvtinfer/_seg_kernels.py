@@ -1,0 +1,280 @@
+"""Numba kernels of the label-image -> network step (private; see :mod:`cvtinfer.labels`).
+
+The kernels trust their inputs: C-contiguous int32 arrays, shapes as documented. The
+public wrappers in :mod:`cvtinfer.labels` validate and coerce.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+# Direction d: 0 = +col (right), 1 = +row (down), 2 = -col (left), 3 = -row (up).
+_DI = np.array([0, 1, 0, -1], dtype=np.int64)
+_DJ = np.array([1, 0, -1, 0], dtype=np.int64)
+
+
+@njit(cache=True)
+def fill_gaps(labels, rmax):
+    """Give every 0 pixel the label of the nearest non-zero pixel within ``rmax`` (Euclidean).
+
+    Parameters
+    ----------
+    labels : (H, W) int32
+    rmax : int
+
+    Returns
+    -------
+    filled : (H, W) int32
+        Labels, with 0 pixels within ``rmax`` of a label replaced by that label.
+    src : (H, W, 2) int32
+        Row and column of the pixel whose label each pixel carries (itself if non-zero or
+        left at 0).
+    dist2 : (H, W) int32
+        Squared distance to that pixel (0 for non-zero pixels, -1 where nothing was found).
+    """
+    h, w = labels.shape
+    filled = labels.copy()
+    src = np.empty((h, w, 2), dtype=np.int32)
+    dist2 = np.zeros((h, w), dtype=np.int32)
+    for i in range(h):
+        for j in range(w):
+            src[i, j, 0] = i
+            src[i, j, 1] = j
+            if labels[i, j] != 0:
+                continue
+            best = -1
+            bi = i
+            bj = j
+            for k in range(1, rmax + 1):
+                # ring k: rows i-k and i+k fully, columns j-k and j+k in between
+                for di in range(-k, k + 1):
+                    ii = i + di
+                    if ii < 0 or ii >= h:
+                        continue
+                    if di == -k or di == k:
+                        step = 1
+                    else:
+                        step = 2 * k
+                    dj = -k
+                    while dj <= k:
+                        jj = j + dj
+                        if 0 <= jj < w and labels[ii, jj] != 0:
+                            d2 = di * di + dj * dj
+                            if best < 0 or d2 < best:
+                                best = d2
+                                bi = ii
+                                bj = jj
+                        dj += step
+                if best >= 0 and best <= k * k:
+                    break
+            if best >= 0 and best <= rmax * rmax:
+                filled[i, j] = labels[bi, bj]
+                src[i, j, 0] = bi
+                src[i, j, 1] = bj
+                dist2[i, j] = best
+            else:
+                dist2[i, j] = -1
+    return filled, src, dist2
+
+
+@njit(cache=True)
+def _edge_pixels(i, j, d):
+    """Interior and exterior pixel of the crack leaving corner (i, j) in direction d."""
+    if d == 0:
+        return i, j, i - 1, j
+    elif d == 1:
+        return i, j - 1, i, j
+    elif d == 2:
+        return i - 1, j - 1, i, j - 1
+    else:
+        return i - 1, j, i - 1, j - 1
+
+
+@njit(cache=True)
+def trace_cells(padded, src, corner_cluster, starts, n_cells, max_cracks):
+    """Walk the outer boundary of every cell, listing the vertex clusters it passes.
+
+    Parameters
+    ----------
+    padded : (Hp, Wp) int32
+        Label image with a one-pixel ring of outside labels (> ``n_cells``); 0 = background;
+        cells are 1..n_cells.
+    src : (Hp, Wp, 2) int32
+        Source pixel (row, col) of every padded pixel, in padded coordinates (itself unless
+        the pixel was filled from a neighbouring label).
+    corner_cluster : (Hp+1, Wp+1) int32
+        Vertex-cluster id of every pixel corner, -1 where fewer than three labels meet.
+        Corner (i, j) is the top-left corner of pixel (i, j).
+    starts : (n_cells, 2) int32
+        A pixel of each cell whose upper neighbour is not in the cell (the first in raster
+        order); row -1 for labels that do not occur.
+    n_cells : int
+    max_cracks : int
+        Capacity of the crack output.
+
+    Returns
+    -------
+    loop_ids : (L,) int32, loop_offsets : (n_cells+1,) int64
+        Clusters visited by every cell's boundary, counter-clockwise in (x = col, y = row),
+        consecutive repeats removed.
+    crack_xy : (N, 2) float64
+        Boundary points: midpoints between the source pixels on either side of every crack
+        walked, in (x, y) of the *padded* image.
+    crack_cell : (N,) int32, crack_seg : (N,) int32
+        The cell walking the crack and the loop segment it lies on (segment s runs from
+        loop vertex s to s+1; -2 = inside a vertex cluster).
+    touches : (n_cells,) uint8
+        1 where the boundary touches background (0) or the outside ring.
+    n_cracks : int
+    """
+    hp, wp = padded.shape
+    loop_ids = np.empty(max_cracks, dtype=np.int32)
+    loop_offsets = np.zeros(n_cells + 1, dtype=np.int64)
+    crack_xy = np.empty((max_cracks, 2), dtype=np.float64)
+    crack_cell = np.empty(max_cracks, dtype=np.int32)
+    crack_seg = np.empty(max_cracks, dtype=np.int32)
+    touches = np.zeros(n_cells, dtype=np.uint8)
+    nl = 0
+    nc = 0
+    for c in range(n_cells):
+        a = c + 1
+        r0 = starts[c, 0]
+        c0 = starts[c, 1]
+        loop_start = nl
+        if r0 < 0:
+            loop_offsets[c + 1] = nl
+            continue
+        crack_start = nc
+        i = r0
+        j = c0
+        d = 0
+        last = -1
+        steps = 0
+        while True:
+            pi, pj, qi, qj = _edge_pixels(i, j, d)
+            b = padded[qi, qj]
+            if b == 0 or b > n_cells:
+                touches[c] = 1
+            if nc < max_cracks:
+                crack_xy[nc, 0] = 0.5 * (src[pi, pj, 1] + src[qi, qj, 1])
+                crack_xy[nc, 1] = 0.5 * (src[pi, pj, 0] + src[qi, qj, 0])
+                crack_cell[nc] = c
+                crack_seg[nc] = (nl - loop_start) - 1
+                nc += 1
+            i += _DI[d]
+            j += _DJ[d]
+            k = corner_cluster[i, j]
+            if k >= 0 and k != last:
+                if nl < max_cracks:
+                    loop_ids[nl] = k
+                    nl += 1
+                last = k
+            # next direction: towards the interior first (4-connected cells), then straight, then away
+            nd = -1
+            for t in range(3):
+                cand = (d + 1 - t) % 4
+                ii, ij, ei, ej = _edge_pixels(i, j, cand)
+                if 0 <= ii < hp and 0 <= ij < wp and padded[ii, ij] == a:
+                    if not (0 <= ei < hp and 0 <= ej < wp) or padded[ei, ej] != a:
+                        nd = cand
+                        break
+            if nd < 0:
+                nd = (d + 2) % 4
+            if i == r0 and j == c0 and nd == 0:
+                break
+            d = nd
+            steps += 1
+            if steps > 4 * hp * wp:
+                break
+        n = nl - loop_start
+        # cracks before the first vertex belong to the last segment (it wraps around)
+        for q in range(crack_start, nc):
+            if crack_seg[q] == -1:
+                crack_seg[q] = n - 1
+        if n >= 2 and loop_ids[nl - 1] == loop_ids[loop_start]:
+            # the start corner lies inside the first cluster: cracks between its two visits are inside it
+            for q in range(crack_start, nc):
+                if crack_seg[q] == n - 1:
+                    crack_seg[q] = -2
+            nl -= 1
+        loop_offsets[c + 1] = nl
+    return loop_ids[:nl].copy(), loop_offsets, crack_xy[:nc].copy(), crack_cell[:nc].copy(), crack_seg[:nc].copy(), touches, nc
+
+
+@njit(cache=True)
+def watershed_levels(elev, markers, n_levels):
+    """Seeded watershed by flooding with a hierarchical (bucket) queue, 4-connected.
+
+    Parameters
+    ----------
+    elev : (H, W) int32
+        Elevation quantised to ``0 .. n_levels - 1``.
+    markers : (H, W) int32
+        Seeds > 0; 0 = to be flooded. Modified in place and returned.
+    n_levels : int
+
+    Returns
+    -------
+    (H, W) int32
+        Every pixel reachable from a seed carries the label of the basin that reached it
+        first (a pixel is labelled when it enters the queue, at level
+        ``max(current level, its elevation)``).
+    """
+    h, w = elev.shape
+    n = h * w
+    head = np.full(n_levels, -1, dtype=np.int64)
+    tail = np.full(n_levels, -1, dtype=np.int64)
+    nxt = np.full(n, -1, dtype=np.int64)
+    lab = markers.ravel()
+    el = elev.ravel()
+    for p in range(n):
+        if lab[p] > 0:
+            lv = el[p]
+            if tail[lv] < 0:
+                head[lv] = p
+            else:
+                nxt[tail[lv]] = p
+            tail[lv] = p
+    level = 0
+    while level < n_levels:
+        p = head[level]
+        if p < 0:
+            level += 1
+            continue
+        head[level] = nxt[p]
+        if head[level] < 0:
+            tail[level] = -1
+        i = p // w
+        j = p - i * w
+        lp = lab[p]
+        for t in range(4):
+            if t == 0:
+                if i == 0:
+                    continue
+                q = p - w
+            elif t == 1:
+                if i == h - 1:
+                    continue
+                q = p + w
+            elif t == 2:
+                if j == 0:
+                    continue
+                q = p - 1
+            else:
+                if j == w - 1:
+                    continue
+                q = p + 1
+            if lab[q] != 0:
+                continue
+            lab[q] = lp
+            lq = el[q]
+            if lq < level:
+                lq = level
+            nxt[q] = -1
+            if tail[lq] < 0:
+                head[lq] = q
+            else:
+                nxt[tail[lq]] = q
+            tail[lq] = q
+    return markers

@@ -1,0 +1,609 @@
+"""Reading junction images: label masks, skeletons and raw stains, with kind detection.
+
+:func:`read_image` turns any file the front end accepts (see ``docs/inputs.md``) into one
+2-D array and says what it is:
+
+* ``"labels"``: an integer label image (0 = junction or background, cells > 0), e.g. a
+  Cellpose ``*_cp_masks.png`` or an EpiTools segmentation where every pixel is a cell;
+* ``"skeleton"``: a binary junction mask (white junctions on black, 1 px or thicker,
+  with or without a frame), e.g. Tissue Analyzer's ``handCorrection.tif``;
+* ``"raw"``: a micrograph of a junction stain (8/16-bit or float; channels and z-stacks
+  are reduced to one plane with ``channel`` and ``project``).
+
+With ``kind="auto"`` the kind is decided from the pixel values (:func:`detect_kind`) and the
+reason is kept in :attr:`ImageInput.reason` so that it can be shown to the user. Every
+problem with a file raises :class:`~cvtinfer.errors.InputError` with a one-line message
+that starts with the file name.
+
+Examples
+--------
+>>> import numpy as np, tifffile, tempfile, os
+>>> from cvtinfer.imageio import read_image
+>>> lab = np.repeat(np.repeat(np.arange(1, 17, dtype=np.uint16).reshape(4, 4), 8, 0), 8, 1)
+>>> path = os.path.join(tempfile.mkdtemp(), "cells.tif")
+>>> tifffile.imwrite(path, lab)
+>>> img = read_image(path)
+>>> img.kind, img.data.shape
+('labels', (32, 32))
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import struct
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cvtinfer.errors import InputError
+
+__all__ = ["ImageInput", "read_image", "detect_kind", "KINDS", "PROJECTIONS"]
+
+KINDS = ("raw", "labels", "skeleton")
+PROJECTIONS = ("max", "mean", "none")
+
+_TIFF_SUFFIXES = {".tif", ".tiff"}
+_PIL_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".gif", ".webp"}
+_TA_NAMES = ("handCorrection.tif", "handCorrection.tiff", "handCorrection.png")
+
+
+@dataclass(frozen=True)
+class ImageInput:
+    """One input image reduced to a single 2-D plane, with its kind.
+
+    Attributes
+    ----------
+    data : (H, W) ndarray
+        ``int64`` labels (kind ``"labels"``), ``bool`` junction mask with True on the
+        junctions (kind ``"skeleton"``) or ``float32`` intensities (kind ``"raw"``).
+    kind : {"raw", "labels", "skeleton"}
+    path : pathlib.Path or None
+        The file that was read (for a Tissue Analyzer folder: its ``handCorrection`` file).
+    reason : str
+        Why this kind was chosen, in words a user can check.
+    info : dict
+        Provenance of the plane: original dtype, shape and axes, channel and projection
+        used, notes on oddities (short TIFF stacks, inverted skeletons, frames ...).
+    """
+
+    data: np.ndarray
+    kind: str
+    path: Path | None = None
+    reason: str = ""
+    info: dict = field(default_factory=dict)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(H, W) of the plane."""
+        return tuple(self.data.shape)  # type: ignore[return-value]
+
+    @property
+    def name(self) -> str:
+        """The file name, or ``"<array>"`` for in-memory images."""
+        return "<array>" if self.path is None else self.path.name
+
+    @classmethod
+    def from_array(cls, data: Any, *, kind: str = "auto", path: str | os.PathLike | None = None) -> "ImageInput":
+        """Wrap an in-memory 2-D array, detecting or checking its kind like :func:`read_image`.
+
+        Parameters
+        ----------
+        data : (H, W) array_like
+        kind : {"auto", "raw", "labels", "skeleton"}
+        path : path-like, optional
+            Only used to name the array in error messages.
+        """
+        p = None if path is None else Path(path)
+        arr = np.asarray(data)
+        if arr.ndim != 2:
+            raise InputError(f"expected a 2-D image, got shape {arr.shape}", path=p or "<array>")
+        info = {"dtype": str(arr.dtype), "shape": list(arr.shape), "axes": "YX"}
+        return _finish(arr, kind, p, info, hint=None)
+
+
+# ---------------------------------------------------------------------------- public entry
+def read_image(
+    path: str | os.PathLike,
+    *,
+    kind: str = "auto",
+    channel: int | None = None,
+    project: str = "max",
+) -> ImageInput:
+    """Read a label image, junction skeleton or raw junction micrograph.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        TIFF (incl. ImageJ and OME-TIFF), PNG/JPEG/BMP, a NumPy ``.npy`` array (Cellpose
+        ``*_seg.npy`` only if it is not pickled), or a Tissue Analyzer image / folder (the
+        folder's ``handCorrection.tif|png`` is used as the skeleton).
+    kind : {"auto", "raw", "labels", "skeleton"}, default "auto"
+        What the image shows. ``"auto"`` decides from the pixel values and refuses, with
+        advice, when it cannot tell.
+    channel : int, optional
+        Channel index for multi-channel images (C or RGB samples axis). ``None``: pick the
+        channel with the most ridge-like (junction) signal, or the only non-empty one.
+    project : {"max", "mean", "none"}, default "max"
+        How to reduce a z-stack (or any other extra plane axis) to one plane. ``"none"``
+        refuses stacks.
+
+    Returns
+    -------
+    ImageInput
+
+    Raises
+    ------
+    InputError
+        Missing, empty, truncated or non-image file; pickled ``.npy``; uniform, 1x1 or
+        all-NaN image; bad ``channel``/``project``; ambiguous kind under ``"auto"``.
+    """
+    if kind not in ("auto",) + KINDS:
+        raise InputError(f"unknown kind {kind!r}; expected one of auto, raw, labels, skeleton", path=path)
+    if project not in PROJECTIONS:
+        raise InputError(f"unknown projection {project!r}; expected one of max, mean, none", path=path)
+    if channel is not None and (not isinstance(channel, (int, np.integer)) or isinstance(channel, bool)):
+        raise InputError(f"channel must be an integer index, got {channel!r}", path=path)
+    path = Path(path)
+    path, hint = _resolve_tissue_analyzer(path)
+    if not path.exists():
+        raise InputError("no such file", path=path)
+    if path.is_dir():
+        raise InputError(
+            "is a folder, not an image (a Tissue Analyzer folder needs handCorrection.tif or .png inside)",
+            path=path,
+        )
+    if path.stat().st_size == 0:
+        raise InputError("file is empty (0 bytes)", path=path)
+    arr, axes, info = _load(path)
+    if hint is None:
+        hint = _name_hint(path)
+    plane, info = _reduce(arr, axes, info, channel=channel, project=project, path=path, kind=kind)
+    return _finish(plane, kind, path, info, hint=hint)
+
+
+# ---------------------------------------------------------------------------- file layout
+def _resolve_tissue_analyzer(path: Path) -> tuple[Path, str | None]:
+    """Map a Tissue Analyzer image or folder onto its ``handCorrection`` skeleton."""
+    folder = path if path.is_dir() else path.with_suffix("")
+    if folder.is_dir():
+        for name in _TA_NAMES:
+            cand = folder / name
+            if cand.is_file():
+                return cand, f"Tissue Analyzer layout: using {folder.name}/{name} as the junction skeleton"
+    return path, None
+
+
+def _name_hint(path: Path) -> str | None:
+    name = path.name.lower()
+    if re.search(r"_cp_masks?\.", name) or name.endswith("_seg.npy"):
+        return "Cellpose mask file name"
+    if name.startswith("handcorrection."):
+        return "Tissue Analyzer handCorrection file name"
+    return None
+
+
+# ---------------------------------------------------------------------------- loaders
+def _load(path: Path) -> tuple[np.ndarray, str, dict]:
+    suffix = path.suffix.lower()
+    if suffix == ".npy":
+        return _load_npy(path)
+    if suffix in _TIFF_SUFFIXES:
+        return _load_tiff(path)
+    if suffix in _PIL_SUFFIXES:
+        return _load_pil(path)
+    # Unknown suffix: sniff the magic bytes.
+    with open(path, "rb") as fh:
+        head = fh.read(8)
+    if head[:4] in (b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+"):
+        return _load_tiff(path)
+    if head[:6] == b"\x93NUMPY":
+        return _load_npy(path)
+    return _load_pil(path)
+
+
+def _load_npy(path: Path) -> tuple[np.ndarray, str, dict]:
+    try:
+        arr = np.load(path, allow_pickle=False)
+    except ValueError as exc:
+        if "pickle" in str(exc).lower():
+            raise InputError(
+                "is a pickled NumPy file (a Cellpose *_seg.npy holds a pickled dict); cvtinfer never "
+                "unpickles files. Export the masks from Cellpose as *_cp_masks.png or .tif "
+                "(GUI: File > Save masks as PNG; CLI: --save_png or --save_tif) and pass that file",
+                path=path,
+            ) from None
+        raise InputError(f"not a readable .npy array ({exc})", path=path) from None
+    except (OSError, EOFError) as exc:
+        raise InputError(f"not a readable .npy array (truncated or corrupt: {exc})", path=path) from None
+    if isinstance(arr, np.lib.npyio.NpzFile):  # pragma: no cover - .npy suffix but zip content
+        arr.close()
+        raise InputError("is an .npz archive, not an image array", path=path)
+    if arr.dtype.kind not in "biuf":
+        raise InputError(f"holds a {arr.dtype} array; expected numbers (an image)", path=path)
+    axes = _guess_axes(arr.shape)
+    return arr, axes, {"format": "npy", "dtype": str(arr.dtype), "shape": list(arr.shape), "axes": axes}
+
+
+def _load_pil(path: Path) -> tuple[np.ndarray, str, dict]:
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            with Image.open(path) as im:
+                fmt = im.format
+                mode = im.mode
+                if mode in ("P", "PA"):
+                    im = im.convert("RGBA" if mode == "PA" else "RGB")
+                elif mode in ("LA",):
+                    im = im.convert("L")
+                elif mode == "RGBA":
+                    im = im.convert("RGB")
+                arr = np.asarray(im)
+    except UnidentifiedImageError:
+        raise InputError("not an image file (no TIFF, PNG, JPEG or BMP content found)", path=path) from None
+    except (OSError, SyntaxError, ValueError) as exc:
+        raise InputError(f"cannot read the image (truncated or corrupt: {exc})", path=path) from None
+    if mode.startswith("I;16") and arr.dtype != np.uint16:
+        arr = arr.astype(np.uint16)
+    axes = "YXS" if arr.ndim == 3 else "YX"
+    return arr, axes, {"format": fmt, "mode": mode, "dtype": str(arr.dtype), "shape": list(arr.shape), "axes": axes}
+
+
+def _load_tiff(path: Path) -> tuple[np.ndarray, str, dict]:
+    import tifffile
+
+    info: dict[str, Any] = {"format": "TIFF"}
+    try:
+        with tifffile.TiffFile(path) as tf:
+            if not tf.pages:
+                raise InputError("TIFF file holds no image pages", path=path)
+            series = tf.series[0]
+            axes = series.axes
+            info.update(dtype=str(series.dtype), shape=list(series.shape), axes=axes,
+                        imagej=bool(tf.is_imagej), ome=bool(tf.is_ome), pages=len(tf.pages))
+            try:
+                arr = series.asarray()
+            except (IndexError, ValueError, KeyError) as exc:
+                # Header (ImageJ images=..., OME) claims more planes than the file holds: read
+                # the pages that do exist, one by one.
+                arr, axes = _read_pages(tf, path)
+                info["note"] = (
+                    f"TIFF header claims shape {tuple(series.shape)} ({series.axes}) but the file holds "
+                    f"{len(tf.pages)} page(s) ({type(exc).__name__}); read the pages that exist"
+                )
+                info.update(shape=list(arr.shape), axes=axes)
+    except InputError:
+        raise
+    except tifffile.TiffFileError as exc:
+        raise InputError(f"not a readable TIFF file ({exc})", path=path) from None
+    except (OSError, EOFError, ValueError, IndexError, struct.error) as exc:
+        raise InputError(f"cannot read the TIFF file (truncated or corrupt: {type(exc).__name__}: {exc})",
+                         path=path) from None
+    if arr.dtype.kind not in "biuf":
+        raise InputError(f"TIFF holds {arr.dtype} pixels; expected integer or float intensities", path=path)
+    if len(axes) != arr.ndim:
+        axes = _guess_axes(arr.shape)
+        info["axes"] = axes
+    return arr, axes, info
+
+
+def _read_pages(tf: Any, path: Path) -> tuple[np.ndarray, str]:
+    planes = []
+    for page in tf.pages:
+        try:
+            planes.append(page.asarray())
+        except Exception as exc:  # noqa: BLE001 - any decoder failure means a damaged page
+            if planes:
+                break
+            raise InputError(f"cannot decode the first TIFF page ({type(exc).__name__}: {exc})", path=path) from None
+    shapes = {p.shape for p in planes}
+    if len(shapes) > 1:
+        planes = [p for p in planes if p.shape == planes[0].shape]
+    if len(planes) == 1:
+        arr = planes[0]
+        return arr, _guess_axes(arr.shape)
+    arr = np.stack(planes)
+    return arr, "I" + _guess_axes(arr.shape[1:])
+
+
+def _guess_axes(shape: tuple[int, ...]) -> str:
+    if len(shape) == 2:
+        return "YX"
+    if len(shape) == 3:
+        return "YXS" if shape[-1] in (3, 4) and shape[0] > 4 else "ZYX"
+    if len(shape) == 4:
+        return "ZYXS" if shape[-1] in (3, 4) else "ZCYX"
+    return "Q" * (len(shape) - 2) + "YX"
+
+
+# ---------------------------------------------------------------------------- to one plane
+def _reduce(arr: np.ndarray, axes: str, info: dict, *, channel: int | None, project: str, path: Path,
+            kind: str) -> tuple[np.ndarray, dict]:
+    """Reduce an (..., Y, X[, S]) array with named axes to one (Y, X) plane."""
+    info = dict(info)
+    axes = axes.upper()
+    if "Y" not in axes or "X" not in axes:
+        raise InputError(f"cannot find the image plane in axes {axes!r} (shape {arr.shape})", path=path)
+    # Drop singleton axes, but never Y or X.
+    keep = [i for i, a in enumerate(axes) if arr.shape[i] > 1 or a in "YX"]
+    arr = arr.reshape([arr.shape[i] for i in keep])
+    axes = "".join(axes[i] for i in keep)
+    if arr.shape[axes.index("Y")] < 2 or arr.shape[axes.index("X")] < 2:
+        shp = (arr.shape[axes.index("Y")], arr.shape[axes.index("X")])
+        raise InputError(f"image is {shp[0]}x{shp[1]} pixels; at least 2x2 (in practice many cells) are needed",
+                         path=path)
+    # Channels: a C axis, or RGB(A) samples when there is no C axis.
+    ch_axis = "C" if "C" in axes else ("S" if "S" in axes else None)
+    if ch_axis is not None:
+        arr, axes, info = _pick_channel(arr, axes, ch_axis, channel, project, info, path, kind)
+    elif channel is not None and channel != 0:
+        raise InputError(f"--channel {channel} given, but the image has a single channel (axes {axes})", path=path)
+    # Any remaining colour samples (S next to C) are averaged.
+    if "S" in axes:
+        arr = arr.mean(axis=axes.index("S"))
+        axes = axes.replace("S", "")
+    # Time: use the first frame (a time-lapse is not a z-stack).
+    if "T" in axes:
+        nt = arr.shape[axes.index("T")]
+        arr = np.take(arr, 0, axis=axes.index("T"))
+        axes = axes.replace("T", "")
+        info["time"] = f"first of {nt} frames"
+    extra = [a for a in axes if a not in "YX"]
+    if extra:
+        n_planes = int(np.prod([arr.shape[axes.index(a)] for a in extra]))
+        if project == "none":
+            raise InputError(
+                f"is a stack of {n_planes} planes (axes {axes}, shape {arr.shape}); pass --project max or "
+                "mean, or give a single plane", path=path)
+        if kind in ("labels", "skeleton"):
+            raise InputError(f"a {kind} image must be one plane, got {n_planes} planes (axes {axes})", path=path)
+        arr = _project(arr, tuple(axes.index(a) for a in extra), project)
+        info["projection"] = f"{project} over {n_planes} planes ({''.join(extra)})"
+        axes = "".join(a for a in axes if a in "YX")
+    if axes != "YX":
+        arr = arr.T
+    return arr, info
+
+
+def _project(arr: np.ndarray, axis: tuple[int, ...], how: str) -> np.ndarray:
+    if how == "max":
+        return arr.max(axis=axis)
+    return arr.astype(np.float64).mean(axis=axis)
+
+
+def _pick_channel(arr: np.ndarray, axes: str, ch_axis: str, channel: int | None, project: str, info: dict,
+                  path: Path, kind: str) -> tuple[np.ndarray, str, dict]:
+    ax = axes.index(ch_axis)
+    n = arr.shape[ax]
+    chans = [np.take(arr, i, axis=ax) for i in range(n)]
+    rest = axes[:ax] + axes[ax + 1:]
+    label = "channel" if ch_axis == "C" else "colour channel (0 = red, 1 = green, 2 = blue)"
+    if ch_axis == "S" and n == 4:
+        chans, n = chans[:3], 3  # drop alpha
+    if channel is not None:
+        if not 0 <= channel < n:
+            raise InputError(f"--channel {channel} is out of range: the image has {n} channels (0..{n - 1})",
+                             path=path)
+        info["channel"] = int(channel)
+        info["channel_reason"] = f"{label} {channel}, as requested"
+        return chans[channel], rest, info
+    # Identical channels (grey stored as RGB): take the first.
+    if all(np.array_equal(chans[0], c) for c in chans[1:]):
+        info["channel"] = 0
+        info["channel_reason"] = f"all {n} channels are identical"
+        return chans[0], rest, info
+    flat = [c for c in chans]
+    nonempty = [i for i, c in enumerate(flat) if np.nanmax(c) != np.nanmin(c)]
+    if len(nonempty) == 1:
+        i = nonempty[0]
+        info["channel"] = i
+        info["channel_reason"] = f"{label} {i} is the only non-empty one of {n}"
+        return chans[i], rest, info
+    if kind in ("labels", "skeleton"):
+        raise InputError(f"a {kind} image must have one channel, got {n} different ones; pass --channel",
+                         path=path)
+    # Otherwise: the channel with the most ridge-like signal (junctions are thin bright lines,
+    # nuclei and cytoplasm are blobs).
+    extra_axes = tuple(i for i, a in enumerate(rest) if a not in "YX")
+    scores = []
+    for i in nonempty:
+        plane = chans[i]
+        if extra_axes:
+            plane = _project(plane, extra_axes, "max" if project == "none" else project)
+        if rest.replace("Z", "").replace("T", "").replace("Q", "").replace("I", "") == "XY":
+            plane = plane.T
+        scores.append(_ridge_score(np.asarray(plane, dtype=np.float32)))
+    best = nonempty[int(np.argmax(scores))]
+    info["channel"] = best
+    info["channel_scores"] = {int(i): round(float(s), 3) for i, s in zip(nonempty, scores)}
+    pretty = ", ".join(f"{i}: {s:.2f}" for i, s in zip(nonempty, scores))
+    info["channel_reason"] = (f"{label} {best} has the most ridge-like (junction) signal "
+                              f"(ridge scores {pretty}); pass --channel to override")
+    return chans[best], rest, info
+
+
+def _ridge_score(plane: np.ndarray) -> float:
+    """How line-like the bright structure of ``plane`` is, in [0, 1].
+
+    The Hessian at a scale of 1.5 px has one strongly negative eigenvalue on a bright line
+    and two on a bright blob; the score is the energy-weighted anisotropy
+    ``Σ max(0, -λ1 - |λ2|) / Σ (|λ1| + |λ2|)``.
+    """
+    from scipy import ndimage as ndi
+
+    p = plane[:: max(1, plane.shape[0] // 512), :: max(1, plane.shape[1] // 512)]
+    p = np.nan_to_num(p.astype(np.float32))
+    s = 1.5
+    hrr = ndi.gaussian_filter(p, s, order=(2, 0))
+    hcc = ndi.gaussian_filter(p, s, order=(0, 2))
+    hrc = ndi.gaussian_filter(p, s, order=(1, 1))
+    tr = 0.5 * (hrr + hcc)
+    disc = np.sqrt(0.25 * (hrr - hcc) ** 2 + hrc**2)
+    l1, l2 = tr - disc, tr + disc  # l1 <= l2
+    ridge = np.maximum(0.0, -l1 - np.abs(l2))
+    total = np.abs(l1).sum() + np.abs(l2).sum()
+    return float(ridge.sum() / total) if total > 0 else 0.0
+
+
+# ---------------------------------------------------------------------------- kinds
+def _finish(plane: np.ndarray, kind: str, path: Path | None, info: dict, hint: str | None) -> ImageInput:
+    where = path if path is not None else "<array>"
+    if plane.ndim != 2:
+        raise InputError(f"expected one 2-D plane, got shape {plane.shape}", path=where)
+    if plane.shape[0] < 2 or plane.shape[1] < 2:
+        raise InputError(f"image is {plane.shape[0]}x{plane.shape[1]} pixels; at least 2x2 are needed", path=where)
+    if plane.dtype == bool:
+        plane = plane.astype(np.uint8)
+    if plane.dtype.kind == "f":
+        finite = np.isfinite(plane)
+        if not finite.any():
+            raise InputError("every pixel is NaN or infinite; nothing to analyse", path=where)
+        if not finite.all():
+            n_bad = int((~finite).sum())
+            fill = float(np.median(plane[finite]))
+            plane = np.where(finite, plane, fill)
+            info["non_finite_pixels"] = f"{n_bad} NaN/inf pixels replaced by the median {fill:g}"
+    lo, hi = plane.min(), plane.max()
+    if lo == hi:
+        raise InputError(f"image is uniform (every pixel is {lo.item()!r}); it shows no junctions or cells",
+                         path=where)
+    if kind == "auto":
+        kind, reason = detect_kind(plane, hint=hint)
+        if kind is None:
+            raise InputError(f"cannot tell what kind of image this is: {reason}; "
+                             "pass --kind raw|labels|skeleton", path=where)
+    else:
+        reason = f"--kind {kind} given"
+    data, note = _convert(plane, kind, where)
+    if note:
+        info["conversion"] = note
+    info.setdefault("dtype", str(plane.dtype))
+    data.setflags(write=False)
+    return ImageInput(data=data, kind=kind, path=path, reason=reason, info=info)
+
+
+def detect_kind(plane: np.ndarray, *, hint: str | None = None) -> tuple[str | None, str]:
+    """Decide whether a 2-D plane is a label image, a skeleton or a raw stain.
+
+    Parameters
+    ----------
+    plane : (H, W) ndarray of numbers
+    hint : str, optional
+        A hint from the file name (Cellpose, Tissue Analyzer), mentioned in the reason.
+
+    Returns
+    -------
+    kind : {"labels", "skeleton", "raw"} or None
+        ``None`` when the evidence is ambiguous.
+    reason : str
+        The evidence, in words.
+
+    Notes
+    -----
+    * **skeleton**: exactly two values, and one of them forms a connected network of thin
+      lines (few connected pieces, most pixels within 3 px of the other value) that cuts the
+      other value into many 4-connected regions.
+    * **labels**: integer values (any dtype), at least 3 distinct ones, and piecewise
+      constant: ≥ 70 % of horizontally/vertically adjacent pixel pairs are equal, and there
+      are about as many constant 4-connected regions as distinct values.
+    * **raw**: neighbouring pixels mostly differ (< 50 % equal pairs) or the values are
+      not integers.
+    """
+    prefix = f"{hint}; " if hint else ""
+    values = np.unique(plane if plane.size <= 4_000_000 else plane[::2, ::2])
+    if values.size == 2:
+        sk = _skeleton_evidence(plane, values)
+        if sk is not None:
+            return "skeleton", prefix + sk
+        if values[0] == 0 and values[1] == 1:
+            return "labels", prefix + "two values 0/1 that do not form a thin junction network: read as a mask"
+        return None, (f"{prefix}two values {values[0].item()!r}/{values[1].item()!r}, but neither forms a thin "
+                      "connected junction network")
+    integral = plane.dtype.kind in "biu" or bool(np.all(values == np.round(values)))
+    eq = _equal_neighbour_fraction(plane)
+    if integral and values.size >= 3:
+        if eq >= 0.7:
+            n_regions = _n_constant_regions(plane)
+            ratio = n_regions / values.size
+            if ratio <= 3.0:
+                return "labels", (f"{prefix}{values.size} distinct integer values in piecewise-constant regions "
+                                  f"({eq:.0%} of neighbouring pixels equal, {n_regions} regions)")
+            return None, (f"{prefix}integer values that are locally constant ({eq:.0%} equal neighbours) but form "
+                          f"{n_regions} regions for {values.size} values (a posterised micrograph?)")
+        if eq < 0.5:
+            return "raw", (f"{prefix}continuous intensities ({values.size} levels, only {eq:.0%} of neighbouring "
+                           "pixels equal)")
+        return None, (f"{prefix}{values.size} integer levels with {eq:.0%} equal neighbouring pixels, between a "
+                      "label image (>= 70 %) and a micrograph (< 50 %)")
+    if not integral:
+        return "raw", f"{prefix}non-integer intensities ({plane.dtype}, {values.size} levels)"
+    return None, f"{prefix}only {values.size} distinct value(s)"
+
+
+def _equal_neighbour_fraction(plane: np.ndarray) -> float:
+    p = plane if plane.size <= 4_000_000 else plane[: 2048, : 2048]
+    h = p[:, 1:] == p[:, :-1]
+    v = p[1:, :] == p[:-1, :]
+    return float((h.sum() + v.sum()) / (h.size + v.size))
+
+
+def _n_constant_regions(plane: np.ndarray) -> int:
+    """Number of 4-connected regions of constant value."""
+    from skimage.measure import label
+
+    p = plane if plane.size <= 4_000_000 else plane[: 2048, : 2048]
+    # Label-of-equal-values via skimage on the values themselves (background=None keeps 0).
+    q = p.astype(np.int64) - int(p.min()) + 1 if p.dtype.kind in "biuf" else p
+    return int(label(q, background=0, connectivity=1).max())
+
+
+def _skeleton_evidence(plane: np.ndarray, values: np.ndarray) -> str | None:
+    """Reason string if a two-valued plane looks like a junction skeleton, else None."""
+    from scipy import ndimage as ndi
+
+    best = None
+    for jval, other in ((values[1], values[0]), (values[0], values[1])):  # bright junctions first
+        junc = plane == jval
+        frac = junc.mean()
+        if frac > 0.6:
+            continue
+        # Thin: junction pixels are close to the non-junction phase.
+        dist = ndi.distance_transform_cdt(junc, metric="chessboard")
+        thin = float(np.mean(dist[junc] <= 3))
+        cells, n_cells = ndi.label(~junc)  # 4-connectivity by default
+        _, n_pieces = ndi.label(junc, structure=np.ones((3, 3)))
+        if thin >= 0.9 and n_cells >= 3 and n_pieces <= max(3, n_cells // 2):
+            width = float(np.mean(dist[junc]))
+            how = "white on black" if jval == values[1] else "black on white (inverted)"
+            best = (f"binary image ({values[0].item()!r}/{values[1].item()!r}) whose value {jval.item()!r} forms "
+                    f"thin lines ({how}, mean half-width {width:.1f} px) enclosing {n_cells} regions")
+            break
+    return best
+
+
+def _convert(plane: np.ndarray, kind: str, where: Any) -> tuple[np.ndarray, str | None]:
+    if kind == "raw":
+        return np.ascontiguousarray(plane, dtype=np.float32), None
+    if kind == "labels":
+        if plane.dtype.kind == "f":
+            if not np.all(plane == np.round(plane)):
+                raise InputError("--kind labels needs integer pixel values, got fractional floats", path=where)
+        if plane.min() < 0:
+            raise InputError(f"label values must be >= 0, got minimum {plane.min().item()!r}", path=where)
+        return np.ascontiguousarray(plane, dtype=np.int64), None
+    # skeleton
+    values = np.unique(plane)
+    if values.size == 2:
+        ev = _skeleton_evidence(plane, values)
+        if ev is not None and "inverted" in ev:
+            return np.ascontiguousarray(plane == values[0]), "inverted skeleton: the darker value is the junction"
+        return np.ascontiguousarray(plane == values[1]), None
+    from skimage.filters import threshold_otsu
+
+    t = threshold_otsu(plane.astype(np.float64))
+    return np.ascontiguousarray(plane > t), f"{values.size} grey levels thresholded at {t:g} (Otsu)"

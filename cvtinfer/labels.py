@@ -1,0 +1,551 @@
+"""Label image -> polygon network, with sub-pixel vertices.
+
+:func:`network_from_labels` turns a label image (cells 1..K; 0 = junction lines or
+background) into an open :class:`~cvtinfer.network.Network` in pixel coordinates,
+x = column and y = row, pixel (r, c) covering ``[c - 0.5, c + 0.5] x [r - 0.5, r + 0.5]``.
+
+Method
+------
+1. **Gaps.** 0 pixels within a few pixels of a cell (junction lines, 1 px or thicker) take
+   the label of the nearest cell pixel; 0 pixels farther away are *background* (outside the
+   tissue). Every filled pixel remembers the pixel it copied, so boundary points can later
+   be placed on the junction's mid-line instead of on one side of it.
+2. **Vertices.** The image gets a one-pixel ring of four "outside" labels (one per side).
+   Every pixel corner whose 2x2 window holds three or more labels is a vertex candidate;
+   8-connected candidates form one vertex cluster (three cells, or four and more).
+3. **Cells.** Each cell's outer boundary is walked crack by crack (4-connected cells,
+   counter-clockwise in x/y); the clusters passed, in order, are its polygon, and the
+   cracks between two clusters are the boundary points of that edge.
+4. **Sub-pixel positions.** For every vertex, a line is fitted (total least squares) to
+   the boundary points of each incident edge in the half of the edge nearest the vertex
+   (leaving out the first pixel); the vertex is the least-squares intersection of those
+   lines. This removes the pixel-corner floor that vertices on the pixel grid put under
+   Δ_CVT (about 0.5 px / √A).
+5. **Short edges.** Edges shorter than ``min_edge * sqrt(<A>)`` are collapsed (their
+   vertices merged, positions refitted); 4-fold vertices are kept and counted, or split.
+6. **Border.** Cells touching the image edge or the background are flagged ``border``.
+
+Examples
+--------
+>>> import numpy as np
+>>> from cvtinfer.labels import network_from_labels
+>>> lab = np.ones((40, 40), dtype=int); lab[:, 20:] = 2; lab[20:, :20] = 3
+>>> net = network_from_labels(lab)
+>>> net.n_cells, bool(net.border.all())
+(3, True)
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+
+from cvtinfer.errors import InputError, NetworkError
+from cvtinfer.network import Network
+
+__all__ = ["network_from_labels", "fill_junctions", "label_vertices"]
+
+_EXCLUDE_NEAR_VERTEX = 1.0
+FULL = True  # px: boundary points closer than this to a vertex are not fitted
+
+
+def network_from_labels(
+    labels: Any,
+    *,
+    min_edge: float = 0.15,
+    split_4fold: bool = False,
+    junction_radius: float | None = None,
+    subpixel: bool = True,
+    path: str | os.PathLike | None = None,
+) -> Network:
+    """Build the polygon network of a label image.
+
+    Parameters
+    ----------
+    labels : (H, W) array_like of int
+        Cells > 0; 0 = junction pixels or background. Labels need not be consecutive.
+        Each label should be one 4-connected region (only the region holding its first
+        pixel in raster order is traced).
+    min_edge : float, default 0.15
+        Edges shorter than ``min_edge * sqrt(<A>)`` (mean cell area in px²) are collapsed.
+        0 keeps every edge.
+    split_4fold : bool, default False
+        Split vertices where four or more cells meet into 3-fold vertices joined by short
+        edges (along the shorter diagonal pair), instead of keeping them.
+    junction_radius : float, optional
+        0 pixels farther than this from any cell are background. Default: twice the median
+        distance of 0 pixels to the nearest cell, clipped to [2, 8] px.
+    subpixel : bool, default True
+        Refine vertices by intersecting lines fitted to the junctions; False keeps the
+        centres of the pixel-corner clusters.
+    path : path-like, optional
+        File the labels came from, named in error messages.
+
+    Returns
+    -------
+    Network
+        Open network (x = column, y = row, pixels). ``border`` flags cells touching the
+        image edge or background. ``meta`` holds ``n_4fold``, ``merged_short_edges``,
+        ``split_4fold``, ``dropped_cells``, ``junction_radius``, ``n_labels``, ``label``
+        (the input label of every cell) and ``image_shape``.
+
+    Raises
+    ------
+    InputError
+        Labels not 2-D integers, fewer than two labels, or no cell with a closed polygon.
+    """
+    where = path if path is not None else "<labels>"
+    lab = _as_labels(labels, where)
+    h, w = lab.shape
+    ids = np.unique(lab)
+    ids = ids[ids > 0]
+    if ids.size == 0:
+        raise InputError("label image has no cells (every pixel is 0)", path=where)
+    if ids.size == 1:
+        raise InputError(f"label image has a single label ({int(ids[0])}); a network needs many cells",
+                         path=where)
+    # consecutive labels 1..K
+    if ids[-1] != ids.size:
+        lut = np.zeros(int(ids[-1]) + 1, dtype=np.int32)
+        lut[ids] = np.arange(1, ids.size + 1, dtype=np.int32)
+        lab = lut[lab]
+    else:
+        lab = lab.astype(np.int32, copy=False)
+    k = int(ids.size)
+
+    filled, src, r_j = fill_junctions(lab, junction_radius=junction_radius)
+    cells, vertices, cell_vertices, cell_offsets, border, meta = _build(
+        filled, src, k, min_edge=min_edge, subpixel=subpixel, split_4fold=split_4fold, where=where)
+    if cell_offsets.size < 2:
+        raise InputError("no closed cells found: no cell is surrounded by at least three vertices", path=where)
+    meta.update(
+        junction_radius=float(r_j),
+        n_labels=k,
+        label=ids[cells].astype(np.int64).tolist(),
+        image_shape=[int(h), int(w)],
+    )
+    try:
+        return Network(vertices, cell_vertices, cell_offsets, border=border, meta=meta)
+    except NetworkError as exc:
+        raise NetworkError(f"could not build a consistent network from the labels: {exc.message}",
+                           path=where) from None
+
+
+def _as_labels(labels: Any, where: Any) -> np.ndarray:
+    lab = np.asarray(labels)
+    if lab.ndim != 2:
+        raise InputError(f"labels must be a 2-D image, got shape {lab.shape}", path=where)
+    if lab.shape[0] < 2 or lab.shape[1] < 2:
+        raise InputError(f"label image is {lab.shape[0]}x{lab.shape[1]}; too small", path=where)
+    if lab.dtype == bool or lab.dtype.kind not in "iuf":
+        raise InputError(f"labels must be integers, got dtype {lab.dtype}", path=where)
+    if lab.dtype.kind == "f":
+        if not np.all(np.isfinite(lab)) or not np.all(lab == np.round(lab)):
+            raise InputError("labels must be integers, got non-integer floats", path=where)
+        lab = lab.astype(np.int64)
+    if lab.size and lab.min() < 0:
+        raise InputError(f"labels must be >= 0, got {int(lab.min())}", path=where)
+    if lab.max() > np.iinfo(np.int32).max - 8:
+        raise InputError(f"label values up to {int(lab.max())} are too large", path=where)
+    return np.ascontiguousarray(lab)
+
+
+def fill_junctions(labels: np.ndarray, *, junction_radius: float | None = None
+                   ) -> tuple[np.ndarray, np.ndarray | None, float]:
+    """Assign 0 pixels near cells (junction lines) to the nearest cell; leave background at 0.
+
+    Parameters
+    ----------
+    labels : (H, W) ndarray of int32
+        Cells > 0.
+    junction_radius : float, optional
+        Maximum distance (px) of a junction pixel from a cell; see :func:`network_from_labels`.
+
+    Returns
+    -------
+    filled : (H, W) int32
+    src : (H, W, 2) int32 or None
+        Source pixel (row, col) of every pixel; None when nothing was filled.
+    radius : float
+        The junction radius used (0 when there were no 0 pixels).
+    """
+    lab = np.ascontiguousarray(labels, dtype=np.int32)
+    zero = lab == 0
+    if not zero.any():
+        return lab, None, 0.0
+    from cvtinfer._seg_kernels import fill_gaps
+
+    rmax = 8 if junction_radius is None else int(np.ceil(junction_radius))
+    rmax = max(1, rmax)
+    filled, src, d2 = fill_gaps(lab, rmax)
+    if junction_radius is None:
+        dz = d2[zero]
+        found = dz[dz > 0]
+        med = float(np.sqrt(np.median(found))) if found.size else 1.0
+        radius = float(np.clip(2.0 * med, 2.0, 8.0))
+    else:
+        radius = float(junction_radius)
+    far = zero & ((d2 < 0) | (d2 > radius * radius))
+    if far.any():
+        filled[far] = 0
+        src[far, 0] = np.nonzero(far)[0]
+        src[far, 1] = np.nonzero(far)[1]
+    return filled, src, radius
+
+
+def label_vertices(filled: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """Pixel-corner vertex clusters of a gap-free label image.
+
+    Parameters
+    ----------
+    filled : (H, W) int
+        Label image without junction gaps (0 only as background).
+
+    Returns
+    -------
+    corner_cluster : (H+3, W+3) int32
+        Cluster id of every corner of the *padded* image (-1 = none).
+    padded : (H+2, W+2) int32
+        The image with its ring of outside labels (K+1 top, K+2 bottom, K+3 left, K+4 right).
+    n_clusters : int
+    """
+    from scipy import ndimage as ndi
+
+    k = int(filled.max())
+    hp, wp = filled.shape[0] + 2, filled.shape[1] + 2
+    padded = np.empty((hp, wp), dtype=np.int32)
+    padded[1:-1, 1:-1] = filled
+    padded[0, :] = k + 1
+    padded[-1, :] = k + 2
+    padded[1:-1, 0] = k + 3
+    padded[1:-1, -1] = k + 4
+    a = padded[:-1, :-1]
+    b = padded[:-1, 1:]
+    c = padded[1:, :-1]
+    d = padded[1:, 1:]
+    n = 1 + (b != a) + ((c != a) & (c != b)) + ((d != a) & (d != b) & (d != c))
+    inner = n >= 3  # (hp-1, wp-1): corner (i+1, j+1)
+    cl, n_clusters = ndi.label(inner, structure=np.ones((3, 3), dtype=bool))
+    corner = np.full((hp + 1, wp + 1), -1, dtype=np.int32)
+    corner[1:-1, 1:-1] = cl.astype(np.int32) - 1
+    return corner, padded, int(n_clusters)
+
+
+def _build(filled: np.ndarray, src: np.ndarray | None, k: int, *, min_edge: float, subpixel: bool,
+           split_4fold: bool, where: Any):
+    from scipy import ndimage as ndi
+
+    from cvtinfer._seg_kernels import trace_cells
+
+    h, w = filled.shape
+    corner, padded, n_clusters = label_vertices(filled)
+    if n_clusters < 3:
+        raise InputError("no closed cells found: fewer than three points where three labels meet", path=where)
+    hp, wp = padded.shape
+    psrc = np.empty((hp, wp, 2), dtype=np.int32)
+    rr, cc = np.mgrid[0:hp, 0:wp]
+    psrc[..., 0] = rr
+    psrc[..., 1] = cc
+    if src is not None:
+        psrc[1:-1, 1:-1] = src + 1
+    # first pixel (raster order) of every label: its upper neighbour is another label
+    flat = padded.ravel()
+    order_first = np.full(k + 1, -1, dtype=np.int64)
+    cells_flat = np.flatnonzero((flat > 0) & (flat <= k))
+    labs = flat[cells_flat]
+    uniq, first = np.unique(labs, return_index=True)
+    order_first[uniq] = cells_flat[first]
+    starts = np.full((k, 2), -1, dtype=np.int32)
+    ok = order_first[1:] >= 0
+    starts[ok, 0] = order_first[1:][ok] // wp
+    starts[ok, 1] = order_first[1:][ok] % wp
+    n_diff = int((padded[:, 1:] != padded[:, :-1]).sum() + (padded[1:, :] != padded[:-1, :]).sum())
+    loop_ids, loop_off, crack_xy, crack_cell, crack_seg, touches, _ = trace_cells(
+        padded, psrc, corner, starts, k, 2 * n_diff + 8)
+    crack_xy -= 1.0  # padded pixel centres -> image pixel centres (x = col, y = row)
+
+    # initial vertex positions: centre of each corner cluster (corner (i, j) at x = j - 1.5, y = i - 1.5)
+    ci, cj = np.nonzero(corner >= 0)
+    cid = corner[ci, cj]
+    cnt = np.bincount(cid, minlength=n_clusters).astype(np.float64)
+    v0 = np.stack([np.bincount(cid, cj - 1.5, n_clusters) / cnt, np.bincount(cid, ci - 1.5, n_clusters) / cnt], 1)
+
+    sides = np.diff(loop_off)
+    # cells whose loop repeats a vertex (spikes, non-simple walks) cannot be polygons
+    simple = sides >= 3
+    for c in np.flatnonzero(simple):
+        s = loop_ids[loop_off[c]:loop_off[c + 1]]
+        if np.unique(s).size != s.size:
+            simple[c] = False
+
+    vpos = v0.copy()
+    if subpixel:
+        vpos = _refine(vpos, loop_ids, loop_off, crack_xy, crack_cell, crack_seg, simple)
+
+    # short-edge collapse
+    cells_area = np.bincount(filled.ravel(), minlength=k + 1)[1:].astype(np.float64)
+    mean_area = float(cells_area[simple].mean()) if simple.any() else float(cells_area.mean())
+    merged = 0
+    root = np.arange(n_clusters)
+    if min_edge > 0:
+        a, b = _loop_edges(loop_ids, loop_off, simple)
+        length = np.hypot(*(vpos[a] - vpos[b]).T)
+        short = length < min_edge * np.sqrt(mean_area)
+        if short.any():
+            from scipy.sparse import coo_matrix
+            from scipy.sparse.csgraph import connected_components
+
+            g = coo_matrix((np.ones(int(short.sum())), (a[short], b[short])), shape=(n_clusters, n_clusters))
+            _, root = connected_components(g, directed=False)
+            merged = int(np.unique(np.stack([np.minimum(a[short], b[short]), np.maximum(a[short], b[short])]),
+                                   axis=1).shape[1])
+            n_roots = int(root.max()) + 1
+            cnt = np.bincount(root, minlength=n_roots).astype(np.float64)
+            vmerged = np.stack([np.bincount(root, vpos[:, 0], n_roots), np.bincount(root, vpos[:, 1], n_roots)], 1)
+            vmerged /= cnt[:, None]
+            loop_ids, loop_off, crack_seg, keep = _relabel_loops(root, loop_ids, loop_off, crack_cell, crack_seg)
+            simple &= keep
+            vpos = vmerged
+            if subpixel:
+                vpos = _refine(vmerged, loop_ids, loop_off, crack_xy, crack_cell, crack_seg, simple)
+    n_v = vpos.shape[0]
+    # compact: only vertices used by kept cells
+    cells = np.flatnonzero(simple)
+    sides = np.diff(loop_off)[cells]
+    entries = np.concatenate([np.arange(loop_off[c], loop_off[c + 1]) for c in cells]) if cells.size else \
+        np.zeros(0, dtype=np.int64)
+    cv = loop_ids[entries].astype(np.int64)
+    used = np.unique(cv)
+    remap = np.full(n_v, -1, dtype=np.int64)
+    remap[used] = np.arange(used.size)
+    cell_vertices = remap[cv]
+    offsets = np.concatenate([[0], np.cumsum(sides)]).astype(np.int64)
+    vertices = vpos[used]
+    border = touches[cells].astype(bool)
+    n_cells_at = np.bincount(cell_vertices, minlength=used.size)
+    meta: dict[str, Any] = {
+        "n_4fold": int((n_cells_at >= 4).sum()),
+        "merged_short_edges": merged,
+        "dropped_cells": int(k - cells.size),
+        "min_edge": float(min_edge),
+        "subpixel": bool(subpixel),
+        "mean_area_px": mean_area,
+    }
+    if split_4fold and meta["n_4fold"]:
+        vertices, cell_vertices, offsets, n_split = _split_4fold(vertices, cell_vertices, offsets, mean_area)
+        meta["split_4fold"] = n_split
+    else:
+        meta["split_4fold"] = 0
+    return cells, vertices, cell_vertices, offsets, border, meta
+
+
+def _loop_edges(loop_ids: np.ndarray, loop_off: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(from, to) vertex pairs of the loop segments of kept cells."""
+    m = loop_ids.size
+    nxt = np.arange(1, m + 1)
+    ends = loop_off[1:] - 1
+    nonempty = np.diff(loop_off) > 0
+    nxt[ends[nonempty]] = loop_off[:-1][nonempty]
+    cell_of = np.repeat(np.arange(loop_off.size - 1), np.diff(loop_off))
+    sel = keep[cell_of]
+    return loop_ids[sel].astype(np.int64), loop_ids[nxt[sel]].astype(np.int64)
+
+
+def _relabel_loops(root, loop_ids, loop_off, crack_cell, crack_seg):
+    """Apply a vertex merge to the loops; drop repeated vertices and re-index crack segments."""
+    new_ids = []
+    new_off = [0]
+    keep = np.ones(loop_off.size - 1, dtype=bool)
+    seg_map_all = np.full(loop_ids.size, -2, dtype=np.int64)
+    for c in range(loop_off.size - 1):
+        s, t = loop_off[c], loop_off[c + 1]
+        ids = root[loop_ids[s:t]]
+        n = ids.size
+        if n == 0:
+            keep[c] = False
+            new_off.append(new_off[-1])
+            continue
+        # segment j (ids[j] -> ids[j+1]) survives if its ends differ; new vertex list
+        same_next = ids == np.roll(ids, -1)
+        kept_idx = np.flatnonzero(~same_next)  # vertices that start a surviving segment
+        if kept_idx.size == 0:
+            keep[c] = False
+            new_off.append(new_off[-1])
+            continue
+        # the new loop: the start vertex of every surviving segment, in order
+        loop = ids[kept_idx]
+        # map old segment j -> new segment index (collapsed segments -> -2)
+        seg_map = np.full(n, -2, dtype=np.int64)
+        seg_map[kept_idx] = np.arange(kept_idx.size)
+        seg_map_all[s:t] = seg_map
+        if loop.size < 3 or np.unique(loop).size != loop.size:
+            keep[c] = False
+        new_ids.append(loop)
+        new_off.append(new_off[-1] + loop.size)
+    loop_ids_new = np.concatenate(new_ids).astype(np.int32) if new_ids else np.zeros(0, np.int32)
+    loop_off_new = np.asarray(new_off, dtype=np.int64)
+    valid = crack_seg >= 0
+    glob = np.where(valid, loop_off[crack_cell] + np.maximum(crack_seg, 0), 0)
+    crack_seg_new = np.where(valid, seg_map_all[glob], -2)
+    return loop_ids_new, loop_off_new, crack_seg_new.astype(np.int32), keep
+
+
+def _refine(v0, loop_ids, loop_off, crack_xy, crack_cell, crack_seg, keep):
+    """Least-squares intersection of lines fitted to the half-edges around every vertex."""
+    n_v = v0.shape[0]
+    ok = (crack_seg >= 0) & keep[crack_cell]
+    if not ok.any():
+        return v0
+    cell = crack_cell[ok].astype(np.int64)
+    seg = crack_seg[ok].astype(np.int64)
+    xy = crack_xy[ok]
+    sides = np.diff(loop_off)[cell]
+    g = loop_off[cell] + seg
+    ka = loop_ids[g].astype(np.int64)
+    kb = loop_ids[loop_off[cell] + (seg + 1) % sides].astype(np.int64)
+    da = np.hypot(*(xy - v0[ka]).T)
+    db = np.hypot(*(xy - v0[kb]).T)
+    far_ok = (da >= _EXCLUDE_NEAR_VERTEX) & (db >= _EXCLUDE_NEAR_VERTEX)
+    if FULL:
+        grp = np.concatenate([2 * g, 2 * g + 1])
+        vert = np.concatenate([ka, kb])
+        xy = np.concatenate([xy, xy])
+        sel = np.concatenate([far_ok, far_ok])
+    else:
+        near_a = da <= db
+        vert = np.where(near_a, ka, kb)
+        grp = 2 * g + (~near_a)
+        sel = far_ok
+    # one group per (loop segment, end)
+    grp = grp[sel]
+    vert = vert[sel]
+    xy = xy[sel]
+    if grp.size == 0:
+        return v0
+    ug, inv = np.unique(grp, return_inverse=True)
+    gv = np.zeros(ug.size, dtype=np.int64)
+    gv[inv] = vert
+    n = np.bincount(inv, minlength=ug.size).astype(np.float64)
+    mx = np.bincount(inv, xy[:, 0], ug.size) / n
+    my = np.bincount(inv, xy[:, 1], ug.size) / n
+    dx = xy[:, 0] - mx[inv]
+    dy = xy[:, 1] - my[inv]
+    sxx = np.bincount(inv, dx * dx, ug.size)
+    syy = np.bincount(inv, dy * dy, ug.size)
+    sxy = np.bincount(inv, dx * dy, ug.size)
+    # principal direction of the scatter; the normal is perpendicular to it
+    theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)
+    nx, ny = -np.sin(theta), np.cos(theta)
+    # anisotropy: a line fit is only meaningful if the points spread along one direction
+    tr = sxx + syy
+    lam_diff = np.sqrt((sxx - syy) ** 2 + 4 * sxy**2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        aniso = np.where(tr > 0, lam_diff / tr, 0.0)
+    wgt = np.where((n >= 3) & (aniso > 0.5), n * aniso, 0.0)
+    cst = nx * mx + ny * my
+    a11 = np.bincount(gv, wgt * nx * nx, n_v)
+    a12 = np.bincount(gv, wgt * nx * ny, n_v)
+    a22 = np.bincount(gv, wgt * ny * ny, n_v)
+    b1 = np.bincount(gv, wgt * nx * cst, n_v)
+    b2 = np.bincount(gv, wgt * ny * cst, n_v)
+    # weak pull towards the cluster centre keeps the system regular when lines are parallel
+    lam = 1e-3 * (a11 + a22) + 1e-9
+    a11 = a11 + lam
+    a22 = a22 + lam
+    b1 = b1 + lam * v0[:, 0]
+    b2 = b2 + lam * v0[:, 1]
+    det = a11 * a22 - a12 * a12
+    x = (a22 * b1 - a12 * b2) / det
+    y = (a11 * b2 - a12 * b1) / det
+    # need two well-separated directions: smallest eigenvalue of A relative to its trace
+    trA = a11 + a22
+    lam_min = 0.5 * (trA - np.sqrt((a11 - a22) ** 2 + 4 * a12**2))
+    good = (lam_min > 0.05 * trA) & np.isfinite(x) & np.isfinite(y)
+    moved = np.hypot(x - v0[:, 0], y - v0[:, 1])
+    good &= moved < 3.0
+    out = v0.copy()
+    out[good, 0] = x[good]
+    out[good, 1] = y[good]
+    return out
+
+
+def _split_4fold(vertices, cell_vertices, offsets, mean_area):
+    """Split every vertex shared by four or more cells into 3-fold vertices.
+
+    For a vertex shared by cells around it in angular order, the two cells of the pair
+    whose centroids are closer become neighbours: the vertex is replaced by two vertices
+    a short distance (0.05 sqrt(<A>)) apart along the line joining those two centroids.
+    Only exactly 4-fold vertices are split; higher orders are kept.
+    """
+    vertices = vertices.copy()
+    n_v = vertices.shape[0]
+    cell_of = np.repeat(np.arange(offsets.size - 1), np.diff(offsets))
+    counts = np.bincount(cell_vertices, minlength=n_v)
+    # centroids of the polygons (vertex means are enough to choose the pair)
+    cx = np.bincount(cell_of, vertices[cell_vertices, 0]) / np.diff(offsets)
+    cy = np.bincount(cell_of, vertices[cell_vertices, 1]) / np.diff(offsets)
+    cv = cell_vertices.copy()
+    new_vertices = [vertices]
+    n_split = 0
+    eps = 0.05 * np.sqrt(mean_area)
+    lists = {}
+    for e in np.flatnonzero(counts[cv] == 4):
+        lists.setdefault(int(cv[e]), []).append(e)
+    insert: dict[int, tuple[int, int]] = {}
+    for v, ents in lists.items():
+        cells = cell_of[ents]
+        p = vertices[v]
+        ang = np.arctan2(cy[cells] - p[1], cx[cells] - p[0])
+        o = np.argsort(ang)
+        ents = [ents[i] for i in o]
+        cells = cells[o]
+        d02 = np.hypot(cx[cells[0]] - cx[cells[2]], cy[cells[0]] - cy[cells[2]])
+        d13 = np.hypot(cx[cells[1]] - cx[cells[3]], cy[cells[1]] - cy[cells[3]])
+        near = (0, 2) if d02 < d13 else (1, 3)
+        far = (1, 3) if near == (0, 2) else (0, 2)
+        # the two far cells keep one new vertex each; the near pair gets both (a new edge)
+        u = np.array([cx[cells[far[0]]] - p[0], cy[cells[far[0]]] - p[1]])
+        nu = np.linalg.norm(u)
+        u = u / nu if nu > 0 else np.array([1.0, 0.0])
+        va = n_v + 2 * n_split
+        vb = va + 1
+        new_vertices.append(np.array([p + eps * u, p - eps * u]))
+        cv[ents[far[0]]] = va
+        cv[ents[far[1]]] = vb
+        insert[ents[near[0]]] = (va, vb)
+        insert[ents[near[1]]] = (vb, va)
+        n_split += 1
+    if not n_split:
+        return vertices, cell_vertices, offsets, 0
+    verts = np.concatenate(new_vertices)
+    out_cv = []
+    out_off = [0]
+    for c in range(offsets.size - 1):
+        loop = []
+        for e in range(offsets[c], offsets[c + 1]):
+            if e in insert:
+                loop.extend(insert[e])
+            else:
+                loop.append(int(cv[e]))
+        out_cv.extend(loop)
+        out_off.append(len(out_cv))
+    # order of the inserted pair must follow the loop: fix by choosing the order that keeps
+    # the polygon simple (the one whose first vertex is closer to the previous loop vertex)
+    out_cv = np.asarray(out_cv, dtype=np.int64)
+    out_off = np.asarray(out_off, dtype=np.int64)
+    for c in range(out_off.size - 1):
+        s, t = out_off[c], out_off[c + 1]
+        loop = out_cv[s:t]
+        for idx in range(loop.size):
+            a, b = loop[idx], loop[(idx + 1) % loop.size]
+            if a >= n_v and b >= n_v and abs(a - b) == 1 and min(a, b) % 2 == n_v % 2:
+                prev = loop[idx - 1]
+                nxt = loop[(idx + 2) % loop.size]
+                d_keep = np.linalg.norm(verts[prev] - verts[a]) + np.linalg.norm(verts[b] - verts[nxt])
+                d_swap = np.linalg.norm(verts[prev] - verts[b]) + np.linalg.norm(verts[a] - verts[nxt])
+                if d_swap < d_keep:
+                    loop[idx], loop[(idx + 1) % loop.size] = b, a
+        out_cv[s:t] = loop
+    return verts, out_cv, out_off, n_split

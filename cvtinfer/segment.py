@@ -1,0 +1,374 @@
+"""Segmentation: any :class:`~cvtinfer.imageio.ImageInput` -> label image.
+
+:func:`segment` dispatches on the image kind:
+
+* ``"labels"``: relabelled to 1..K (each label split into its 4-connected pieces, the
+  largest kept), 0 kept as junction/background;
+* ``"skeleton"``: cells are the 4-connected components of the non-junction pixels; a frame
+  drawn around the image is recognised and the cells along it are extended to the image
+  edge (so that they count as cut by it); the region outside the tissue (a huge component
+  on the image edge) and tiny fragments become 0;
+* ``"raw"``: a seeded watershed on a ridge-enhanced image, with no downloaded weights
+  (see :func:`segment_raw`); ``cell_diameter`` (px) is the one knob, estimated from the
+  image's autocorrelation when not given.
+
+Examples
+--------
+>>> import numpy as np
+>>> from cvtinfer.imageio import ImageInput
+>>> from cvtinfer.segment import segment
+>>> sk = np.zeros((30, 30), bool); sk[10, :] = sk[:, 15] = True
+>>> lab = segment(ImageInput.from_array(sk.astype(np.uint8) * 255, kind="skeleton"))
+>>> int(lab.max())
+4
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from cvtinfer.errors import InputError
+from cvtinfer.imageio import ImageInput
+
+__all__ = ["segment", "segment_raw", "labels_from_skeleton", "clean_labels", "estimate_cell_diameter"]
+
+
+def segment(img: ImageInput | np.ndarray, *, cell_diameter: float | None = None, return_info: bool = False
+            ) -> np.ndarray | tuple[np.ndarray, dict]:
+    """Turn an image into a label image (0 = junction/background, cells 1..K).
+
+    Parameters
+    ----------
+    img : ImageInput or (H, W) ndarray
+        From :func:`cvtinfer.imageio.read_image`; a bare array is wrapped with
+        ``kind="auto"``.
+    cell_diameter : float, optional
+        Typical cell diameter in pixels (raw images only). ``None``: estimate it.
+    return_info : bool, default False
+        Also return a dict of what was done (estimated diameter, regions removed ...).
+
+    Returns
+    -------
+    labels : (H, W) ndarray of int32
+    info : dict
+        Only with ``return_info=True``.
+
+    Raises
+    ------
+    InputError
+        Fewer than two cells found (a single label, a skeleton with no closed cells ...).
+    """
+    if not isinstance(img, ImageInput):
+        img = ImageInput.from_array(img)
+    where = img.path if img.path is not None else "<array>"
+    if cell_diameter is not None and not (np.isfinite(cell_diameter) and cell_diameter > 0):
+        raise InputError(f"cell_diameter must be a positive number of pixels, got {cell_diameter!r}", path=where)
+    if img.kind == "labels":
+        labels, info = clean_labels(img.data)
+    elif img.kind == "skeleton":
+        labels, info = labels_from_skeleton(img.data)
+    elif img.kind == "raw":
+        labels, info = segment_raw(img.data, cell_diameter=cell_diameter)
+    else:  # pragma: no cover - ImageInput guarantees the kind
+        raise InputError(f"unknown image kind {img.kind!r}", path=where)
+    n = int(labels.max())
+    if n == 0:
+        raise InputError(f"no cells found in the {img.kind} image", path=where)
+    if n == 1:
+        what = {"labels": "a single label", "skeleton": "no closed cells (one region)",
+                "raw": "a single region"}[img.kind]
+        raise InputError(f"{img.kind} image has {what}; a network needs many cells", path=where)
+    info["n_regions"] = n
+    return (labels, info) if return_info else labels
+
+
+# ---------------------------------------------------------------------------- labels
+def clean_labels(labels: np.ndarray) -> tuple[np.ndarray, dict]:
+    """Relabel to 1..K, keeping the largest 4-connected piece of every label.
+
+    Parameters
+    ----------
+    labels : (H, W) ndarray of int
+        0 = junction or background.
+
+    Returns
+    -------
+    labels : (H, W) int32
+    info : dict
+        ``split_pieces``: number of label pieces set to 0 because they were not the largest
+        piece of their label.
+    """
+    from skimage.measure import label as cc_label
+
+    lab = np.asarray(labels)
+    if lab.max() > np.iinfo(np.int32).max:
+        raise InputError(f"label values up to {int(lab.max())} do not fit in int32")
+    comp = cc_label(lab, background=0, connectivity=1)
+    n_comp = int(comp.max())
+    if n_comp == 0:
+        return np.zeros(lab.shape, np.int32), {"split_pieces": 0}
+    flat_c = comp.ravel()
+    flat_l = lab.ravel()
+    size = np.bincount(flat_c, minlength=n_comp + 1)
+    comp_label = np.zeros(n_comp + 1, dtype=np.int64)
+    comp_label[flat_c] = flat_l
+    # the largest piece of every label survives
+    order = np.lexsort((-size[1:], comp_label[1:]))
+    ids = np.arange(1, n_comp + 1)[order]
+    first = np.concatenate([[True], comp_label[ids][1:] != comp_label[ids][:-1]])
+    keep = np.zeros(n_comp + 1, dtype=bool)
+    keep[ids[first]] = True
+    lut = np.zeros(n_comp + 1, dtype=np.int32)
+    lut[keep] = np.arange(1, int(keep.sum()) + 1, dtype=np.int32)
+    return lut[comp], {"split_pieces": int(n_comp - keep.sum())}
+
+
+# ---------------------------------------------------------------------------- skeletons
+def labels_from_skeleton(mask: np.ndarray, *, min_area: float | None = None) -> tuple[np.ndarray, dict]:
+    """Cells of a junction skeleton (True = junction): 4-connected non-junction regions.
+
+    Parameters
+    ----------
+    mask : (H, W) ndarray of bool
+    min_area : float, optional
+        Regions smaller than this (px) become junction. Default: 2 % of the median region
+        area, at least 3 px.
+
+    Returns
+    -------
+    labels : (H, W) int32
+    info : dict
+        ``frame`` (width of the frame found on each side), ``background_regions`` (huge
+        regions on the image edge set to 0), ``tiny_regions`` (set to 0).
+    """
+    from scipy import ndimage as ndi
+
+    junc = np.asarray(mask, dtype=bool)
+    frame = _frame_width(junc)
+    lab, n = ndi.label(~junc)  # 4-connectivity
+    info: dict[str, Any] = {"frame": frame}
+    if n == 0:
+        return lab.astype(np.int32), info
+    area = np.bincount(lab.ravel(), minlength=n + 1)
+    area[0] = 0
+    med = float(np.median(area[1:]))
+    if min_area is None:
+        min_area = max(3.0, 0.02 * med)
+    tiny = area < min_area
+    tiny[0] = False
+    # background: regions touching the image edge (inside the frame) that are huge
+    t, b, l, r = frame
+    h, w = junc.shape
+    edge_ids = np.unique(np.concatenate([lab[t, :], lab[h - 1 - b, :], lab[:, l], lab[:, w - 1 - r]]))
+    edge = np.zeros(n + 1, dtype=bool)
+    edge[edge_ids] = True
+    edge[0] = False
+    big_med = float(np.median(area[1:][~tiny[1:]])) if (~tiny[1:]).any() else med
+    huge = edge & ((area > 25 * big_med) | (area > 0.25 * junc.size))
+    huge[0] = False
+    drop = tiny | huge
+    lut = np.zeros(n + 1, dtype=np.int32)
+    keep = ~drop
+    keep[0] = False
+    lut[keep] = np.arange(1, int(keep.sum()) + 1, dtype=np.int32)
+    out = lut[lab]
+    info.update(background_regions=int(huge.sum()), tiny_regions=int(tiny.sum()))
+    if any(frame):
+        out = _extend_over_frame(out, frame)
+    return out, info
+
+
+def _frame_width(junc: np.ndarray) -> tuple[int, int, int, int]:
+    """Width (px) of a frame of junction pixels along the top, bottom, left and right edges."""
+
+    def width(lines) -> int:
+        k = 0
+        for line in lines:
+            if line.mean() >= 0.98 and k < 5:
+                k += 1
+            else:
+                break
+        return k
+
+    return (width(junc), width(junc[::-1]), width(junc.T), width(junc.T[::-1]))
+
+
+def _extend_over_frame(labels: np.ndarray, frame: tuple[int, int, int, int]) -> np.ndarray:
+    """Copy the labels just inside a frame onto the frame, so that those cells reach the edge."""
+    out = labels.copy()
+    t, b, l, r = frame
+    h, w = out.shape
+    if t:
+        out[:t, :] = out[t, :][None, :]
+    if b:
+        out[h - b:, :] = out[h - 1 - b, :][None, :]
+    if l:
+        out[:, :l] = out[:, l][:, None]
+    if r:
+        out[:, w - r:] = out[:, w - 1 - r][:, None]
+    return out
+
+
+# ---------------------------------------------------------------------------- raw stains
+def estimate_cell_diameter(image: np.ndarray) -> float:
+    """Typical cell diameter (px) of a junction image, from its radial autocorrelation.
+
+    The ridge (junction) signal of a polygonal network is correlated with itself at the
+    typical distance between opposite junctions of a cell: the first maximum of the
+    radially averaged autocorrelation after its first minimum.
+
+    Parameters
+    ----------
+    image : (H, W) ndarray of float
+        Raw intensities (bright junctions).
+
+    Returns
+    -------
+    float
+        Estimated diameter, clipped to [4, min(H, W) / 2].
+    """
+    img = np.asarray(image, dtype=np.float32)
+    h, w = img.shape
+    ridge = _ridge(_normalise(img), 1.5)
+    r = ridge - ridge.mean()
+    f = np.fft.rfft2(r, s=(2 * h, 2 * w))
+    ac = np.fft.irfft2(np.abs(f) ** 2, s=(2 * h, 2 * w))
+    ac = np.fft.fftshift(ac)
+    cy, cx = h, w
+    rmax = int(min(h, w) // 2)
+    yy, xx = np.ogrid[-cy:2 * h - cy, -cx:2 * w - cx]
+    rad = np.sqrt(yy * yy + xx * xx)
+    sel = rad < rmax
+    ri = np.round(rad[sel]).astype(np.int64)
+    prof = np.bincount(ri, ac[sel], rmax + 1) / np.maximum(np.bincount(ri, minlength=rmax + 1), 1)
+    prof = prof / prof[0]
+    prof = np.convolve(prof, np.ones(3) / 3.0, mode="same")
+    # first local minimum, then the highest value after it (up to 4x that radius)
+    d = np.diff(prof[1:])
+    mins = np.flatnonzero((d[:-1] < 0) & (d[1:] >= 0)) + 2
+    if mins.size == 0:
+        return float(np.clip(min(h, w) / 8, 4, min(h, w) / 2))
+    m0 = int(mins[0])
+    peak = m0 + int(np.argmax(prof[m0:min(rmax, 4 * m0 + 1)]))
+    return float(np.clip(peak, 4, min(h, w) / 2))
+
+
+def _normalise(img: np.ndarray) -> np.ndarray:
+    lo, hi = np.percentile(img[:: max(1, img.shape[0] // 512), :: max(1, img.shape[1] // 512)], [0.5, 99.8])
+    if hi <= lo:
+        hi = lo + 1.0
+    return np.clip((img - lo) / (hi - lo), 0.0, 1.0).astype(np.float32)
+
+
+def _blur(img: np.ndarray, sigma: float) -> np.ndarray:
+    import cv2
+
+    if sigma <= 0:
+        return img
+    return cv2.GaussianBlur(img, (0, 0), sigmaX=float(sigma), sigmaY=float(sigma), borderType=cv2.BORDER_REFLECT)
+
+
+def _ridge(img: np.ndarray, sigma: float) -> np.ndarray:
+    """Bright-ridge strength: ``max(0, -λ_min)`` of the scale-normalised Hessian at ``sigma``."""
+    import cv2
+
+    s = _blur(img, sigma)
+    hrr = cv2.Sobel(s, cv2.CV_32F, 0, 2, ksize=3, borderType=cv2.BORDER_REFLECT)
+    hcc = cv2.Sobel(s, cv2.CV_32F, 2, 0, ksize=3, borderType=cv2.BORDER_REFLECT)
+    hrc = cv2.Sobel(s, cv2.CV_32F, 1, 1, ksize=3, borderType=cv2.BORDER_REFLECT)
+    tr = 0.5 * (hrr + hcc)
+    disc = np.sqrt(0.25 * (hrr - hcc) ** 2 + hrc * hrc)
+    lam_min = tr - disc
+    return np.maximum(0.0, -lam_min) * np.float32(sigma * sigma)
+
+
+def segment_raw(image: np.ndarray, *, cell_diameter: float | None = None) -> tuple[np.ndarray, dict]:
+    """Segment a raw junction micrograph by a seeded watershed on its ridge image.
+
+    Steps: robust normalisation; illumination correction (subtract a Gaussian background of
+    width ``cell_diameter`` and divide by the local contrast); ridge enhancement (Hessian at
+    the junction scale, ``clip(d / 16, 1, 3)`` px); seeds at the minima of the ridge image
+    smoothed at ``d / 6``, at least ``d / 3`` apart; a 4-connected watershed on the ridge
+    image; regions smaller than 15 % of a typical cell are merged away (their seeds dropped,
+    flooded again) and regions larger than 8 typical cells set to 0 (background or failure).
+
+    Parameters
+    ----------
+    image : (H, W) ndarray of float
+        Bright junctions on a dark background.
+    cell_diameter : float, optional
+        Typical cell diameter (px); estimated with :func:`estimate_cell_diameter` if None.
+
+    Returns
+    -------
+    labels : (H, W) int32
+        Touching cells (no junction pixels), 0 for background.
+    info : dict
+        ``cell_diameter``, ``cell_diameter_estimated``, ``ridge_sigma``, ``seeds``,
+        ``tiny_merged``, ``huge_removed``.
+    """
+    from cvtinfer._seg_kernels import watershed_levels
+
+    img = np.asarray(image, dtype=np.float32)
+    estimated = cell_diameter is None
+    d = estimate_cell_diameter(img) if estimated else float(cell_diameter)
+    x = _normalise(img)
+    bg = _blur(x, d)
+    x = x - bg
+    scale = np.sqrt(_blur(x * x, d)) + 1e-3
+    x = x / scale
+    sr = float(np.clip(d / 16.0, 1.0, 3.0))
+    ridge = _ridge(x, sr)
+    ridge /= max(float(np.percentile(ridge, 99.5)), 1e-6)
+    np.clip(ridge, 0, 1, out=ridge)
+    smooth = _blur(ridge, d / 6.0)
+    seeds = _local_minima(smooth, max(2, int(round(d / 3.0))))
+    n_levels = 1024
+    elev = np.ascontiguousarray((_blur(ridge, 0.5 * sr) * (n_levels - 1)).clip(0, n_levels - 1).astype(np.int32))
+    labels = watershed_levels(elev, seeds.copy(), n_levels)
+    a_cell = np.pi * d * d / 4.0
+    area = np.bincount(labels.ravel())
+    tiny = np.flatnonzero(area < 0.15 * a_cell)
+    tiny = tiny[tiny > 0]
+    if tiny.size:
+        keep_seed = np.ones(area.size, dtype=bool)
+        keep_seed[tiny] = False
+        s2 = np.where(keep_seed[seeds], seeds, 0).astype(np.int32)
+        labels = watershed_levels(elev, s2, n_levels)
+        area = np.bincount(labels.ravel())
+    huge = np.flatnonzero(area > 8 * a_cell)
+    huge = huge[huge > 0]
+    if huge.size:
+        bad = np.zeros(area.size, dtype=bool)
+        bad[huge] = True
+        labels[bad[labels]] = 0
+    labels, _ = clean_labels(labels)
+    info = {"cell_diameter": round(d, 2), "cell_diameter_estimated": estimated, "ridge_sigma": round(sr, 2),
+            "seeds": int(seeds.max()), "tiny_merged": int(tiny.size), "huge_removed": int(huge.size)}
+    return labels, info
+
+
+def _local_minima(img: np.ndarray, min_distance: int) -> np.ndarray:
+    """Seeds (labelled 1..n) at local minima of ``img`` at least ``min_distance`` apart."""
+    import cv2
+    from scipy import ndimage as ndi
+
+    k = 2 * min_distance + 1
+    kernel = np.ones((k, k), np.uint8)
+    mn = cv2.erode(img, kernel, borderType=cv2.BORDER_REFLECT)
+    is_min = img <= mn
+    lab, n = ndi.label(is_min, structure=np.ones((3, 3)))
+    if n == 0:
+        return np.zeros(img.shape, np.int32)
+    # one seed pixel per plateau: its centre of mass, snapped to a plateau pixel
+    idx = np.flatnonzero(lab.ravel())
+    labs = lab.ravel()[idx]
+    order = np.argsort(labs, kind="stable")
+    idx, labs = idx[order], labs[order]
+    first = np.flatnonzero(np.concatenate([[True], labs[1:] != labs[:-1]]))
+    pick = idx[first]
+    seeds = np.zeros(img.size, np.int32)
+    seeds[pick] = np.arange(1, pick.size + 1, dtype=np.int32)
+    return seeds.reshape(img.shape)
