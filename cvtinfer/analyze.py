@@ -2,9 +2,8 @@
 
 :func:`analyze` is what ``cvtinfer analyze`` runs for each file::
 
-    file ──read_image──► raw stain | label image | skeleton
-         ──segment────► label image             (raw only)
-         ──skeleton───► label image             (skeleton only: 4-connected background regions)
+    file ──read_image──► raw stain | label image | skeleton   (cvtinfer.imageio)
+         ──segment────► label image, 0 = junction/background     (cvtinfer.segment)
          ──network_from_labels──► open Network in pixels, border cells flagged
          ──measure / cell_table──► observables, per-cell table
          ──Library.infer──► e, p0, p0_eff, phase (optional)
@@ -27,7 +26,7 @@ import numpy as np
 from cvtinfer.errors import CvtinferError, InputError
 from cvtinfer.network import Network
 
-__all__ = ["AnalysisResult", "analyze", "labels_from_skeleton", "KINDS"]
+__all__ = ["AnalysisResult", "analyze", "KINDS"]
 
 #: Values of ``kind`` that :func:`analyze` accepts.
 KINDS = ("auto", "raw", "labels", "skeleton", "network")
@@ -148,36 +147,6 @@ class AnalysisResult:
         return save_analysis(self, out_dir, stem=stem, plot=plot)
 
 
-def labels_from_skeleton(skeleton: np.ndarray) -> np.ndarray:
-    """Label the regions a junction skeleton encloses.
-
-    Parameters
-    ----------
-    skeleton : (H, W) ndarray of bool
-        True on junction pixels (1 px wide and 8-connected, or thicker).
-
-    Returns
-    -------
-    (H, W) ndarray of int32
-        One label per 4-connected region of non-junction pixels, 0 on the junctions.
-        Regions touching the image edge are kept (the network flags them as border cells).
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> sk = np.zeros((5, 7), bool); sk[:, 3] = True
-    >>> labels_from_skeleton(sk)[2].tolist()
-    [1, 1, 1, 0, 2, 2, 2]
-    """
-    from scipy import ndimage
-
-    skeleton = np.asarray(skeleton, dtype=bool)
-    if skeleton.ndim != 2:
-        raise InputError(f"a skeleton must be a 2-D mask, got shape {skeleton.shape}")
-    labels, _ = ndimage.label(~skeleton)  # default structure: 4-connectivity
-    return labels.astype(np.int32)
-
-
 def _is_network_file(path: Path) -> bool:
     if path.suffix.lower() != ".npz" or not path.is_file():
         return False
@@ -274,7 +243,7 @@ def analyze(
 
         img = ImageInput.from_array(path, kind="auto" if kind in ("auto", "network") else kind)
         kind_out, reason, image, info = img.kind, img.reason, img.data, dict(img.info)
-        net, labels = _network_from_image(img.data, img.kind, where, cell_diameter)
+        net, labels = _network_from_image(img, where, cell_diameter, info)
     else:
         p = Path(path)
         where = os.fspath(p)
@@ -291,7 +260,7 @@ def analyze(
                 info["file"] = os.fspath(img.path)
             kind_out, reason, image = img.kind, img.reason or ("given" if kind != "auto" else ""), img.data
             info.update(img.info)
-            net, labels = _network_from_image(img.data, img.kind, where, cell_diameter)
+            net, labels = _network_from_image(img, where, cell_diameter, info)
 
     if pixel_size is not None:
         info["pixel_size_um"] = float(pixel_size)
@@ -340,20 +309,15 @@ def analyze(
     )
 
 
-def _network_from_image(data: np.ndarray, kind: str, where: str, cell_diameter: float | None):
-    """Labels and network of one image plane of the given kind."""
+def _network_from_image(img: Any, where: str, cell_diameter: float | None, info: dict):
+    """Labels and network of one image (an :class:`~cvtinfer.imageio.ImageInput`)."""
     from cvtinfer.labels import network_from_labels
+    from cvtinfer.segment import segment
 
     try:
-        if kind == "raw":
-            from cvtinfer.segment import segment
-
-            labels = segment(data, cell_diameter=cell_diameter)
-        elif kind == "skeleton":
-            labels = labels_from_skeleton(data)
-        else:
-            labels = np.asarray(data)
-        net = network_from_labels(labels)
+        labels, seg_info = segment(img, cell_diameter=cell_diameter, return_info=True)
+        info["segmentation"] = dict(seg_info)
+        net = network_from_labels(labels, path=where)
     except CvtinferError as exc:
         raise _with_path(exc, where) from None
     return net, labels

@@ -9,7 +9,7 @@ import pytest
 import tifffile
 
 import cvtinfer
-from cvtinfer.analyze import AnalysisResult, analyze, labels_from_skeleton
+from cvtinfer.analyze import AnalysisResult, analyze
 from cvtinfer.errors import InputError
 from cvtinfer.network import load_network
 from cvtinfer.outputs import OUTPUT_SUFFIXES
@@ -195,16 +195,6 @@ def test_overlay_draws_the_voronoi_of_the_centroids():
     keep[:5] = True
     assert len(voronoi_segments(pts, keep)) < n_finite
     assert voronoi_segments(pts[:2]).shape == (0, 2, 2)
-
-
-def test_labels_from_skeleton_closes_4_connected_regions():
-    sk = np.zeros((9, 9), bool)
-    sk[4, :] = True
-    sk[:, 4] = True
-    lab = labels_from_skeleton(sk)
-    assert lab.max() == 4 and np.all(lab[sk] == 0)
-    diag = np.eye(6, dtype=bool)  # an 8-connected diagonal line separates under 4-connectivity
-    assert labels_from_skeleton(diag).max() == 2
 
 
 @pytest.mark.parametrize(
