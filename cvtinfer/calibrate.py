@@ -315,6 +315,7 @@ def make_jobs(template, p0s: Iterable[float], es: Iterable[float], seeds: int | 
 
 
 def _measure_views(net, views: Sequence[View], measure_seed: int) -> list[dict]:
+    """Observables of one tissue in every view; image views go through ``analyze`` like a user's image."""
     from cvtinfer.observables import measure
 
     rows = []
@@ -322,14 +323,12 @@ def _measure_views(net, views: Sequence[View], measure_seed: int) -> list[dict]:
         if v.exact:
             obs = measure(net)
         else:
-            from cvtinfer.labels import network_from_labels
+            from cvtinfer.analyze import analyze
             from cvtinfer.render import render_network
-            from cvtinfer.segment import segment
 
             rendered = render_network(net, cell_diameter_px=v.cell_diameter_px, junction_width_px=v.junction_width_px,
                                       blur_px=v.blur_px, snr=v.snr, seed=(measure_seed + i) % (2**63))
-            labels = segment(rendered.image)
-            obs = measure(network_from_labels(labels))
+            obs = analyze(rendered.image, kind="raw", infer=False).observables
         row = {"view": v.name, "cell_diameter_px": 0.0 if v.exact else v.cell_diameter_px,
                "snr": math.inf if v.exact else v.snr}
         row.update({k: _plain(val) for k, val in obs.items()})
@@ -365,7 +364,7 @@ def run_job(job: Mapping[str, Any]) -> dict:
         tissue = sim.simulate(scene)
         net = Network.from_tissue(tissue)
         rows = _measure_views(net, [View(**v) for v in job["views"]], job["measure_seed"])
-    except (sim.SimulationError, CvtinferError, ValueError) as exc:
+    except (sim.SimulationError, CvtinferError) as exc:
         return {"key": job["key"], "rows": [], "error": f"{type(exc).__name__}: {exc}",
                 "cpu_s": time.process_time() - t0}
     e_eff = effective_stretch(job["scene_name"], e)
@@ -385,7 +384,7 @@ def journal_path(out: str | os.PathLike) -> Path:
 
 
 def _append_line(path: Path, record: Mapping[str, Any]) -> None:
-    line = (json.dumps(record, sort_keys=True, allow_nan=True) + "\n").encode()
+    line = (json.dumps(record, allow_nan=True) + "\n").encode()  # key order = column order
     fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
     try:
         os.write(fd, line)  # one write of one line: a kill leaves it whole or absent
@@ -413,6 +412,17 @@ def read_journal(path: str | os.PathLike) -> tuple[dict | None, dict[tuple, dict
             elif "key" in rec:
                 done[tuple(rec["key"])] = rec
     return header, done
+
+
+def _drop_torn_tail(path: Path) -> None:
+    """Cut a journal back to its last complete line (a kill may have torn the last write)."""
+    if not path.exists():
+        return
+    data = path.read_bytes()
+    end = data.rfind(b"\n") + 1
+    if end < len(data):
+        with open(path, "r+b") as fh:
+            fh.truncate(end)
 
 
 # -- the driver ---------------------------------------------------------------------------------
@@ -522,6 +532,7 @@ def calibrate(
     jpath = journal_path(out)
     done: dict[tuple, dict] = {}
     if resume:
+        _drop_torn_tail(jpath)
         old, done = read_journal(jpath)
         if old is None and out.exists() and card_path(out).exists():
             card = json.loads(card_path(out).read_text())

@@ -136,7 +136,7 @@ class Library:
         if not path.exists():
             raise LibraryError("library file not found", path=path)
         try:
-            table = pd.read_csv(path, float_precision="round_trip")
+            table = pd.read_csv(path)
         except (pd.errors.ParserError, UnicodeDecodeError, pd.errors.EmptyDataError) as exc:
             raise LibraryError(f"not a library table (CSV): {exc}", path=path) from None
         card: dict[str, Any] = {"name": path.stem}

@@ -1,0 +1,48 @@
+"""``cvtinfer calibrate``: build a calibration library for one scene."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from cvtinfer.cli._common import fail, friendly_errors
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``calibrate`` command to ``app``."""
+
+    @app.command("calibrate")
+    @friendly_errors
+    def calibrate_cmd(
+        out: Path = typer.Option(..., "--out", help="Library CSV to write (its model card goes beside it, .json)."),
+        scene: str = typer.Option("static", "--scene", help="Built-in scene name or a scene TOML file."),
+        p0: str = typer.Option("3.7:4.5:0.05", "--p0", help="p0 grid START:STOP:STEP (both ends included) or one value."),
+        e: str = typer.Option("0:0.5:0.05", "--e", help="Stretch grid START:STOP:STEP (both ends included) or one value."),
+        seeds: int = typer.Option(2, "--seeds", help="Replicate tissues per grid point."),
+        workers: Optional[int] = typer.Option(None, "--workers", help="Local worker processes (default: CPUs, at most 2)."),
+        scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (tcp://host:port)."),
+        resume: bool = typer.Option(False, "--resume", help="Finish an interrupted run of the same grid."),
+        cells: Optional[int] = typer.Option(None, "--cells", help="Cells per tissue (built-in scenes; default 256)."),
+        fit: bool = typer.Option(True, "--fit/--no-fit", help="Cross-validate and calibrate the model into the card."),
+        progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bar with ETA on stderr."),
+    ) -> None:
+        """Simulate a (p0, e) grid x seeds for one scene, measure every tissue like an image, write the library."""
+        from cvtinfer.calibrate import calibrate
+        from cvtinfer.library import Library
+
+        if workers is not None and workers < 1:
+            fail(f"--workers must be at least 1, got {workers}")
+        overrides = {"n_cells": cells} if cells is not None else None
+        path = calibrate(scene, out, p0=p0, e=e, seeds=seeds, workers=workers, scheduler=scheduler,
+                         resume=resume, progress=progress, overrides=overrides)
+        lib = Library.read(path)
+        if fit:
+            lib.finalize_card()
+            lib.save(path)
+        cv = lib.card.get("inference", {}).get("cv", {}).get("all")
+        msg = f"wrote {path} ({len(lib.table)} rows, {lib.card.get('n_tissues')} tissues)"
+        if cv:
+            msg += f"; CV MAE(e) {cv['mae_e']:.3f}, MAE(p0_eff) {cv['mae_p0_eff']:.3f}, phase {100 * cv['phase_acc']:.1f} %"
+        typer.echo(msg)
