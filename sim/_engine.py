@@ -15,6 +15,7 @@ from .tissue import Tissue
 
 MAXN = 32                 # capacity of a cell's vertex row
 CHUNK = 5000              # steps per kernel call (progress granularity)
+VORONOI_RELAX_STEPS = 500  # gentle elastic relaxation of a Voronoi start, at dt / 10
 MAX_DISP = 0.5            # largest allowed vertex displacement per step, in sqrt(a0)
 
 
@@ -91,6 +92,18 @@ def run(scene: Scene, progress: Callable[[int, int, str], None] | None = None,
     max_repairs = max(16, C // 8)
     max_disp = MAX_DISP * math.sqrt(scene.a0)
     total = scene.total_steps
+    if scene.start == "voronoi" and not getattr(state, "relaxed", False):
+        # random Voronoi cells have edges much shorter than dt * |F|: relax them gently
+        # (purely elastic, dt / 10, zeta = 1) before the protocol starts
+        K.run_elastic(state.pos, state.cv, state.cn, state.vc, state.box, state.box.copy(), 0,
+                      VORONOI_RELAX_STEPS, 0.1 * scene.dt, 1.0, scene.ka, scene.kp, scene.a0,
+                      scene.p0, scene.p0, 0, 0, 0.0, 1, scene.t1_threshold, scene.t1_length,
+                      max_disp, e_limit, max_repairs, state.counters, state.info)
+        if int(state.info[0]):
+            raise SimulationError(_message(int(state.info[0]), state.info, scene, _NoPhase),
+                                  step=int(state.info[1]), phase="voronoi_relax",
+                                  scene=scene.name)
+        state.relaxed = True
     done = 0
     p0_cur = scene.p0
     energy = float("nan")

@@ -347,8 +347,55 @@ def find_crossing(c, pos, cv, cn, box, X, Y):
 
 
 @njit(cache=True)
+def _cell_bad(c, pos, cv, cn, box, X, Y):
+    if cell_area(c, pos, cv, cn, box) <= 0.0:
+        return 1
+    if cn[c] > 3:
+        k1, k2 = find_crossing(c, pos, cv, cn, box, X, Y)
+        if k1 >= 0:
+            return 1
+    return 0
+
+
+@njit(cache=True)
+def _local_bad(i, j, pos, cv, cn, vc, box, X, Y):
+    """Number of bad (inverted or self-intersecting) cells around vertices i and j."""
+    bad = 0
+    for m in range(3):
+        bad += _cell_bad(vc[i, m], pos, cv, cn, box, X, Y)
+    for m in range(3):
+        c = vc[j, m]
+        if c != vc[i, 0] and c != vc[i, 1] and c != vc[i, 2]:
+            bad += _cell_bad(c, pos, cv, cn, box, X, Y)
+    return bad
+
+
+@njit(cache=True)
+def _swap(a, b, pos):
+    for d in range(2):
+        tmp = pos[a, d]
+        pos[a, d] = pos[b, d]
+        pos[b, d] = tmp
+
+
+@njit(cache=True)
+def _best_orientation(i, j, pos, cv, cn, vc, box, X, Y):
+    """After a forced T1 or swap on edge i-j: keep whichever orientation of the edge leaves
+    fewer bad cells around it."""
+    bad1 = _local_bad(i, j, pos, cv, cn, vc, box, X, Y)
+    if bad1 == 0:
+        return
+    _swap(i, j, pos)
+    bad2 = _local_bad(i, j, pos, cv, cn, vc, box, X, Y)
+    if bad2 >= bad1:
+        _swap(i, j, pos)
+
+
+@njit(cache=True)
 def repair_cell(c, pos, cv, cn, vc, box, new_len, X, Y, counters, max_attempts):
     """Untangle a self-intersecting cell by forced T1s. Returns True when c is simple after."""
+    X2 = np.empty(X.shape[0])
+    Y2 = np.empty(X.shape[0])
     for _ in range(max_attempts):
         k1, k2 = find_crossing(c, pos, cv, cn, box, X, Y)
         if k1 < 0:
@@ -393,11 +440,9 @@ def repair_cell(c, pos, cv, cn, vc, box, new_len, X, Y, counters, max_attempts):
             # swapping its end points, keeping the topology
             a = cv[c, best]
             b = cv[c, (best + 1) % n]
-            for d in range(2):
-                tmp = pos[a, d]
-                pos[a, d] = pos[b, d]
-                pos[b, d] = tmp
+            _swap(a, b, pos)
             done = True
+
         if not done:
             return False
         counters[C_REPAIR] += 1
@@ -451,7 +496,10 @@ def repair_inverted(c, pos, cv, cn, vc, box, new_len, X, Y, counters):
                     bestl = l2
                     best = e
             tried[best] = 1
-            if t1(cv[c, best], cv[c, (best + 1) % n], c, pos, cv, cn, vc, box, new_len):
+            a = cv[c, best]
+            b = cv[c, (best + 1) % n]
+            if t1(a, b, c, pos, cv, cn, vc, box, new_len):
+                _best_orientation(a, b, pos, cv, cn, vc, box, X, Y)
                 counters[C_REPAIR] += 1
                 return True
     X[0] = 0.0
@@ -534,7 +582,7 @@ def prepare_step(t, pos, cv, cn, vc, box, box_ref, force, area, perim, flags,
     # 3. geometry and forces
     energy = geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags)
     # 4. crossings: repair, then recompute (repairs are rare)
-    for _ in range(8):
+    for _ in range(32):
         nrep = check_and_repair(pos, cv, cn, vc, box, area, flags, t1_len, counters, info,
                                 max_repairs)
         if nrep < 0:
@@ -677,7 +725,7 @@ def finalize(pos, cv, cn, vc, box, ka, kp, a0, P0, t1_thr, t1_len, counters, inf
     flags = np.zeros(C, dtype=np.uint8)
     t1_pass(pos, cv, cn, vc, box, t1_thr, t1_len, counters)
     energy = geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags)
-    for _ in range(8):
+    for _ in range(32):
         nrep = check_and_repair(pos, cv, cn, vc, box, area, flags, t1_len, counters, info,
                                 max_repairs)
         if nrep <= 0:
