@@ -29,6 +29,7 @@ Examples
 
 from __future__ import annotations
 
+import logging
 import os
 import re
 import struct
@@ -258,6 +259,11 @@ def _load_tiff(path: Path) -> tuple[np.ndarray, str, dict]:
     import tifffile
 
     info: dict[str, Any] = {"format": "TIFF"}
+    # tifffile logs (not raises) about inconsistent ImageJ/OME headers; the note in
+    # ``info`` says what happened instead.
+    log = logging.getLogger("tifffile")
+    level = log.level
+    log.setLevel(logging.CRITICAL)
     try:
         with tifffile.TiffFile(path) as tf:
             if not tf.pages:
@@ -284,6 +290,8 @@ def _load_tiff(path: Path) -> tuple[np.ndarray, str, dict]:
     except (OSError, EOFError, ValueError, IndexError, struct.error) as exc:
         raise InputError(f"cannot read the TIFF file (truncated or corrupt: {type(exc).__name__}: {exc})",
                          path=path) from None
+    finally:
+        log.setLevel(level)
     if arr.dtype.kind not in "biuf":
         raise InputError(f"TIFF holds {arr.dtype} pixels; expected integer or float intensities", path=path)
     if len(axes) != arr.ndim:

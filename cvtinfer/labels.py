@@ -182,7 +182,7 @@ def fill_junctions(labels: np.ndarray, *, junction_radius: float | None = None
     filled, src, d2 = fill_gaps(lab, rmax)
     if junction_radius is None:
         dz = d2[zero]
-        found = dz[dz > 0]
+        found = dz[(dz > 0) & (dz <= 16)]  # thin structures only: far background does not count
         med = float(np.sqrt(np.median(found))) if found.size else 1.0
         radius = float(np.clip(2.0 * med, 2.0, 8.0))
     else:
@@ -476,7 +476,7 @@ def _split_4fold(vertices, cell_vertices, offsets, mean_area):
 
     For a vertex shared by cells around it in angular order, the two cells of the pair
     whose centroids are closer become neighbours: the vertex is replaced by two vertices
-    a short distance (0.05 sqrt(<A>)) apart along the line joining those two centroids.
+    a short distance (0.05 sqrt(<A>) in all) apart along the line joining those two centroids.
     Only exactly 4-fold vertices are split; higher orders are kept.
     """
     vertices = vertices.copy()
@@ -489,7 +489,7 @@ def _split_4fold(vertices, cell_vertices, offsets, mean_area):
     cv = cell_vertices.copy()
     new_vertices = [vertices]
     n_split = 0
-    eps = 0.05 * np.sqrt(mean_area)
+    eps = 0.025 * np.sqrt(mean_area)
     lists = {}
     for e in np.flatnonzero(counts[cv] == 4):
         lists.setdefault(int(cv[e]), []).append(e)
