@@ -146,8 +146,9 @@ def polygon_is_simple(coords: np.ndarray, offsets: np.ndarray, *, rtol: float = 
     -------
     (C,) ndarray of bool
         False where two non-adjacent edges intersect or touch (crossings, figure-eights,
-        pinches, a vertex visited twice), or where two consecutive edges fold back onto each
-        other (a spike).
+        pinches, a vertex visited twice), where two consecutive edges fold back onto each
+        other (a spike), or where fewer than three distinct vertices remain. Zero-length
+        edges are ignored.
 
     Notes
     -----
@@ -158,6 +159,20 @@ def polygon_is_simple(coords: np.ndarray, offsets: np.ndarray, *, rtol: float = 
     coords = np.asarray(coords, dtype=np.float64)
     offsets = np.asarray(offsets, dtype=np.int64)
     n = np.diff(offsets)
+    lo = np.minimum.reduceat(coords, offsets[:-1], axis=0)
+    hi = np.maximum.reduceat(coords, offsets[:-1], axis=0)
+    diam2 = ((hi - lo) ** 2).sum(axis=1)
+    # Zero-length edges (a vertex repeated in place, e.g. an edge about to T1) are dropped first.
+    step = coords[next_in_ring(offsets)] - coords
+    keep = (step * step).sum(axis=1) > (rtol * rtol) * np.repeat(diam2, n)
+    if not keep.all():
+        cell = np.repeat(np.arange(n.size), n)
+        left = np.bincount(cell[keep], minlength=n.size)
+        ok = left >= 3  # fewer than three distinct vertices left: not simple
+        keep &= ok[cell]
+        out = np.zeros(n.size, bool)
+        out[ok] = polygon_is_simple(coords[keep], np.concatenate([[0], np.cumsum(left[ok])]), rtol=rtol)
+        return out
     nxt = next_in_ring(offsets)
     prv = np.empty_like(nxt)
     prv[nxt] = np.arange(nxt.size)
@@ -165,9 +180,6 @@ def polygon_is_simple(coords: np.ndarray, offsets: np.ndarray, *, rtol: float = 
     ein = e[prv]  # edge entering each vertex
     turn_cross = ein[:, 0] * e[:, 1] - ein[:, 1] * e[:, 0]
     turn_dot = (ein * e).sum(axis=1)
-    lo = np.minimum.reduceat(coords, offsets[:-1], axis=0)
-    hi = np.maximum.reduceat(coords, offsets[:-1], axis=0)
-    diam2 = ((hi - lo) ** 2).sum(axis=1)
     tol = rtol * np.repeat(diam2, n)
     spike = (np.abs(turn_cross) <= tol) & (turn_dot < 0)
     simple = _segment_sum(spike.astype(np.float64), offsets) == 0
