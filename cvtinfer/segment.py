@@ -140,8 +140,9 @@ def labels_from_skeleton(mask: np.ndarray, *, min_area: float | None = None) -> 
     -------
     labels : (H, W) int32
     info : dict
-        ``frame`` (width of the frame found on each side), ``background_regions`` (huge
-        regions on the image edge set to 0), ``tiny_regions`` (set to 0).
+        ``frame`` (width of the frame found on each side), ``background_regions`` (regions
+        on the image edge larger than 25 median regions or a quarter of the image, set to 0;
+        only when there are at least 5 regions), ``tiny_regions`` (set to 0).
     """
     from scipy import ndimage as ndi
 
@@ -166,7 +167,7 @@ def labels_from_skeleton(mask: np.ndarray, *, min_area: float | None = None) -> 
     edge[edge_ids] = True
     edge[0] = False
     big_med = float(np.median(area[1:][~tiny[1:]])) if (~tiny[1:]).any() else med
-    huge = edge & ((area > 25 * big_med) | (area > 0.25 * junc.size))
+    huge = edge & ((area > 25 * big_med) | (area > 0.25 * junc.size)) & (n >= 5)
     huge[0] = False
     drop = tiny | huge
     lut = np.zeros(n + 1, dtype=np.int32)

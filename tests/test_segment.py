@@ -1,0 +1,156 @@
+"""Segmentation: skeletons and raw stains -> labels, checked against exactly known tissues."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cvtinfer._seg_kernels import watershed_levels
+from cvtinfer._seg_synthetic import simple_render, voronoi_tissue
+from cvtinfer.errors import InputError
+from cvtinfer.imageio import ImageInput
+from cvtinfer.labels import network_from_labels
+from cvtinfer.segment import clean_labels, estimate_cell_diameter, labels_from_skeleton, segment
+
+
+def _interior_stats(net):
+    m = ~net.border
+    p = net.cell_perimeter()[m] / np.sqrt(net.cell_area()[m])
+    return int(m.sum()), float(p.mean()), float(np.mean(net.cell_sides[m] == 6))
+
+
+def _skeleton(labels):
+    b = np.zeros(labels.shape, bool)
+    b[:, 1:] |= labels[:, 1:] != labels[:, :-1]
+    b[1:, :] |= labels[1:, :] != labels[:-1, :]
+    return b
+
+
+@pytest.fixture(scope="module")
+def tissue():
+    return voronoi_tissue(110, (260, 280), seed=7, lloyd=8)
+
+
+def test_skeleton_cells_are_4_connected_components():
+    sk = np.zeros((20, 20), bool)
+    for i in range(20):
+        sk[i, i] = True  # an 8-connected diagonal line separates two cells under 4-connectivity
+    lab, info = labels_from_skeleton(sk)
+    assert lab.max() == 2
+    assert np.all(lab[sk] == 0)
+    assert info["frame"] == (0, 0, 0, 0)
+
+
+def test_skeleton_to_network_matches_labels(tissue):
+    _, labels = tissue
+    sk = _skeleton(labels)
+    net = network_from_labels(segment(ImageInput.from_array(sk.astype(np.uint8) * 255, kind="skeleton")))
+    ref = network_from_labels(labels)
+    n, p, p6 = _interior_stats(net)
+    nr, pr, p6r = _interior_stats(ref)
+    assert abs(n - nr) <= 2
+    assert abs(p - pr) < 0.02
+    assert abs(p6 - p6r) < 0.05
+
+
+def test_skeleton_frame_makes_edge_cells_border(tissue):
+    _, labels = tissue
+    sk = _skeleton(labels)
+    framed = sk.copy()
+    framed[0, :] = framed[-1, :] = framed[:, 0] = framed[:, -1] = True
+    lab, info = labels_from_skeleton(framed)
+    assert info["frame"] == (1, 1, 1, 1)
+    net = network_from_labels(lab)
+    ref = network_from_labels(segment(ImageInput.from_array(sk.astype(np.uint8), kind="skeleton")))
+    # the cells along the frame are flagged border just as without the frame
+    assert abs(int((~net.border).sum()) - int((~ref.border).sum())) <= 1
+
+
+def test_skeleton_background_outside_tissue_is_removed(tissue):
+    _, labels = tissue
+    sk = _skeleton(labels)
+    yy, xx = np.mgrid[0:labels.shape[0], 0:labels.shape[1]]
+    outside = xx > 200
+    sk[outside] = False
+    sk[:, 200] = True  # the tissue boundary
+    lab, info = labels_from_skeleton(sk)
+    assert info["background_regions"] == 1
+    assert np.all(lab[:, 202:] == 0)
+    net = network_from_labels(lab)
+    cx = net.cell_centroid()[:, 0]
+    # cells against the background are border cells; none lies outside
+    assert cx.max() < 201
+    near = cx > 185
+    assert net.border[near].all()
+
+
+def test_clean_labels_keeps_largest_piece():
+    lab = np.zeros((10, 10), int)
+    lab[:5, :5] = 7
+    lab[8:, 8:] = 7  # second, smaller piece of label 7
+    lab[:5, 6:] = 3
+    out, info = clean_labels(lab)
+    assert info["split_pieces"] == 1
+    assert set(np.unique(out)) == {0, 1, 2}
+    assert np.all(out[8:, 8:] == 0)
+
+
+def test_cell_diameter_estimate(tissue):
+    seeds, labels = tissue
+    img = simple_render(labels, snr=5, blur=1.5)
+    d = estimate_cell_diameter(img)
+    sqrt_a = np.sqrt(labels.size / len(seeds))
+    assert 0.85 * sqrt_a < d < 1.3 * sqrt_a
+
+
+@pytest.mark.parametrize("snr, blur", [(5, 1.5), (20, 0.7)])
+def test_raw_segmentation_recovers_tissue(tissue, snr, blur):
+    _, labels = tissue
+    img = simple_render(labels, snr=snr, blur=blur, seed=3)
+    lab, info = segment(ImageInput.from_array(img, kind="raw"), return_info=True)
+    assert info["cell_diameter_estimated"]
+    net = network_from_labels(lab)
+    ref = network_from_labels(labels)
+    n, p, p6 = _interior_stats(net)
+    nr, pr, p6r = _interior_stats(ref)
+    assert abs(n - nr) <= 0.1 * nr
+    assert abs(p - pr) < 0.03
+    assert abs(p6 - p6r) < 0.08
+
+
+def test_raw_with_given_diameter(tissue):
+    seeds, labels = tissue
+    img = simple_render(labels, snr=10)
+    lab, info = segment(ImageInput.from_array(img, kind="raw"), cell_diameter=26.0, return_info=True)
+    assert info["cell_diameter"] == 26.0 and not info["cell_diameter_estimated"]
+    assert abs(int(lab.max()) - len(seeds)) <= 0.1 * len(seeds)
+
+
+def test_watershed_kernel_agrees_with_skimage(tissue):
+    from skimage.segmentation import watershed
+
+    _, labels = tissue
+    img = simple_render(labels, snr=8)
+    elev = ((img - img.min()) / (img.max() - img.min()) * 255).astype(np.int32)
+    rng = np.random.default_rng(0)
+    markers = np.zeros(labels.shape, np.int32)
+    for lab in range(1, labels.max() + 1):
+        rr, cc = np.nonzero(labels == lab)
+        k = rng.integers(rr.size)
+        markers[rr[k], cc[k]] = lab
+    ours = watershed_levels(np.ascontiguousarray(elev), markers.copy(), 256)
+    ref = watershed(elev, markers, connectivity=1)
+    assert np.all(ours > 0)
+    assert np.mean(ours == ref) > 0.97
+
+
+def test_segment_errors():
+    with pytest.raises(InputError, match="<array>: labels image has a single label"):
+        segment(ImageInput.from_array(np.where(np.eye(20) > 0, 0, 5), kind="labels"))
+    sk = np.zeros((20, 20), np.uint8)
+    sk[5:8, 5:8] = 255  # a blob, not a network: one region around it
+    with pytest.raises(InputError, match="no closed cells"):
+        segment(ImageInput.from_array(sk, kind="skeleton"))
+    raw = ImageInput.from_array(np.random.default_rng(0).random((40, 40)).astype(np.float32), kind="raw")
+    with pytest.raises(InputError, match="cell_diameter must be a positive"):
+        segment(raw, cell_diameter=-3)
