@@ -14,7 +14,7 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-from . import effects, scenes  # noqa: E402
+from . import effects, mechanics, scenes  # noqa: E402
 from .effects import CyclicStretch, Motility, Noise, Quench, StaticStretch  # noqa: E402
 from .errors import SceneError, SimulationError  # noqa: E402
 from .scene import Phase, Scene  # noqa: E402
@@ -22,5 +22,5 @@ from .tissue import Tissue  # noqa: E402
 from ._simulate import simulate  # noqa: E402
 
 __all__ = ["simulate", "Scene", "Phase", "Tissue", "scenes", "effects", "SceneError",
-           "SimulationError", "Motility", "Noise", "StaticStretch", "CyclicStretch", "Quench",
+           "SimulationError", "mechanics", "Motility", "Noise", "StaticStretch", "CyclicStretch", "Quench",
            "__version__"]

@@ -213,7 +213,8 @@ class Scene:
 
     @property
     def has_motility(self) -> bool:
-        return any(p.is_active for p in self.phases)
+        """True when some phase with steps draws random numbers (motility or noise)."""
+        return any(p.is_active and p.steps > 0 for p in self.phases)
 
     def replace(self, **changes) -> "Scene":
         """A copy with some fields changed (``dataclasses.replace``; errors as SceneError)."""
