@@ -1,0 +1,84 @@
+"""Every file in the shared real-data folder loads and segments (skipped when it is absent)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cvtinfer.imageio import read_image
+from cvtinfer.labels import network_from_labels
+from cvtinfer.segment import segment
+
+pytestmark = pytest.mark.realdata
+
+
+def _real_root() -> Path | None:
+    env = os.environ.get("CVTINFER_REAL_DATA")
+    cands = [Path(env)] if env else []
+    here = Path(__file__).resolve()
+    cands += [here.parents[k] / ".." / "shared" / "data" / "real" for k in (1, 2)]
+    for c in cands:
+        if c.is_dir():
+            return c.resolve()
+    return None
+
+
+ROOT = _real_root()
+needs_data = pytest.mark.skipif(ROOT is None, reason="real data folder (../shared/data/real) not present")
+
+# file -> (kind auto picks, minimum interior cells found)
+EXPECTED = {
+    "armengol2023_mdck/data/tif/Image1.tif": ("raw", 80),
+    "armengol2023_mdck/data/tif/Image53.tif": ("raw", 50),
+    "armengol2023_mdck/scripts/Example/Image.tif": ("raw", 50),
+    "epitools/_datasets/8bitDataset/test_image.tif": ("raw", 30),
+    "epitools/sample_data/8bitDataset/test_image-projected.tif": ("raw", 30),
+    "epitools/sample_data/8bitDataset/test_image-projected-segmented.tif": ("labels", 55),
+    "forsys/examples/data/in_vivo/t_0.tif": ("skeleton", 20),
+    "forsys/examples/data/in_vivo/t_4.tif": ("skeleton", 20),
+    "skeletor_pupal_abdomen/Final_Skeleton/Final_Skeleton_Frame_1.tif": ("skeleton", 300),
+    "skeletor_pupal_abdomen/Final_Skeleton/Final_Skeleton_Frame_4.tif": ("skeleton", 1500),
+    "skeletor_pupal_abdomen/Raw_Skeleton/RS_Frame_1.tif": ("skeleton", 300),
+    "skeletor_pupal_abdomen/Images/Frame_1.tif": ("raw", 200),
+    "skeletor_pupal_abdomen/Images/Frame_4.tif": ("raw", 1000),
+}
+
+
+@needs_data
+def test_every_image_is_covered():
+    found = {str(p.relative_to(ROOT)) for p in ROOT.rglob("*.tif")}
+    assert found == set(EXPECTED)
+
+
+@needs_data
+@pytest.mark.parametrize("rel", sorted(EXPECTED))
+def test_real_file_loads_and_segments(rel):
+    kind, min_cells = EXPECTED[rel]
+    img = read_image(ROOT / rel)
+    assert img.kind == kind, img.reason
+    assert img.data.ndim == 2
+    net = network_from_labels(segment(img), path=ROOT / rel)
+    inner = ~net.border
+    assert inner.sum() >= min_cells
+    p = net.cell_perimeter()[inner] / np.sqrt(net.cell_area()[inner])
+    assert 3.6 < p.mean() < 5.0
+
+
+@needs_data
+def test_mdck_junction_channel_and_projection():
+    img = read_image(ROOT / "armengol2023_mdck/data/tif/Image1.tif")
+    assert img.info["channel"] == 1
+    assert img.info["projection"].startswith("max over 3")
+
+
+@needs_data
+def test_skeletor_short_stack_and_epitools_labels():
+    img = read_image(ROOT / "skeletor_pupal_abdomen/Images/Frame_1.tif")
+    assert img.data.shape == (1027, 1931) and "1 page" in img.info["note"]
+    lab = read_image(ROOT / "epitools/sample_data/8bitDataset/test_image-projected-segmented.tif")
+    assert lab.data.min() == 1 and lab.data.max() == 94
+    net = network_from_labels(segment(lab))
+    assert net.n_cells == 94
