@@ -1,0 +1,131 @@
+"""Library: loading (names, files, scene TOMLs), checksums, save/read, and the inference answer."""
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import sim
+from cvtinfer.errors import InputError, LibraryError
+from cvtinfer.library import Library
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from test_inference import synthetic_table  # noqa: E402
+
+KEYS = {"scene", "library", "e", "p0", "p0_eff", "phase", "p_solid", "in_distribution",
+        "why_out_of_distribution", "identifiable", "e_source"}
+
+
+@pytest.fixture(scope="module")
+def lib():
+    card = {"name": "synthetic", "scene": "static",
+            "inference": {"method": "knn", "k": 8, "features": ["mean_p", "var_p", "p6"]}}
+    return Library(synthetic_table(seeds=3), card)
+
+
+def test_unknown_name_lists_the_valid_ones():
+    with pytest.raises(LibraryError, match="valid names") as info:
+        Library.load("no-such-library")
+    for name in Library.available():
+        assert name in str(info.value)
+
+
+def test_infer_answers_every_key_of_the_design(lib):
+    r = lib.infer({"mean_p": 4.0, "var_p": 0.0095, "p6": 0.7, "n_cells": 200})
+    assert KEYS <= set(r)
+    for t in ("e", "p0", "p0_eff"):
+        assert set(r[t]) == {"value", "low", "high"}
+        assert r[t]["low"] <= r[t]["value"] <= r[t]["high"]
+        assert all(isinstance(v, float) and math.isfinite(v) for v in r[t].values())
+    assert r["phase"] == "fluid" and r["p_solid"] < 0.5
+    assert r["in_distribution"] is True and r["why_out_of_distribution"] is None
+    assert r["identifiable"]["p0_eff"] is True and r["e_source"] == "geometry"
+    json.dumps(r)  # plain JSON types only
+
+
+def test_out_of_distribution_says_why(lib):
+    r = lib.infer({"mean_p": 6.0, "var_p": 0.0095, "p6": 0.7, "n_cells": 200})
+    assert r["in_distribution"] is False and "mean_p" in r["why_out_of_distribution"]
+    r = lib.infer({"mean_p": 4.0, "var_p": 0.0095, "p6": 0.7, "n_cells": 12})
+    assert r["in_distribution"] is False and "12 interior cells" in r["why_out_of_distribution"]
+
+
+def test_reference_area_pins_e(lib):
+    # a fluid tissue at p0 = 4.4, e = 0.1 (synthetic world: p6 = 0.8 - 0.4 (p0 - 3.7)); its mean
+    # area is (1.1^2) A_ref, here in pixels of 0.5 µm
+    a_ref = 50.0
+    mean_area_px = 1.21 * a_ref / 0.25
+    obs = {"mean_p": 4.0, "var_p": 0.0095, "p6": 0.52, "n_cells": 200, "area_cv": 0.2, "mean_area": mean_area_px}
+    r = lib.infer(obs, reference_area=a_ref, pixel_size=0.5)
+    assert r["e"]["value"] == pytest.approx(0.1, abs=1e-12)
+    # interval from the sampling error of the mean area: 1.645 * cv / sqrt(n)
+    rel = 1.645 * 0.2 / math.sqrt(200)
+    assert r["e"]["high"] == pytest.approx(math.sqrt(1.21 * (1 + rel)) - 1)
+    assert r["e"]["low"] == pytest.approx(math.sqrt(1.21 * (1 - rel)) - 1)
+    assert r["e_source"] == "reference_area" and r["identifiable"]["e"] is True
+    assert r["p0"]["low"] <= 4.4 <= r["p0"]["high"]
+    assert r["p0"]["value"] == pytest.approx(4.4, abs=0.06)
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"reference_area": -1.0, "pixel_size": 0.5}, "positive"),
+    ({"reference_area": 50.0}, "pixel-size"),
+    ({"reference_area": 50.0, "pixel_size": 0.0}, "positive"),
+])
+def test_reference_area_errors(lib, kw, match):
+    obs = {"mean_p": 4.0, "var_p": 0.0095, "p6": 0.6, "n_cells": 200, "mean_area": 100.0}
+    with pytest.raises(InputError, match=match):
+        lib.infer(obs, **kw)
+
+
+def test_reference_area_refused_where_images_are_not_stretched():
+    cyc = Library(synthetic_table(seeds=2), {"scene": "cyclic", "area_pins_e": False,
+                                             "inference": {"k": 8, "features": ["mean_p", "var_p", "p6"]}})
+    with pytest.raises(InputError, match="does not pin e"):
+        cyc.infer({"mean_p": 4.0, "var_p": 0.01, "p6": 0.6, "mean_area": 100.0}, reference_area=1.0, pixel_size=1.0)
+
+
+def test_save_read_roundtrip_and_checksum(lib, tmp_path):
+    path = lib.save(tmp_path / "syn.csv")
+    back = Library.read(path)
+    pd.testing.assert_frame_equal(back.table, lib.table)
+    assert back.card["csv_sha256"] == lib.card["csv_sha256"]
+    a = lib.infer({"mean_p": 3.9, "var_p": 0.004, "p6": 0.7})
+    b = back.infer({"mean_p": 3.9, "var_p": 0.004, "p6": 0.7})
+    assert a == {**b, "library": a["library"]}
+    # an edited table no longer matches its card
+    text = path.read_text().replace("3.75", "3.76", 1)
+    path.write_text(text)
+    with pytest.raises(LibraryError, match="checksum"):
+        Library.read(path)
+
+
+def test_not_a_library_file(tmp_path):
+    p = tmp_path / "x.csv"
+    p.write_text("a,b\n1,2\n")
+    with pytest.raises(LibraryError, match="lacks column"):
+        Library.load(p)
+    with pytest.raises(LibraryError, match="not found"):
+        Library.load(tmp_path / "missing.csv")
+
+
+def test_scene_toml_without_library_gives_the_command(tmp_path, monkeypatch):
+    monkeypatch.setenv("CVTINFER_CACHE", str(tmp_path / "cache"))
+    scene = tmp_path / "slow.toml"
+    sim.scenes.get("cyclic", p0=4.0, period_steps=100, cycles=1000).to_toml(scene)
+    with pytest.raises(LibraryError, match=r"cvtinfer calibrate --scene .*slow\.toml .*--out .*cache"):
+        Library.load(scene)
+
+
+def test_finalize_card_stores_calibration_and_cv(tmp_path):
+    lib = Library(synthetic_table(seeds=2), {"name": "syn2", "scene": "static"})
+    inf = lib.finalize_card(k=8)
+    assert set(inf["calibration"]["q"]) == {"e", "p0", "p0_eff"}
+    assert 0 < inf["cv"]["all"]["mae_e"] < 0.2 and 0.8 < inf["cv"]["all"]["phase_acc"] <= 1
+    json.dumps(lib.card, allow_nan=False)
+    # the card's calibration is what the model then uses
+    assert lib.model().calibration == inf["calibration"]
