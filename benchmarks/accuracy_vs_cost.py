@@ -8,8 +8,8 @@ Factors (one at a time around a base, subsampled so that the sweep stays afforda
   subset *is* the library a smaller build would have produced; its cost is the dense build's CPU
   time per tissue times the tissues kept;
 * **cells per tissue** (64 ... 1024) and **preparation/relaxation steps** (x1/4 ... x2) -- built
-  here on a coarse grid (p0 3.7:4.9:0.2, e 0:0.5:0.1, 2 seeds), compared with the same coarse
-  grid cut from the dense library.
+  here on a coarse grid (p0 3.7:4.9:0.2, e 0:0.5:0.1, 1 seed, one image view ``img24``); the
+  build with 256 cells and x1 steps is their common base.
 
 Every library is scored on the same held-out rendered raw images (256 cells, the paper's
 protocol, random off-grid p0 and e, unseen seeds; ``bench_inference_e2e.py``).
@@ -36,7 +36,8 @@ import pandas as pd
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_inference_e2e import RESULTS, evaluate, holdout_set, summary  # noqa: E402
 
-COARSE = {"p0": "3.7:4.9:0.2", "e": "0:0.5:0.1", "seeds": 2}
+COARSE = {"p0": "3.7:4.9:0.2", "e": "0:0.5:0.1", "seeds": 1}
+COARSE_VIEW = "img24"
 STEP_KEYS = ("prep_motility_steps", "prep_relax_steps", "steps", "ramp_steps")
 STEP_BASE = {"prep_motility_steps": 3000, "prep_relax_steps": 3000, "steps": 5000, "ramp_steps": 1000}
 
@@ -70,12 +71,13 @@ def score(table: pd.DataFrame, card: dict, hold: pd.DataFrame, name: str) -> dic
 
 
 def build(name: str, overrides: dict, workers: int) -> tuple[pd.DataFrame, dict]:
-    from cvtinfer.calibrate import calibrate
+    from cvtinfer.calibrate import DEFAULT_VIEWS, calibrate
 
     out = RESULTS / "sweep" / f"{name}.csv"
+    views = [v for v in DEFAULT_VIEWS if v.name in ("exact", COARSE_VIEW)]
     if not out.exists():
         calibrate("static", out, p0=COARSE["p0"], e=COARSE["e"], seeds=COARSE["seeds"], workers=workers,
-                  overrides=overrides, progress=True, resume=True)
+                  overrides=overrides, views=views, progress=True, resume=True)
     return pd.read_csv(out), json.loads(out.with_suffix(".json").read_text())
 
 
@@ -84,7 +86,7 @@ def main(argv=None):
     ap.add_argument("--dense", default=str(Path(__file__).resolve().parents[1] / "models" / "static.csv"))
     ap.add_argument("--n", type=int, default=100, help="held-out images")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--cells", default="64,128,1024")
+    ap.add_argument("--cells", default="64,256,1024")
     ap.add_argument("--step-factors", default="0.25,0.5,2")
     ap.add_argument("--plot-only", action="store_true")
     a = ap.parse_args(argv)
@@ -121,10 +123,7 @@ def main(argv=None):
         for es in sorted({e_step, 2 * e_step}):
             t = subset(dense.table, e_step=es)
             add("e_step", es, t, cpu_per * t.groupby(["p0", "e", "seed"]).ngroups, card)
-        # coarse-grid builds: cells and steps, against the coarse cut of the dense library
-        coarse = subset(dense.table, p0_step=0.2, e_step=0.1, seeds=2, p0_max=4.9)
-        add("coarse", "256x1", coarse, cpu_per * coarse.groupby(["p0", "e", "seed"]).ngroups, card,
-            "coarse grid cut from the dense library")
+        # coarse-grid builds (one image view): cells and steps; cells=256 x1 steps is their base
         for c in [int(x) for x in a.cells.split(",") if x]:
             t, cc = build(f"cells{c}", {"n_cells": c}, a.workers)
             add("cells", c, t, cc["cpu_s"], {**cc, "inference": card.get("inference", {})}, "coarse grid")

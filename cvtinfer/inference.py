@@ -60,7 +60,8 @@ COVERAGE = 0.90
 # Scale-free observables, in order of preference; any column of the table whose name is here
 # (or matches a prefix below) is a candidate feature.
 _FEATURES = (
-    "mean_p", "var_p", "p6", "delta_cvt", "eq", "area_cv", "mu2", "frac_4fold", "eq_steepness",
+    "mean_p", "var_p", "p6", "delta_cvt", "eq", "area_cv", "mean_n", "mu2", "frac_4fold", "eq_steepness",
+    "eq_voronoi", "p_nn_corr", "n_nn_corr", "aw_a",
 )
 _FEATURE_PREFIXES = ("pn_", "p_q", "dcvt_q", "corr_", "nn_", "neighbour_", "neighbor_")
 # Never features: bookkeeping, truth, and anything carrying a length.

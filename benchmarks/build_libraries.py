@@ -1,0 +1,141 @@
+"""Build the shipped calibration libraries in ``models/`` with their model cards (JSON + .md).
+
+Run (both cores, about 10 + 10 minutes on an idle 2-core machine)::
+
+    python benchmarks/build_libraries.py            # static and cyclic
+    python benchmarks/build_libraries.py static     # one of them
+
+Each library is built with :func:`cvtinfer.calibrate.calibrate` (resumable: rerun after a kill),
+then fitted, conformally calibrated and cross-validated (grouped by seed) into its card.
+End-to-end figures on held-out raw images come from ``bench_inference_e2e.py`` and are merged
+into the card when ``benchmarks/results/library/e2e_<name>_summary.csv`` exists.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = ROOT / "models"
+RESULTS = ROOT / "benchmarks" / "results" / "library"
+
+#: What each shipped library is built from. Grids are START:STOP:STEP, both ends included.
+SPECS = {
+    "static": {
+        "scene": "static", "p0": "3.7:5.0:0.1", "e": "0:0.5:0.05", "seeds": 2, "method": "knn", "k": 10,
+        "area_pins_e": True,
+        "protocol": "Paper's static scene: 256 cells, honeycomb start; 3000 steps with self-propelled cells "
+                    "(v0 = 1, Dr = 1) and 3000 of relaxation (zeta = 1); isotropic stretch of coordinates and box "
+                    "to 1 + e over 1000 steps, held to 5000 steps; dt = 0.01, KA = KP = 1, A0 = 1.",
+    },
+    "cyclic": {
+        "scene": "static_surrogate", "card_scene": "cyclic", "p0": "3.7:5.0:0.1", "e": "0:0.5:0.1", "seeds": 2,
+        "method": "knn", "k": 10, "area_pins_e": False,
+        "protocol": "Cyclic stretch (paper: sinusoid between 1 and 1 + e, period 50 steps, zeta = 100, ends "
+                    "unstretched) represented by the simulator's static surrogate: the static scene at "
+                    "e_h = sqrt(1 + e) - 1 (the fast-cycle average of the stretch felt by the perimeter term). "
+                    "p0_eff = p0 / sqrt(1 + e). Shape observables are scale-free, so the surrogate's stretched "
+                    "final state and the cyclic scene's unstretched one measure alike.",
+    },
+}
+
+
+def build(name: str, workers: int = 2) -> dict:
+    from cvtinfer.calibrate import calibrate
+    from cvtinfer.library import Library
+
+    spec = SPECS[name]
+    out = MODELS / f"{name}.csv"
+    t0 = time.perf_counter()
+    calibrate(spec["scene"], out, p0=spec["p0"], e=spec["e"], seeds=spec["seeds"], workers=workers, resume=True)
+    wall = time.perf_counter() - t0
+    lib = Library.read(out)
+    t1 = time.perf_counter()
+    lib.finalize_card(method=spec["method"], k=spec["k"])
+    lib.card["fit_s"] = time.perf_counter() - t1
+    lib.card["wall_s_build"] = wall
+    lib.card["protocol"] = spec["protocol"]
+    lib.card["area_pins_e"] = spec["area_pins_e"]
+    if "card_scene" in spec:
+        lib.card["built_from_scene"] = spec["scene"]
+        lib.card["scene"] = spec["card_scene"]
+    lib.card["build_command"] = f"python benchmarks/build_libraries.py {name}"
+    lib.card["cli_equivalent"] = (f"cvtinfer calibrate --scene {spec['scene']} --p0 {spec['p0']} --e {spec['e']} "
+                                  f"--seeds {spec['seeds']} --out {name}.csv")
+    e2e = RESULTS / f"e2e_{name}_summary.csv"
+    if e2e.exists():
+        s = pd.read_csv(e2e, index_col=0)
+        lib.card["end_to_end"] = {idx: {c: (None if pd.isna(v) else float(v)) for c, v in row.items()}
+                                  for idx, row in s.to_dict("index").items()}
+    notes = MODELS / f"{name}.notes.json"
+    if notes.exists():
+        lib.card.update(json.loads(notes.read_text()))
+    lib.save(out)
+    write_markdown(lib.card, MODELS / f"{name}.md")
+    return lib.card
+
+
+def _fmt(v, nd=3):
+    return "n/a" if v is None else f"{v:.{nd}f}"
+
+
+def write_markdown(card: dict, path: Path) -> None:
+    inf = card.get("inference", {})
+    g = card["grid"]
+    lines = [
+        f"# Model card: `{card['name']}` calibration library",
+        "",
+        f"- **Scene**: `{card['scene']}` (protocol hash `{card['protocol_hash']}`). {card.get('protocol', '')}",
+        f"- **Grid**: p0 {g['p0'][0]}–{g['p0'][-1]} ({len(g['p0'])} values), e {g['e'][0]}–{g['e'][-1]} "
+        f"({len(g['e'])} values), {g['seeds']} seeds per point; {card['n_tissues']} tissues "
+        f"({card.get('n_failed', 0)} failed to simulate and are absent), {card['n_rows']} rows.",
+        "- **Measured like images**: every tissue is measured as the exact periodic network (view `exact`, "
+        "diagnostics only) and as three rendered raw micrographs (`img16`, `img24`, `img36`: cell diameter 16/24/36 px, "
+        "SNR 6/10/15) segmented and measured by `cvtinfer.analyze(image, kind='raw')`, exactly as a user's image. "
+        "The model is fitted on the image views.",
+        f"- **Cost**: {card['cpu_s'] / 60:.1f} CPU-minutes to generate "
+        f"({_fmt(card.get('wall_s_build'), 0)} s wall for the last run); refit at load {_fmt(card.get('fit_s'), 1)} s.",
+        f"- **Model**: `{inf.get('method')}` (k = {inf.get('k')}) on {len(inf.get('features', []))} standardised, "
+        "scale-free observables; 90 % normalised conformal intervals; p_solid from the neighbours' phases.",
+        f"- **Version**: cvtinfer {card.get('version')}; CSV SHA-256 `{card.get('csv_sha256')}`.",
+        "",
+        "## Accuracy",
+        "",
+        "| evaluation | part | n | MAE e | MAE p0 | MAE p0_eff | phase acc | cover e | cover p0 | cover p0_eff |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for label, block in (("CV (grouped by seed)", inf.get("cv", {})), ("end to end, raw images", card.get("end_to_end", {}))):
+        for part in ("all", "solid", "fluid"):
+            r = block.get(part)
+            if not r:
+                continue
+            lines.append(f"| {label} | {part} | {int(r['n'])} | {_fmt(r.get('mae_e'))} | {_fmt(r.get('mae_p0'))} | "
+                         f"{_fmt(r.get('mae_p0_eff'))} | {_fmt(r.get('phase_acc'))} | {_fmt(r.get('cover_e'), 2)} | "
+                         f"{_fmt(r.get('cover_p0'), 2)} | {_fmt(r.get('cover_p0_eff'), 2)} |")
+    for key in ("defaults_rationale", "limitations", "surrogate"):
+        if card.get(key):
+            lines += ["", f"## {key.replace('_', ' ').capitalize()}", "", card[key]]
+    lines += ["", f"Regenerate: `{card.get('build_command')}` (or `{card.get('cli_equivalent')}`).", ""]
+    path.write_text("\n".join(lines))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("names", nargs="*", default=list(SPECS))
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--card-only", action="store_true", help="refit and rewrite cards of existing libraries")
+    a = ap.parse_args(argv)
+    for name in a.names:
+        card = build(name, a.workers)
+        cv = card["inference"]["cv"]["all"]
+        print(f"{name}: {card['n_tissues']} tissues, {card['cpu_s'] / 60:.1f} CPU-min; CV MAE e {cv['mae_e']:.3f}, "
+              f"p0_eff {cv['mae_p0_eff']:.3f}, phase {cv['phase_acc']:.3f}")
+
+
+if __name__ == "__main__":
+    main()
