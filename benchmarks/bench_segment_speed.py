@@ -1,0 +1,115 @@
+"""Speed of the image front end on a 2048 x 2048 synthetic junction image.
+
+Times, side by side in one run (best of ``--repeat``):
+
+* raw image -> labels (:func:`cvtinfer.segment.segment_raw`)
+* labels -> network (:func:`cvtinfer.labels.network_from_labels`)
+* raw -> labels -> network -> observables (``measure(extended=False)``)
+* ``skimage.segmentation.watershed`` alone on the same elevation and seeds, and our
+  bucket-queue watershed on the same input (the flooding step we replace)
+
+Targets (issue 4): raw -> network <= 3 s, labels -> network <= 0.5 s.
+Writes ``benchmarks/results/segment/speed.csv`` and ``speed.md``.
+
+Run: ``python benchmarks/bench_segment_speed.py [--size 2048] [--repeat 3]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from cvtinfer._seg_kernels import watershed_levels
+from cvtinfer._seg_synthetic import simple_render, voronoi_tissue
+from cvtinfer.labels import network_from_labels
+from cvtinfer.segment import _blur, _local_minima, _normalise, _ridge, segment_raw
+
+OUT = Path(__file__).resolve().parent / "results" / "segment"
+
+
+def best_of(fn, repeat):
+    times = []
+    out = None
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return min(times), out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--size", type=int, default=2048)
+    ap.add_argument("--cell", type=float, default=26.0, help="cell diameter (sqrt of mean area), px")
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    n = int(args.size**2 / args.cell**2)
+    seeds, labels = voronoi_tissue(n, (args.size, args.size), seed=0, lloyd=2)
+    img = simple_render(labels, snr=8, blur=1.2)
+    # warm up the numba kernels (compilation is cached, but the first call still loads them)
+    small = segment_raw(img[:256, :256], cell_diameter=args.cell)[0]
+    network_from_labels(small)
+
+    rows = []
+    t_seg, (lab, info) = best_of(lambda: segment_raw(img, cell_diameter=args.cell), args.repeat)
+    rows.append(("raw -> labels (cell_diameter given)", t_seg))
+    t_seg_est, _ = best_of(lambda: segment_raw(img), 1)
+    rows.append(("raw -> labels (cell_diameter estimated)", t_seg_est))
+    t_net, net = best_of(lambda: network_from_labels(lab), args.repeat)
+    rows.append(("labels -> network (segmented, touching labels)", t_net))
+    t_net_exact, _ = best_of(lambda: network_from_labels(labels), args.repeat)
+    rows.append(("labels -> network (exact labels)", t_net_exact))
+    gap = labels.copy()
+    b = np.zeros(labels.shape, bool)
+    b[:, 1:] |= labels[:, 1:] != labels[:, :-1]
+    b[1:, :] |= labels[1:, :] != labels[:-1, :]
+    gap[b] = 0
+    t_net_gap, _ = best_of(lambda: network_from_labels(gap), args.repeat)
+    rows.append(("labels -> network (1-px junction lines)", t_net_gap))
+    try:
+        from cvtinfer.observables import measure
+
+        t_obs, _ = best_of(lambda: measure(net, extended=False), args.repeat)
+    except Exception as exc:  # noqa: BLE001 - observables belong to another module; report, do not fail
+        print(f"measure() unavailable: {exc}")
+        t_obs = float("nan")
+    rows.append(("observables measure(extended=False)", t_obs))
+    rows.append(("raw -> labels -> network -> observables", t_seg + t_net + t_obs))
+
+    # the flooding step alone: skimage vs ours on identical elevation and seeds
+    from skimage.segmentation import watershed
+
+    x = _normalise(img)
+    x = x - _blur(x, args.cell)
+    x = x / (np.sqrt(_blur(x * x, args.cell)) + 1e-3)
+    ridge = _ridge(x, float(np.clip(args.cell / 16, 1, 3)))
+    ridge /= max(float(np.percentile(ridge, 99.5)), 1e-6)
+    np.clip(ridge, 0, 1, out=ridge)
+    seeds_img = _local_minima(_blur(ridge, args.cell / 6), max(2, int(round(args.cell / 3))))
+    elev = (ridge * 1023).astype(np.int32)
+    t_sk, ref = best_of(lambda: watershed(elev, seeds_img, connectivity=1), args.repeat)
+    t_ours, ours = best_of(lambda: watershed_levels(elev, seeds_img.copy(), 1024), args.repeat)
+    agree = float(np.mean(ref == ours))
+    rows.append(("skimage.segmentation.watershed alone", t_sk))
+    rows.append(("cvtinfer bucket-queue watershed alone", t_ours))
+
+    OUT.mkdir(parents=True, exist_ok=True)
+    lines = ["step,seconds"] + [f"{name},{t:.4f}" for name, t in rows]
+    (OUT / "speed.csv").write_text("\n".join(lines) + "\n")
+    md = [f"# Front-end speed, {args.size}x{args.size} synthetic image, {n} cells of {args.cell:g} px",
+          "", "Best of %d runs, one process, measured side by side in one run." % args.repeat, "",
+          "| step | s |", "|---|---|"]
+    md += [f"| {name} | {t:.3f} |" for name, t in rows]
+    md += ["", f"Our watershed vs skimage on identical input: {agree:.2%} of pixels get the same label; "
+           f"ours is {t_sk / t_ours:.1f}x faster.",
+           f"Segmented {int(lab.max())} regions ({n} true cells); network {net.n_cells} cells, "
+           f"{int((~net.border).sum())} interior."]
+    (OUT / "speed.md").write_text("\n".join(md) + "\n")
+    print("\n".join(md))
+
+
+if __name__ == "__main__":
+    main()
