@@ -51,9 +51,15 @@ _OPTIONAL = ("box", "border", "meta")
 
 
 def _segment_sum(values: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    """Sum ``values`` (M, ...) over the segments given by ``offsets`` (C+1,)."""
-    csum = np.concatenate([np.zeros((1,) + values.shape[1:]), np.cumsum(values, axis=0)])
-    return csum[offsets[1:]] - csum[offsets[:-1]]
+    """Sum ``values`` (M, ...) over the segments given by ``offsets`` (C+1,).
+
+    Per-segment sums (``reduceat``; every cell has >= 3 entries), not differences of one global
+    cumulative sum, which lose every digit of a tiny cell next to large ones (a cell of area
+    1e-18 among unit cells came out as 0, or negative and was then reversed).
+    """
+    if offsets.size < 2:
+        return np.zeros((0,) + values.shape[1:])
+    return np.add.reduceat(values, offsets[:-1], axis=0)
 
 
 class Network:
