@@ -17,9 +17,9 @@ Method
    counter-clockwise in x/y); the clusters passed, in order, are its polygon, and the
    cracks between two clusters are the boundary points of that edge.
 4. **Sub-pixel positions.** For every vertex, a line is fitted (total least squares) to
-   the boundary points of each incident edge in the half of the edge nearest the vertex
-   (leaving out the first pixel); the vertex is the least-squares intersection of those
-   lines. This removes the pixel-corner floor that vertices on the pixel grid put under
+   the boundary points of each incident edge (the whole edge, leaving out the pixel next to
+   either vertex: edges are straight in the vertex model); the vertex is the least-squares
+   intersection of those lines. This removes the pixel-corner floor that vertices on the pixel grid put under
    Δ_CVT (about 0.5 px / √A).
 5. **Short edges.** Edges shorter than ``min_edge * sqrt(<A>)`` are collapsed (their
    vertices merged, positions refitted); 4-fold vertices are kept and counted, or split.
@@ -47,8 +47,10 @@ from cvtinfer.network import Network
 
 __all__ = ["network_from_labels", "fill_junctions", "label_vertices"]
 
-_EXCLUDE_NEAR_VERTEX = 1.0
-FULL = True  # px: boundary points closer than this to a vertex are not fitted
+_EXCLUDE_NEAR_VERTEX = 1.0  # px: boundary points closer than this to a vertex are not fitted
+# Fit each edge's line to the whole edge (True; best for straight edges) or only to the
+# half next to the vertex (False; follows curved junctions, ~2x noisier on straight ones).
+_WHOLE_EDGE = True
 
 
 def network_from_labels(
@@ -408,7 +410,7 @@ def _refine(v0, loop_ids, loop_off, crack_xy, crack_cell, crack_seg, keep):
     da = np.hypot(*(xy - v0[ka]).T)
     db = np.hypot(*(xy - v0[kb]).T)
     far_ok = (da >= _EXCLUDE_NEAR_VERTEX) & (db >= _EXCLUDE_NEAR_VERTEX)
-    if FULL:
+    if _WHOLE_EDGE:
         grp = np.concatenate([2 * g, 2 * g + 1])
         vert = np.concatenate([ka, kb])
         xy = np.concatenate([xy, xy])
