@@ -43,7 +43,7 @@ import numpy as np
 
 from cvtinfer.cvt import EQ_PAIRS, EQ_SIGMA, DeltaCVT, delta_cvt, eq_steepness
 from cvtinfer.errors import InputError
-from cvtinfer.polygon import polygon_is_simple, polygon_moments, ring_coordinates
+from cvtinfer.polygon import polygon_is_simple, polygon_moments, polygon_perimeter, ring_coordinates
 
 __all__ = ["measure", "cell_table", "OBSERVABLES", "as_network"]
 
@@ -81,7 +81,7 @@ OBSERVABLES: dict[str, str] = {
     "n_cells_total": "cells in the network",
     "n_border": "cells left out as border (flagged, or on an open network with an edge facing the outside)",
     "n_self_intersecting": "cells whose outline crosses or touches itself (left out)",
-    "n_degenerate": "simple cells of zero area (left out)",
+    "n_degenerate": "cells of zero area: collapsed to a point, or simple with A <= 1e-14 P² (left out)",
     "n_dcvt_cells": "cells entering Δ_CVT",
     "dcvt_frac_swapped": "fraction of Δ_CVT cell-vertex entries resolved by the swapped-junction rule",
     "dcvt_frac_fallback": "fraction of Δ_CVT cell-vertex entries resolved by the nearest-Voronoi-vertex fallback",
@@ -149,14 +149,20 @@ def _cells(net: Any) -> _Cells:
     offsets = np.asarray(net.cell_offsets)
     rel = ring_coordinates(net)
     area, cen_rel, polar = polygon_moments(rel, offsets)
-    perimeter = np.asarray(net.cell_perimeter())
+    perimeter = polygon_perimeter(rel, offsets)
     first = np.asarray(net.vertices)[np.asarray(net.cell_vertices)[offsets[:-1]]]
     centroid = cen_rel + first
     if net.periodic:
         centroid = np.mod(centroid, np.asarray(net.box))
     simple = polygon_is_simple(rel, offsets)
+    # collapsed: all vertices of the cell (numerically) in one point
+    lo = np.minimum.reduceat(rel, offsets[:-1], axis=0)
+    hi = np.maximum.reduceat(rel, offsets[:-1], axis=0)
+    diam = np.hypot(*(hi - lo).T)
+    collapsed = diam <= 1e-9 * max(float(np.median(diam)), 1e-300)
     with np.errstate(invalid="ignore"):
-        degenerate = simple & ~(area > 1e-14 * perimeter**2)
+        degenerate = collapsed | (simple & ~(area > 1e-14 * perimeter**2))
+    simple |= collapsed  # counted as degenerate, not as self-intersecting
     nb = _entry_neighbours(net)
     # corner = the neighbour across the edge changes at this vertex
     prev = np.empty_like(net.next_entry)

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["ring_coordinates", "polygon_moments", "polygon_is_simple", "next_in_ring"]
+__all__ = ["ring_coordinates", "polygon_moments", "polygon_perimeter", "polygon_is_simple", "next_in_ring"]
 
 
 def next_in_ring(offsets: np.ndarray) -> np.ndarray:
@@ -72,8 +72,9 @@ def ring_coordinates(net: Any) -> np.ndarray:
 
 
 def _segment_sum(values: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    csum = np.concatenate([np.zeros((1,) + values.shape[1:]), np.cumsum(values, axis=0)])
-    return csum[offsets[1:]] - csum[offsets[:-1]]
+    """Per-polygon sums (non-empty segments). ``reduceat``, not a global cumsum: a cumsum
+    difference loses the digits of a tiny cell next to large ones."""
+    return np.add.reduceat(values, offsets[:-1], axis=0)
 
 
 def polygon_moments(coords: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -120,6 +121,14 @@ def polygon_moments(coords: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray
     rel[zero] = np.nan
     polar[zero] = np.nan
     return area, rel + coords[offsets[:-1]], polar
+
+
+def polygon_perimeter(coords: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """(C,) perimeter of every polygon of unwrapped ``coords`` (see :func:`polygon_moments`)."""
+    coords = np.asarray(coords, dtype=np.float64)
+    offsets = np.asarray(offsets, dtype=np.int64)
+    d = coords[next_in_ring(offsets)] - coords
+    return _segment_sum(np.hypot(d[:, 0], d[:, 1]), offsets)
 
 
 def _pairs(k: int) -> tuple[np.ndarray, np.ndarray]:
