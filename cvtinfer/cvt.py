@@ -110,7 +110,10 @@ def _qhull(points: np.ndarray, what: str):
     if len(points) < 3:
         raise InputError(f"{what}: {len(points)} point(s); a Voronoi diagram needs at least three centroids")
     try:
-        return Delaunay(points)
+        # Centred first: Qhull's tolerances scale with the coordinates' magnitude, so cells of
+        # size 1 at x ~ 1e7 (or 1e-3 at 1e4) were merged as "coincident" and dropped.
+        # Only the simplices / hull indices are used, which translation leaves unchanged.
+        return Delaunay(points - points.mean(axis=0))
     except QhullError as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else "degenerate input"
         raise InputError(
