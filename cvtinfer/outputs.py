@@ -61,8 +61,8 @@ def vertex_table(net: Network) -> pd.DataFrame:
     --------
     >>> from cvtinfer.network import Network
     >>> net = Network.from_polygons([[[0, 0], [1, 0], [1, 1], [0, 1]], [[1, 0], [2, 0], [2, 1], [1, 1]]])
-    >>> vertex_table(net)["n_cells_meeting"].tolist()
-    [1, 1, 2, 2, 1, 1]
+    >>> sorted(vertex_table(net)["n_cells_meeting"].tolist())
+    [1, 1, 1, 1, 2, 2]
     """
     return pd.DataFrame(
         {

@@ -232,7 +232,7 @@ def render_network(
     --------
     >>> from cvtinfer.render import render_network, voronoi_network
     >>> r = render_network(voronoi_network(64, seed=1, lloyd=5), cell_diameter_px=16, seed=2)
-    >>> r.image.dtype.name, r.labels.max() == r.network.n_cells
+    >>> r.image.dtype.name, int(r.labels.max()) == r.network.n_cells
     ('float32', True)
     """
     if not isinstance(net, Network):
