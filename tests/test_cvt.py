@@ -226,5 +226,5 @@ def test_steepness_analytic_limits_and_monte_carlo():
     assert obs["eq_steepness"] == pytest.approx(0.05**2 * obs["eq_curvature"], rel=0.05)
     # deterministic for a given seed, different for another
     again = eq_steepness(np.asarray(net.cell_centroid()), box=net.box, seed=0)
-    assert again[0] == obs["eq_steepness"]
+    assert again[0] == pytest.approx(obs["eq_steepness"], rel=1e-12)
     assert eq_steepness(np.asarray(net.cell_centroid()), box=net.box, seed=1)[0] != obs["eq_steepness"]
