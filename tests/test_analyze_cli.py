@@ -31,6 +31,8 @@ class FakeLibrary:
             "p0_eff": {"value": 3.2, "low": 3.1, "high": 3.3},
             "phase": "solid", "p_solid": 0.97, "in_distribution": False,
             "why_out_of_distribution": "far from the library",
+            "identifiable": {"e": True, "p0": False, "p0_eff": True, "phase": True,
+                             "note": "p0: the 90 % interval spans 60 % of the library's range"},
         }
 
 
@@ -88,6 +90,7 @@ def test_inference_is_printed_as_a_table(inputs, tmp_path, monkeypatch):
     assert "inference" in out and "p0_eff" in out and "solid" in out and "0.250" in out
     assert "[0.150, 0.350]" in out
     assert "far from the library" in out
+    assert "identified" in out and "p0: the 90 % interval spans 60 %" in out
     doc = json.loads((tmp_path / "a_labels.json").read_text())
     assert doc["inference"]["phase"] == "solid"
     invoke(inputs / "a_labels.tif", "--library", "my_lib.csv", "--no-plot", "--out", tmp_path)

@@ -229,19 +229,28 @@ def _print_single(con, res, written) -> None:
     con.print(t)
     inf = res.inference
     if inf:
+        ident = inf.get("identifiable") if isinstance(inf.get("identifiable"), dict) else {}
         ti = Table(title=f"inference (scene {inf.get('scene', '?')}, library {inf.get('library', '?')})",
                    title_justify="left")
         ti.add_column("quantity")
         ti.add_column("value", justify="right")
         ti.add_column("90 % interval", justify="right")
+        ti.add_column("identified", justify="center")
+
+        def yes(key):
+            v = ident.get(key)
+            return "–" if v is None else ("yes" if v else "no")
+
         for key in ("e", "p0", "p0_eff"):
             q = inf.get(key)
             if isinstance(q, dict):
-                ti.add_row(key, _fmt(q.get("value")), f"[{_fmt(q.get('low'))}, {_fmt(q.get('high'))}]")
-        ti.add_row("phase", str(inf.get("phase", "–")), f"P(solid) = {_fmt(inf.get('p_solid'), 2)}")
+                ti.add_row(key, _fmt(q.get("value")), f"[{_fmt(q.get('low'))}, {_fmt(q.get('high'))}]", yes(key))
+        ti.add_row("phase", str(inf.get("phase", "–")), f"P(solid) = {_fmt(inf.get('p_solid'), 2)}", yes("phase"))
         ind = inf.get("in_distribution")
         if ind is not None:
-            ti.add_row("in distribution", "yes" if ind else "NO", str(inf.get("why_out_of_distribution") or ""))
+            ti.add_row("in distribution", "yes" if ind else "NO", str(inf.get("why_out_of_distribution") or ""), "")
         con.print(ti)
+        if ident.get("note"):
+            con.print(f"note: {ident['note']}", markup=False)
     for k, p in written.items():
         con.print(f"wrote {p}", markup=False, highlight=False)
