@@ -234,3 +234,14 @@ def test_public_api_names(rendered):
     assert isinstance(res, AnalysisResult)
     assert cvtinfer.AnalysisResult is AnalysisResult
     assert cvtinfer.render_network is render_network
+
+
+def test_periodic_network_input_plots_without_an_image(tmp_path):
+    net = voronoi_network(49, seed=3, lloyd=5)
+    res = analyze(net, infer=False)
+    assert res.observables["n_cells"] == 49  # every cell of a periodic tissue counts
+    fig = res.plot()
+    ax = fig.axes[0]
+    assert ax.get_xlim() == pytest.approx((-0.14, 7.14), abs=0.01)
+    paths = res.save(tmp_path)
+    assert load_network(paths["network"]).periodic
