@@ -1,0 +1,135 @@
+"""Speed of ``cvtinfer.observables.measure`` on a 256-cell periodic tissue and a 10 000-cell image network.
+
+Targets (issue 3): 256-cell periodic ≤ 5 ms, 10 000-cell open network ≤ 0.5 s, after warm-up.
+Every figure is also given as a ratio to ``scipy.spatial.Voronoi`` alone on the same centroids,
+timed side by side in the same run, because absolute times on a shared machine are noisy.
+
+Each repetition measures a *fresh* :class:`~cvtinfer.network.Network` built from the arrays
+(as the library does for every simulated tissue), so cached geometry does not flatter it.
+
+Run::
+
+    python benchmarks/bench_measure.py            # Lloyd-relaxed Voronoi tissues (deterministic)
+    python benchmarks/bench_measure.py --sim      # the 256-cell tissue from sim (static, p0 3.9, e 0.2)
+    python benchmarks/bench_measure.py --quick    # fewer repetitions
+
+Writes ``benchmarks/results/measure/bench_measure.csv`` and ``.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import Voronoi
+
+from cvtinfer.cvt import voronoi_network, voronoi_of_centroids
+from cvtinfer.network import Network
+from cvtinfer.observables import measure
+
+OUT = Path(__file__).resolve().parent / "results" / "measure"
+
+
+def lloyd_points(n: int, steps: int, seed: int, periodic: bool) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    L = np.sqrt(n)
+    pts = rng.uniform(0, L, (n, 2))
+    box = np.array([L, L])
+    for _ in range(steps):
+        vor = voronoi_of_centroids(pts, box=box)
+        pts = np.mod(vor.region_moments()[1], L)
+    return pts, box if periodic else None
+
+
+def periodic_tissue(use_sim: bool) -> tuple[Network, str]:
+    if use_sim:
+        import sim
+
+        t = sim.simulate(sim.scenes.static(p0=3.9, e=0.2, seed=1, n_cells=256))
+        return Network.from_tissue(t), "sim static p0=3.9 e=0.2 (256 cells)"
+    pts, box = lloyd_points(256, 3, seed=1, periodic=True)
+    return voronoi_network(pts, box=box), "periodic Voronoi, 3 Lloyd steps (256 cells)"
+
+
+def open_network() -> tuple[Network, str]:
+    pts, _ = lloyd_points(10_000, 2, seed=2, periodic=True)  # disordered but cell-like
+    return voronoi_network(pts), "open Voronoi window, 2 Lloyd steps (10 000 generators)"
+
+
+def best_of(fn, reps: int) -> float:
+    times = []
+    for _ in range(reps):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return float(np.median(times)), float(np.min(times))
+
+
+def bench(net: Network, label: str, reps: int) -> list[dict]:
+    arrays = (np.asarray(net.vertices), np.asarray(net.cell_vertices), np.asarray(net.cell_offsets))
+    box = net.box
+
+    def fresh():
+        return Network(*arrays, box=box)
+
+    centroids = np.asarray(net.cell_centroid())
+    measure(fresh())  # warm-up (imports, caches of Qhull)
+    rows = []
+    t_vor = best_of(lambda: Voronoi(centroids), reps)
+    t_net = best_of(fresh, reps)
+    t_fast = best_of(lambda: measure(fresh(), extended=False), reps)
+    t_full = best_of(lambda: measure(fresh(), extended=True), reps)
+    for name, t in (
+        ("scipy Voronoi(centroids) alone", t_vor),
+        ("Network(...) construction", t_net),
+        ("measure(extended=False)", t_fast),
+        ("measure(extended=True)", t_full),
+    ):
+        rows.append(
+            {
+                "network": label,
+                "cells": net.n_cells,
+                "what": name,
+                "median_ms": 1e3 * t[0],
+                "min_ms": 1e3 * t[1],
+                "ratio_to_voronoi": t[0] / t_vor[0],
+            }
+        )
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sim", action="store_true", help="use sim for the 256-cell periodic tissue")
+    ap.add_argument("--quick", action="store_true", help="fewer repetitions")
+    args = ap.parse_args()
+    rows = []
+    net, label = periodic_tissue(args.sim)
+    rows += bench(net, label, reps=10 if args.quick else 40)
+    net, label = open_network()
+    rows += bench(net, label, reps=2 if args.quick else 5)
+
+    import pandas as pd
+
+    df = pd.DataFrame(rows)
+    OUT.mkdir(parents=True, exist_ok=True)
+    df.to_csv(OUT / "bench_measure.csv", index=False)
+    with open(OUT / "bench_measure.md", "w") as fh:
+        fh.write(f"# measure() timings\n\n{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
+                 f"{platform.processor() or platform.machine()}, Python {platform.python_version()}; "
+                 "median over repetitions, each on a freshly built Network (construction included "
+                 "in the measure rows). Shared machine: trust the ratios more than the milliseconds.\n\n")
+        fh.write("| network | cells | what | median ms | min ms | × scipy Voronoi |\n|---|---|---|---|---|---|\n")
+        for r in rows:
+            fh.write(f"| {r['network']} | {r['cells']} | {r['what']} | {r['median_ms']:.2f} | {r['min_ms']:.2f} | "
+                     f"{r['ratio_to_voronoi']:.2f} |\n")
+    with pd.option_context("display.width", 160, "display.max_colwidth", 60):
+        print(df.to_string(index=False, float_format=lambda x: f"{x:.2f}"))
+    print(f"wrote {OUT / 'bench_measure.csv'} and .md")
+
+
+if __name__ == "__main__":
+    main()
