@@ -92,7 +92,7 @@ def _edge_pixels(i, j, d):
 
 
 @njit(cache=True)
-def trace_cells(padded, src, corner_cluster, starts, n_cells, max_cracks):
+def trace_cells(padded, src, has_src, corner_cluster, starts, n_cells, max_cracks):
     """Walk the outer boundary of every cell, listing the vertex clusters it passes.
 
     Parameters
@@ -102,7 +102,9 @@ def trace_cells(padded, src, corner_cluster, starts, n_cells, max_cracks):
         cells are 1..n_cells.
     src : (Hp, Wp, 2) int32
         Source pixel (row, col) of every padded pixel, in padded coordinates (itself unless
-        the pixel was filled from a neighbouring label).
+        the pixel was filled from a neighbouring label). Only read if ``has_src``.
+    has_src : bool
+        False: every pixel is its own source (no junction gaps were filled).
     corner_cluster : (Hp+1, Wp+1) int32
         Vertex-cluster id of every pixel corner, -1 where fewer than three labels meet.
         Corner (i, j) is the top-left corner of pixel (i, j).
@@ -157,8 +159,12 @@ def trace_cells(padded, src, corner_cluster, starts, n_cells, max_cracks):
             if b == 0 or b > n_cells:
                 touches[c] = 1
             if nc < max_cracks:
-                crack_xy[nc, 0] = 0.5 * (src[pi, pj, 1] + src[qi, qj, 1])
-                crack_xy[nc, 1] = 0.5 * (src[pi, pj, 0] + src[qi, qj, 0])
+                if has_src:
+                    crack_xy[nc, 0] = 0.5 * (src[pi, pj, 1] + src[qi, qj, 1])
+                    crack_xy[nc, 1] = 0.5 * (src[pi, pj, 0] + src[qi, qj, 0])
+                else:
+                    crack_xy[nc, 0] = 0.5 * (pj + qj)
+                    crack_xy[nc, 1] = 0.5 * (pi + qi)
                 crack_cell[nc] = c
                 crack_seg[nc] = (nl - loop_start) - 1
                 nc += 1
@@ -278,3 +284,121 @@ def watershed_levels(elev, markers, n_levels):
                 nxt[tail[lq]] = q
             tail[lq] = q
     return markers
+
+
+@njit(cache=True)
+def corner_mask(padded):
+    """(Hp-1, Wp-1) bool: True where the 2x2 window below-right of a corner holds >= 3 labels."""
+    hp, wp = padded.shape
+    out = np.zeros((hp - 1, wp - 1), dtype=np.bool_)
+    for i in range(hp - 1):
+        for j in range(wp - 1):
+            a = padded[i, j]
+            b = padded[i, j + 1]
+            c = padded[i + 1, j]
+            d = padded[i + 1, j + 1]
+            n = 1
+            if b != a:
+                n += 1
+            if c != a and c != b:
+                n += 1
+            if d != a and d != b and d != c:
+                n += 1
+            out[i, j] = n >= 3
+    return out
+
+
+@njit(cache=True)
+def first_pixels(padded, n_cells):
+    """(n_cells, 2) int32: first pixel (raster order) of labels 1..n_cells; -1 if absent."""
+    hp, wp = padded.shape
+    starts = np.full((n_cells, 2), -1, dtype=np.int32)
+    for i in range(hp):
+        for j in range(wp):
+            a = padded[i, j]
+            if 0 < a <= n_cells and starts[a - 1, 0] < 0:
+                starts[a - 1, 0] = i
+                starts[a - 1, 1] = j
+    return starts
+
+
+@njit(cache=True)
+def refine_normal_equations(v0, loop_ids, loop_off, crack_xy, crack_cell, crack_seg, keep, exclude, whole_edge):
+    """Normal equations of the least-squares intersection of the edge lines at every vertex.
+
+    For every loop segment (cell c, segment s from vertex ka to kb) a line is fitted (total
+    least squares) to its boundary points, once per end: with ``whole_edge`` all points
+    farther than ``exclude`` from both ends, otherwise only those nearer that end. Every
+    fitted line (unit normal n, offset n.x = q) adds ``w n n^T`` and ``w q n`` to its
+    vertex, w = points x anisotropy of the scatter (0 for < 3 points or a round scatter).
+
+    Returns
+    -------
+    (n_v, 5) float64: a11, a12, a22, b1, b2 per vertex.
+    """
+    m = loop_ids.size
+    n_v = v0.shape[0]
+    acc = np.zeros((2 * m, 6))  # n, sx, sy, sxx, sxy, syy per (loop entry, end)
+    for q in range(crack_xy.shape[0]):
+        c = crack_cell[q]
+        s = crack_seg[q]
+        if s < 0 or not keep[c]:
+            continue
+        start = loop_off[c]
+        n_sides = loop_off[c + 1] - start
+        g = start + s
+        ka = loop_ids[g]
+        kb = loop_ids[start + (s + 1) % n_sides]
+        x = crack_xy[q, 0]
+        y = crack_xy[q, 1]
+        da = np.hypot(x - v0[ka, 0], y - v0[ka, 1])
+        db = np.hypot(x - v0[kb, 0], y - v0[kb, 1])
+        if da < exclude or db < exclude:
+            continue
+        for e in range(2):
+            if not whole_edge:
+                if (e == 0) != (da <= db):
+                    continue
+            r = 2 * g + e
+            acc[r, 0] += 1.0
+            acc[r, 1] += x
+            acc[r, 2] += y
+            acc[r, 3] += x * x
+            acc[r, 4] += x * y
+            acc[r, 5] += y * y
+    out = np.zeros((n_v, 5))
+    for c in range(loop_off.size - 1):
+        if not keep[c]:
+            continue
+        start = loop_off[c]
+        n_sides = loop_off[c + 1] - start
+        for s in range(n_sides):
+            g = start + s
+            for e in range(2):
+                r = 2 * g + e
+                n = acc[r, 0]
+                if n < 3:
+                    continue
+                mx = acc[r, 1] / n
+                my = acc[r, 2] / n
+                sxx = acc[r, 3] - n * mx * mx
+                sxy = acc[r, 4] - n * mx * my
+                syy = acc[r, 5] - n * my * my
+                tr = sxx + syy
+                if tr <= 0:
+                    continue
+                aniso = np.sqrt((sxx - syy) ** 2 + 4 * sxy * sxy) / tr
+                if aniso <= 0.5:
+                    continue
+                theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)
+                nx = -np.sin(theta)
+                ny = np.cos(theta)
+                w = n * aniso
+                cst = nx * mx + ny * my
+                k = loop_ids[g] if e == 0 else loop_ids[start + (s + 1) % n_sides]
+                out[k, 0] += w * nx * nx
+                out[k, 1] += w * nx * ny
+                out[k, 2] += w * ny * ny
+                out[k, 3] += w * nx * cst
+                out[k, 4] += w * ny * cst
+    return out

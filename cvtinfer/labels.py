@@ -101,8 +101,9 @@ def network_from_labels(
     where = path if path is not None else "<labels>"
     lab = _as_labels(labels, where)
     h, w = lab.shape
-    ids = np.unique(lab)
-    ids = ids[ids > 0]
+    present = np.bincount(lab.ravel() if lab.dtype.kind in "iu" else lab.ravel().astype(np.int64))
+    present[0] = 0
+    ids = np.flatnonzero(present)
     if ids.size == 0:
         raise InputError("label image has no cells (every pixel is 0)", path=where)
     if ids.size == 1:
@@ -223,12 +224,9 @@ def label_vertices(filled: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
     padded[-1, :] = k + 2
     padded[1:-1, 0] = k + 3
     padded[1:-1, -1] = k + 4
-    a = padded[:-1, :-1]
-    b = padded[:-1, 1:]
-    c = padded[1:, :-1]
-    d = padded[1:, 1:]
-    n = 1 + (b != a) + ((c != a) & (c != b)) + ((d != a) & (d != b) & (d != c))
-    inner = n >= 3  # (hp-1, wp-1): corner (i+1, j+1)
+    from cvtinfer._seg_kernels import corner_mask
+
+    inner = corner_mask(padded)  # (hp-1, wp-1): corner (i+1, j+1)
     cl, n_clusters = ndi.label(inner, structure=np.ones((3, 3), dtype=bool))
     corner = np.full((hp + 1, wp + 1), -1, dtype=np.int32)
     corner[1:-1, 1:-1] = cl.astype(np.int32) - 1
@@ -239,33 +237,26 @@ def _build(filled: np.ndarray, src: np.ndarray | None, k: int, *, min_edge: floa
            split_4fold: bool, where: Any):
     from scipy import ndimage as ndi
 
-    from cvtinfer._seg_kernels import trace_cells
+    from cvtinfer._seg_kernels import first_pixels, trace_cells
 
     h, w = filled.shape
     corner, padded, n_clusters = label_vertices(filled)
     if n_clusters < 3:
         raise InputError("no closed cells found: fewer than three points where three labels meet", path=where)
     hp, wp = padded.shape
-    psrc = np.empty((hp, wp, 2), dtype=np.int32)
-    rr, cc = np.mgrid[0:hp, 0:wp]
-    psrc[..., 0] = rr
-    psrc[..., 1] = cc
     if src is not None:
+        psrc = np.empty((hp, wp, 2), dtype=np.int32)
         psrc[1:-1, 1:-1] = src + 1
-    # first pixel (raster order) of every label: its upper neighbour is another label
-    flat = padded.ravel()
-    order_first = np.full(k + 1, -1, dtype=np.int64)
-    cells_flat = np.flatnonzero((flat > 0) & (flat <= k))
-    labs = flat[cells_flat]
-    uniq, first = np.unique(labs, return_index=True)
-    order_first[uniq] = cells_flat[first]
-    starts = np.full((k, 2), -1, dtype=np.int32)
-    ok = order_first[1:] >= 0
-    starts[ok, 0] = order_first[1:][ok] // wp
-    starts[ok, 1] = order_first[1:][ok] % wp
+        for rows, cols in ((0, slice(None)), (hp - 1, slice(None)), (slice(None), 0), (slice(None), wp - 1)):
+            rr, cc = np.meshgrid(np.arange(hp)[rows], np.arange(wp)[cols], indexing="ij")
+            psrc[rows, cols, 0] = rr.reshape(psrc[rows, cols, 0].shape)
+            psrc[rows, cols, 1] = cc.reshape(psrc[rows, cols, 1].shape)
+    else:
+        psrc = np.zeros((1, 1, 2), dtype=np.int32)
+    starts = first_pixels(padded, k)
     n_diff = int((padded[:, 1:] != padded[:, :-1]).sum() + (padded[1:, :] != padded[:-1, :]).sum())
     loop_ids, loop_off, crack_xy, crack_cell, crack_seg, touches, _ = trace_cells(
-        padded, psrc, corner, starts, k, 2 * n_diff + 8)
+        padded, psrc, src is not None, corner, starts, k, 2 * n_diff + 8)
     crack_xy -= 1.0  # padded pixel centres -> image pixel centres (x = col, y = row)
 
     # initial vertex positions: centre of each corner cluster (corner (i, j) at x = j - 1.5, y = i - 1.5)
@@ -276,11 +267,7 @@ def _build(filled: np.ndarray, src: np.ndarray | None, k: int, *, min_edge: floa
 
     sides = np.diff(loop_off)
     # cells whose loop repeats a vertex (spikes, non-simple walks) cannot be polygons
-    simple = sides >= 3
-    for c in np.flatnonzero(simple):
-        s = loop_ids[loop_off[c]:loop_off[c + 1]]
-        if np.unique(s).size != s.size:
-            simple[c] = False
+    simple = (sides >= 3) & ~_has_repeats(loop_ids, loop_off)
 
     vpos = v0.copy()
     if subpixel:
@@ -316,9 +303,8 @@ def _build(filled: np.ndarray, src: np.ndarray | None, k: int, *, min_edge: floa
     # compact: only vertices used by kept cells
     cells = np.flatnonzero(simple)
     sides = np.diff(loop_off)[cells]
-    entries = np.concatenate([np.arange(loop_off[c], loop_off[c + 1]) for c in cells]) if cells.size else \
-        np.zeros(0, dtype=np.int64)
-    cv = loop_ids[entries].astype(np.int64)
+    cell_of_entry = np.repeat(np.arange(loop_off.size - 1), np.diff(loop_off))
+    cv = loop_ids[simple[cell_of_entry]].astype(np.int64)
     used = np.unique(cv)
     remap = np.full(n_v, -1, dtype=np.int64)
     remap[used] = np.arange(used.size)
@@ -355,103 +341,52 @@ def _loop_edges(loop_ids: np.ndarray, loop_off: np.ndarray, keep: np.ndarray) ->
     return loop_ids[sel].astype(np.int64), loop_ids[nxt[sel]].astype(np.int64)
 
 
+def _has_repeats(loop_ids: np.ndarray, loop_off: np.ndarray) -> np.ndarray:
+    """(C,) bool: True for cells whose loop lists a vertex twice."""
+    n_cells = loop_off.size - 1
+    cell_of = np.repeat(np.arange(n_cells), np.diff(loop_off))
+    order = np.lexsort((loop_ids, cell_of))
+    sc, sv = cell_of[order], loop_ids[order]
+    dup = (sc[1:] == sc[:-1]) & (sv[1:] == sv[:-1])
+    out = np.zeros(n_cells, dtype=bool)
+    out[sc[1:][dup]] = True
+    return out
+
+
 def _relabel_loops(root, loop_ids, loop_off, crack_cell, crack_seg):
     """Apply a vertex merge to the loops; drop repeated vertices and re-index crack segments."""
-    new_ids = []
-    new_off = [0]
-    keep = np.ones(loop_off.size - 1, dtype=bool)
-    seg_map_all = np.full(loop_ids.size, -2, dtype=np.int64)
-    for c in range(loop_off.size - 1):
-        s, t = loop_off[c], loop_off[c + 1]
-        ids = root[loop_ids[s:t]]
-        n = ids.size
-        if n == 0:
-            keep[c] = False
-            new_off.append(new_off[-1])
-            continue
-        # segment j (ids[j] -> ids[j+1]) survives if its ends differ; new vertex list
-        same_next = ids == np.roll(ids, -1)
-        kept_idx = np.flatnonzero(~same_next)  # vertices that start a surviving segment
-        if kept_idx.size == 0:
-            keep[c] = False
-            new_off.append(new_off[-1])
-            continue
-        # the new loop: the start vertex of every surviving segment, in order
-        loop = ids[kept_idx]
-        # map old segment j -> new segment index (collapsed segments -> -2)
-        seg_map = np.full(n, -2, dtype=np.int64)
-        seg_map[kept_idx] = np.arange(kept_idx.size)
-        seg_map_all[s:t] = seg_map
-        if loop.size < 3 or np.unique(loop).size != loop.size:
-            keep[c] = False
-        new_ids.append(loop)
-        new_off.append(new_off[-1] + loop.size)
-    loop_ids_new = np.concatenate(new_ids).astype(np.int32) if new_ids else np.zeros(0, np.int32)
-    loop_off_new = np.asarray(new_off, dtype=np.int64)
+    n_cells = loop_off.size - 1
+    sides = np.diff(loop_off)
+    cell_of = np.repeat(np.arange(n_cells), sides)
+    ids = root[loop_ids]
+    nxt = np.arange(1, ids.size + 1)
+    nonempty = sides > 0
+    nxt[loop_off[1:][nonempty] - 1] = loop_off[:-1][nonempty]
+    survive = ids != ids[nxt]  # entry j starts a segment whose ends differ
+    new_sides = np.bincount(cell_of[survive], minlength=n_cells)
+    new_off = np.concatenate([[0], np.cumsum(new_sides)]).astype(np.int64)
+    # new index of every surviving entry within its cell
+    rank = np.cumsum(survive) - 1
+    base = np.concatenate([[0], np.cumsum(survive)])[loop_off[:-1]]
+    seg_map_all = np.where(survive, rank - base[cell_of], -2)
+    loop_ids_new = ids[survive].astype(np.int32)
+    keep = (new_sides >= 3) & ~_has_repeats(loop_ids_new, new_off)
     valid = crack_seg >= 0
     glob = np.where(valid, loop_off[crack_cell] + np.maximum(crack_seg, 0), 0)
-    crack_seg_new = np.where(valid, seg_map_all[glob], -2)
-    return loop_ids_new, loop_off_new, crack_seg_new.astype(np.int32), keep
+    crack_seg_new = np.where(valid, seg_map_all[glob] if glob.size else glob, -2)
+    return loop_ids_new, new_off, crack_seg_new.astype(np.int32), keep
 
 
 def _refine(v0, loop_ids, loop_off, crack_xy, crack_cell, crack_seg, keep):
-    """Least-squares intersection of lines fitted to the half-edges around every vertex."""
-    n_v = v0.shape[0]
-    ok = (crack_seg >= 0) & keep[crack_cell]
-    if not ok.any():
+    """Least-squares intersection of lines fitted to the edges around every vertex."""
+    from cvtinfer._seg_kernels import refine_normal_equations
+
+    if crack_xy.shape[0] == 0:
         return v0
-    cell = crack_cell[ok].astype(np.int64)
-    seg = crack_seg[ok].astype(np.int64)
-    xy = crack_xy[ok]
-    sides = np.diff(loop_off)[cell]
-    g = loop_off[cell] + seg
-    ka = loop_ids[g].astype(np.int64)
-    kb = loop_ids[loop_off[cell] + (seg + 1) % sides].astype(np.int64)
-    da = np.hypot(*(xy - v0[ka]).T)
-    db = np.hypot(*(xy - v0[kb]).T)
-    far_ok = (da >= _EXCLUDE_NEAR_VERTEX) & (db >= _EXCLUDE_NEAR_VERTEX)
-    if _WHOLE_EDGE:
-        grp = np.concatenate([2 * g, 2 * g + 1])
-        vert = np.concatenate([ka, kb])
-        xy = np.concatenate([xy, xy])
-        sel = np.concatenate([far_ok, far_ok])
-    else:
-        near_a = da <= db
-        vert = np.where(near_a, ka, kb)
-        grp = 2 * g + (~near_a)
-        sel = far_ok
-    # one group per (loop segment, end)
-    grp = grp[sel]
-    vert = vert[sel]
-    xy = xy[sel]
-    if grp.size == 0:
-        return v0
-    ug, inv = np.unique(grp, return_inverse=True)
-    gv = np.zeros(ug.size, dtype=np.int64)
-    gv[inv] = vert
-    n = np.bincount(inv, minlength=ug.size).astype(np.float64)
-    mx = np.bincount(inv, xy[:, 0], ug.size) / n
-    my = np.bincount(inv, xy[:, 1], ug.size) / n
-    dx = xy[:, 0] - mx[inv]
-    dy = xy[:, 1] - my[inv]
-    sxx = np.bincount(inv, dx * dx, ug.size)
-    syy = np.bincount(inv, dy * dy, ug.size)
-    sxy = np.bincount(inv, dx * dy, ug.size)
-    # principal direction of the scatter; the normal is perpendicular to it
-    theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)
-    nx, ny = -np.sin(theta), np.cos(theta)
-    # anisotropy: a line fit is only meaningful if the points spread along one direction
-    tr = sxx + syy
-    lam_diff = np.sqrt((sxx - syy) ** 2 + 4 * sxy**2)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        aniso = np.where(tr > 0, lam_diff / tr, 0.0)
-    wgt = np.where((n >= 3) & (aniso > 0.5), n * aniso, 0.0)
-    cst = nx * mx + ny * my
-    a11 = np.bincount(gv, wgt * nx * nx, n_v)
-    a12 = np.bincount(gv, wgt * nx * ny, n_v)
-    a22 = np.bincount(gv, wgt * ny * ny, n_v)
-    b1 = np.bincount(gv, wgt * nx * cst, n_v)
-    b2 = np.bincount(gv, wgt * ny * cst, n_v)
+    eq = refine_normal_equations(np.ascontiguousarray(v0, dtype=np.float64), loop_ids.astype(np.int64),
+                                 loop_off.astype(np.int64), crack_xy, crack_cell, crack_seg,
+                                 np.ascontiguousarray(keep, dtype=np.bool_), _EXCLUDE_NEAR_VERTEX, _WHOLE_EDGE)
+    a11, a12, a22, b1, b2 = eq.T
     # weak pull towards the cluster centre keeps the system regular when lines are parallel
     lam = 1e-3 * (a11 + a22) + 1e-9
     a11 = a11 + lam
@@ -462,11 +397,10 @@ def _refine(v0, loop_ids, loop_off, crack_xy, crack_cell, crack_seg, keep):
     x = (a22 * b1 - a12 * b2) / det
     y = (a11 * b2 - a12 * b1) / det
     # need two well-separated directions: smallest eigenvalue of A relative to its trace
-    trA = a11 + a22
-    lam_min = 0.5 * (trA - np.sqrt((a11 - a22) ** 2 + 4 * a12**2))
-    good = (lam_min > 0.05 * trA) & np.isfinite(x) & np.isfinite(y)
-    moved = np.hypot(x - v0[:, 0], y - v0[:, 1])
-    good &= moved < 3.0
+    tr_a = a11 + a22
+    lam_min = 0.5 * (tr_a - np.sqrt((a11 - a22) ** 2 + 4 * a12**2))
+    good = (lam_min > 0.05 * tr_a) & np.isfinite(x) & np.isfinite(y)
+    good &= np.hypot(x - v0[:, 0], y - v0[:, 1]) < 3.0
     out = v0.copy()
     out[good, 0] = x[good]
     out[good, 1] = y[good]

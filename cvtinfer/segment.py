@@ -228,9 +228,14 @@ def estimate_cell_diameter(image: np.ndarray) -> float:
     Returns
     -------
     float
-        Estimated diameter, clipped to [4, min(H, W) / 2].
+        Estimated diameter, clipped to [4, min(H, W) / 2]; computed on a central crop of at
+        most 768 x 768 px.
     """
     img = np.asarray(image, dtype=np.float32)
+    # a central crop of at most 768 x 768 px holds enough cells for the statistics
+    h0, w0 = img.shape
+    ch, cw = min(h0, 768), min(w0, 768)
+    img = img[(h0 - ch) // 2:(h0 - ch) // 2 + ch, (w0 - cw) // 2:(w0 - cw) // 2 + cw]
     h, w = img.shape
     ridge = _ridge(_normalise(img), 1.5)
     r = ridge - ridge.mean()
@@ -316,9 +321,8 @@ def segment_raw(image: np.ndarray, *, cell_diameter: float | None = None) -> tup
     estimated = cell_diameter is None
     d = estimate_cell_diameter(img) if estimated else float(cell_diameter)
     x = _normalise(img)
-    bg = _blur(x, d)
-    x = x - bg
-    scale = np.sqrt(_blur(x * x, d)) + 1e-3
+    x = x - _blur_large(x, d)
+    scale = np.sqrt(_blur_large(x * x, d)) + 1e-3
     x = x / scale
     sr = float(np.clip(d / 16.0, 1.0, 3.0))
     ridge = _ridge(x, sr)
@@ -330,25 +334,65 @@ def segment_raw(image: np.ndarray, *, cell_diameter: float | None = None) -> tup
     elev = np.ascontiguousarray((_blur(ridge, 0.5 * sr) * (n_levels - 1)).clip(0, n_levels - 1).astype(np.int32))
     labels = watershed_levels(elev, seeds.copy(), n_levels)
     a_cell = np.pi * d * d / 4.0
+    labels, n_tiny = _merge_tiny(labels, 0.15 * a_cell)
     area = np.bincount(labels.ravel())
-    tiny = np.flatnonzero(area < 0.15 * a_cell)
-    tiny = tiny[tiny > 0]
-    if tiny.size:
-        keep_seed = np.ones(area.size, dtype=bool)
-        keep_seed[tiny] = False
-        s2 = np.where(keep_seed[seeds], seeds, 0).astype(np.int32)
-        labels = watershed_levels(elev, s2, n_levels)
-        area = np.bincount(labels.ravel())
     huge = np.flatnonzero(area > 8 * a_cell)
     huge = huge[huge > 0]
-    if huge.size:
-        bad = np.zeros(area.size, dtype=bool)
-        bad[huge] = True
-        labels[bad[labels]] = 0
-    labels, _ = clean_labels(labels)
+    # relabel 1..K (watershed basins grow from one seed pixel, so each is one 4-connected piece)
+    keep = area > 0
+    keep[0] = False
+    keep[huge] = False
+    lut = np.zeros(area.size, dtype=np.int32)
+    lut[keep] = np.arange(1, int(keep.sum()) + 1, dtype=np.int32)
+    labels = lut[labels]
     info = {"cell_diameter": round(d, 2), "cell_diameter_estimated": estimated, "ridge_sigma": round(sr, 2),
-            "seeds": int(seeds.max()), "tiny_merged": int(tiny.size), "huge_removed": int(huge.size)}
+            "seeds": int(seeds.max()), "tiny_merged": n_tiny, "huge_removed": int(huge.size)}
     return labels, info
+
+
+def _blur_large(img: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian blur at a large ``sigma``, computed on a copy downsampled by ~sigma/4."""
+    import cv2
+
+    f = int(max(1, sigma // 4))
+    if f == 1:
+        return _blur(img, sigma)
+    h, w = img.shape
+    small = cv2.resize(img, (max(1, w // f), max(1, h // f)), interpolation=cv2.INTER_AREA)
+    small = _blur(small, sigma / f)
+    return cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
+
+
+def _merge_tiny(labels: np.ndarray, min_area: float) -> tuple[np.ndarray, int]:
+    """Give every region smaller than ``min_area`` to the neighbour it shares most boundary with."""
+    area = np.bincount(labels.ravel())
+    tiny = (area < min_area) & (area > 0)
+    tiny[0] = False
+    n_tiny = int(tiny.sum())
+    if not n_tiny:
+        return labels, 0
+    a = np.concatenate([labels[:, 1:].ravel(), labels[1:, :].ravel()])
+    b = np.concatenate([labels[:, :-1].ravel(), labels[:-1, :].ravel()])
+    diff = a != b
+    a, b = a[diff], b[diff]
+    sel = tiny[a] & (b > 0)
+    src = np.concatenate([a[sel], b[tiny[b] & (a > 0)]])
+    dst = np.concatenate([b[sel], a[tiny[b] & (a > 0)]])
+    if src.size == 0:
+        return labels, 0
+    key = src.astype(np.int64) * (area.size + 1) + dst
+    uk, cnt = np.unique(key, return_counts=True)
+    s_, d_ = uk // (area.size + 1), uk % (area.size + 1)
+    # for every tiny region the neighbour with the largest contact (ties: larger label)
+    order = np.lexsort((d_, cnt, s_))
+    s_, d_ = s_[order], d_[order]
+    last = np.concatenate([s_[1:] != s_[:-1], [True]])
+    lut = np.arange(area.size, dtype=labels.dtype)
+    lut[s_[last]] = d_[last]
+    # a tiny region may be given to another tiny one: follow the chain a few steps
+    for _ in range(4):
+        lut = lut[lut]
+    return lut[labels], n_tiny
 
 
 def _local_minima(img: np.ndarray, min_distance: int) -> np.ndarray:
