@@ -214,7 +214,10 @@ class CentroidVoronoi:
         q = self.triangle_keys(ids, shifts)
         pos = np.searchsorted(skeys, q)
         pos = np.minimum(pos, skeys.size - 1)
-        return np.where(skeys[pos] == q, order[pos], -1)
+        t = np.where(skeys[pos] == q, order[pos], -1)
+        # a flat (collinear) triangle has no Voronoi vertex to offer
+        t[(t >= 0) & ~np.isfinite(self.circumcentres[np.maximum(t, 0), 0])] = -1
+        return t
 
     def incident(self) -> tuple[np.ndarray, np.ndarray]:
         """Triangles around every generator as CSR ``(triangle indices, offsets)`` (unordered)."""
@@ -593,8 +596,31 @@ def delta_cvt(net: Any, *, used: Any = None, centroids: Any = None, area: Any = 
         disp[have] = vdisp[e_vert[have]]
         rule[have] = np.where(vmatched[e_vert[have]], 1, 2)
 
-    # --- four-fold and higher: per entry, triangles with a ∈ t ⊂ S
-    for k in np.flatnonzero(nvc[e_vert] >= 4):
+    # --- four-fold and higher: per entry, the triangles t with a ∈ t ⊂ S
+    four = np.flatnonzero(nvc[e_vert] == 4)
+    if four.size:
+        v, a = e_vert[four], e_cell[four]
+        S = vc_cells[vc_off[v][:, None] + np.arange(4)]
+        other = S != a[:, None]
+        simple4 = (other.sum(axis=1) == 3) & np.all(cell_site[S] >= 0, axis=1)
+        v, a, S, other, idx4 = v[simple4], a[simple4], S[simple4], other[simple4], four[simple4]
+        if idx4.size:
+            o = S[other].reshape(-1, 3)
+            combos = np.stack(
+                [np.stack([a, o[:, i], o[:, j]], axis=1) for i, j in ((0, 1), (0, 2), (1, 2))], axis=1
+            )  # (n, 3 triangles, 3 cells)
+            flat = combos.reshape(-1, 3)
+            at = np.repeat(verts[v], 3, axis=0)
+            tt = vor.find_triangles(cell_site[flat], slot_shift(at, flat)).reshape(-1, 3)
+            found = tt >= 0
+            rel = np.zeros(tt.shape + (2,))
+            rel[found] = vor.minimum_image(vor.circumcentres[tt[found]] - np.repeat(verts[v], 3, axis=0)[found.ravel()])
+            nf = found.sum(axis=1)
+            got = nf > 0
+            mean = rel.sum(axis=1)[got] / nf[got, None]
+            disp[idx4[got]] = np.hypot(mean[:, 0], mean[:, 1])
+            rule[idx4[got]] = 1
+    for k in np.flatnonzero((nvc[e_vert] >= 5) & (rule == 0)):  # rare: a Python loop
         v, a = e_vert[k], e_cell[k]
         S = vc_cells[vc_off[v] : vc_off[v + 1]]
         if np.any(cell_site[S] < 0):
@@ -619,14 +645,16 @@ def delta_cvt(net: Any, *, used: Any = None, centroids: Any = None, area: Any = 
         idx = np.repeat(off[s], cnt) + (np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt))
         dv = vor.minimum_image(np.repeat(verts[e_vert[fb]], cnt, axis=0) - vor.circumcentres[tri[idx]])
         dist = np.hypot(dv[:, 0], dv[:, 1])
-        disp[fb] = np.minimum.reduceat(dist, np.concatenate([[0], np.cumsum(cnt)[:-1]]))
+        disp[fb] = np.fmin.reduceat(dist, np.concatenate([[0], np.cumsum(cnt)[:-1]]))
         rule[fb] = 3
 
     total = np.bincount(e_cell, weights=disp, minlength=C)
     count = np.bincount(e_cell, minlength=C)
     per_cell = np.full(C, np.nan)
-    ok = eligible & (count > 0)
+    ok = eligible & (count > 0) & np.isfinite(total)
     per_cell[ok] = total[ok] / (count[ok] * np.sqrt(area[ok]))
+    if not ok.any():
+        raise InputError(f"Δ_CVT of {C} cells: no eligible cell has a finite displacement (degenerate centroids)")
     eligible = ok
     return DeltaCVT(
         float(per_cell[eligible].mean()),

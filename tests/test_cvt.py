@@ -228,3 +228,34 @@ def test_steepness_analytic_limits_and_monte_carlo():
     again = eq_steepness(np.asarray(net.cell_centroid()), box=net.box, seed=0)
     assert again[0] == pytest.approx(obs["eq_steepness"], rel=1e-12)
     assert eq_steepness(np.asarray(net.cell_centroid()), box=net.box, seed=1)[0] != obs["eq_steepness"]
+
+
+def test_fourfold_rule_against_an_independent_implementation():
+    # open 7 x 7 square grid, two interior 4-fold vertices moved: every vertex is 4-fold or on the edge
+    from scipy.spatial import Delaunay
+
+    n = 7
+    polys = [np.array([[i, j], [i + 1, j], [i + 1, j + 1], [i, j + 1]], float) for i in range(n) for j in range(n)]
+    for target, shift in (((3, 3), (0.13, 0.06)), ((4, 3), (-0.05, 0.1))):
+        for p in polys:
+            p[np.all(p == target, axis=1)] += shift
+    net = Network.from_polygons(polys)
+    res = delta_cvt(net)
+    cen = np.array([polygon_centroid(p) for p in polys])
+    tri = Delaunay(cen)
+    tris = {tuple(sorted(t)) for t in tri.simplices}
+    cc = {tuple(sorted(t)): circumcentre(cen[list(t)]) for t in tri.simplices}
+    assert res.eligible.sum() == (n - 4) ** 2
+    for c in np.flatnonzero(res.eligible):
+        tot = 0.0
+        for r in polys[c]:
+            S = [k for k, q in enumerate(polys) if np.min(np.hypot(*(q - r).T)) < 1e-9]
+            assert len(S) == 4
+            inside = [t for t in tris if c in t and set(t) <= set(S)]
+            if inside:
+                tot += np.hypot(*(r - np.mean([cc[t] for t in inside], axis=0)))
+            else:  # nearest vertex of the cell's own Voronoi region
+                tot += min(np.hypot(*(r - cc[t])) for t in tris if c in t)
+        expect = tot / (len(polys[c]) * np.sqrt(poly_moments(polys[c], polys[c][0])[0]))
+        assert res.per_cell[c] == pytest.approx(expect, rel=1e-9, abs=1e-14), c
+    assert res.value > 0.01
