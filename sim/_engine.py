@@ -87,7 +87,11 @@ def run(scene: Scene, progress: Callable[[int, int, str], None] | None = None,
     if state is None:
         state = initial_state(scene, rng)
     C = len(state.cn)
-    theta = rng.uniform(0.0, 2.0 * np.pi, C) if scene.has_motility else np.zeros(C)
+    if scene.has_motility:
+        theta = rng.uniform(0.0, 2.0 * np.pi, C)
+        pol = np.ascontiguousarray(np.stack([np.cos(theta), np.sin(theta)], axis=1))
+    else:
+        pol = np.zeros((C, 2))
     e_limit = 1e4 * C * (scene.ka * scene.a0 ** 2 + scene.kp * scene.p0 ** 2 * scene.a0)
     max_repairs = max(16, C // 8)
     max_disp = MAX_DISP * math.sqrt(scene.a0)
@@ -128,7 +132,7 @@ def run(scene: Scene, progress: Callable[[int, int, str], None] | None = None,
             n = min(CHUNK, phase.steps - t0)
             if phase.is_active:
                 energy = K.run_active(state.pos, state.cv, state.cn, state.vc, state.box,
-                                      box_ref, t0, n, *common, rng, theta,
+                                      box_ref, t0, n, *common, rng, pol,
                                       mot.v0 if mot is not None else 0.0,
                                       mot.dr if mot is not None else 0.0,
                                       noi.temperature if noi is not None else 0.0)

@@ -37,14 +37,32 @@ N_COUNTERS = 4
 
 @njit(cache=True, inline="always")
 def _mi(d, L):
-    return d - L * np.floor(d / L + 0.5)
+    """Minimum image of a coordinate difference (branches: most edges need no shift)."""
+    h = 0.5 * L
+    if d > h:
+        d -= L
+        if d > h:
+            d -= L * np.floor(d / L + 0.5)
+    elif d < -h:
+        d += L
+        if d < -h:
+            d -= L * np.floor(d / L + 0.5)
+    return d
 
 
 @njit(cache=True, inline="always")
 def _wrap(x, L):
-    x = x - L * np.floor(x / L)
+    """Coordinate wrapped into [0, L)."""
     if x >= L:
         x -= L
+        if x >= L:
+            x -= L * np.floor(x / L)
+    elif x < 0.0:
+        x += L
+        if x < 0.0:
+            x -= L * np.floor(x / L)
+        if x >= L:  # x was a tiny negative number
+            x -= L
     return x
 
 
@@ -71,73 +89,112 @@ def p0_at(t, p0a, p0b, p0_ramp):
 
 
 @njit(cache=True)
-def geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags):
-    """Areas, perimeters, forces F = -grad E and the energy; flag cells that are not convex.
+def geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags, thr):
+    """Areas, perimeters, forces F = -grad E and the energy; flag cells for the checks.
 
-    ``flags[c]`` is 1 when cell c is not strictly convex with winding one (it then needs the
-    full self-intersection test), else 0. Returns the total energy.
+    ``flags[c]`` bit 0 is set when cell c is not strictly convex with winding one (it then
+    needs the full self-intersection test), bit 1 when it has an edge shorter than ``thr``
+    (a T1 candidate). Returns ``(energy, number of cells with a short edge)``.
     """
     C = cn.shape[0]
     Lx = box[0]
     Ly = box[1]
+    thr2 = thr * thr
     force[:, :] = 0.0
     energy = 0.0
+    nshort = 0
     maxn = cv.shape[1]
     dx = np.empty(maxn)
     dy = np.empty(maxn)
-    ln = np.empty(maxn)
+    ux = np.empty(maxn)
+    uy = np.empty(maxn)
     for c in range(C):
         n = cn[c]
-        # edge vectors d_k = r_{k+1} - r_k (minimum image)
+        short = False
+        # edge vectors d_k = r_{k+1} - r_k (minimum image) and their unit vectors
+        P = 0.0
         for k in range(n):
             a = cv[c, k]
             b = cv[c, k + 1] if k + 1 < n else cv[c, 0]
             ex = _mi(pos[b, 0] - pos[a, 0], Lx)
             ey = _mi(pos[b, 1] - pos[a, 1], Ly)
+            l2 = ex * ex + ey * ey
+            if l2 < thr2:
+                short = True
+            ln = np.sqrt(l2)
+            P += ln
             dx[k] = ex
             dy[k] = ey
-            ln[k] = np.sqrt(ex * ex + ey * ey)
-        # shoelace on the unwrapped loop, perimeter, convexity
+            il = 1.0 / ln
+            ux[k] = ex * il
+            uy[k] = ey * il
+        # shoelace on the unwrapped loop, convexity
         X = 0.0
         Y = 0.0
         A2 = 0.0
-        P = 0.0
         convex = True
         signchanges = 0
         prev_up = dy[n - 1] >= 0.0
+        km = n - 1
         for k in range(n):
             A2 += X * dy[k] - Y * dx[k]
             X += dx[k]
             Y += dy[k]
-            P += ln[k]
-            km = k - 1 if k > 0 else n - 1
             if dx[km] * dy[k] - dy[km] * dx[k] <= 0.0:
                 convex = False
             up = dy[k] >= 0.0
             if up != prev_up:
                 signchanges += 1
             prev_up = up
+            km = k
         A = 0.5 * A2
         area[c] = A
         perim[c] = P
-        flags[c] = 0 if (convex and signchanges == 2 and A > 0.0) else 1
+        f = 0 if (convex and signchanges == 2 and A > 0.0) else 1
+        if short:
+            f |= 2
+            nshort += 1
+        flags[c] = f
         dA = A - a0
         dP = P - P0
         energy += ka * dA * dA + kp * dP * dP
-        ca = 2.0 * ka * dA
+        ca = ka * dA    # dA/dr carries a factor 1/2: 2 ka (A - a0) * 1/2
         cp = 2.0 * kp * dP
+        km = n - 1
         for k in range(n):
-            km = k - 1 if k > 0 else n - 1
             v = cv[c, k]
             # dA/dx_k = (y_{k+1} - y_{k-1}) / 2, dA/dy_k = (x_{k-1} - x_{k+1}) / 2
-            gax = 0.5 * (dy[k] + dy[km])
-            gay = -0.5 * (dx[k] + dx[km])
             # dP/dr_k = u_{k-1} - u_k, u = unit edge vector
-            gpx = dx[km] / ln[km] - dx[k] / ln[k]
-            gpy = dy[km] / ln[km] - dy[k] / ln[k]
-            force[v, 0] -= ca * gax + cp * gpx
-            force[v, 1] -= ca * gay + cp * gpy
-    return energy
+            force[v, 0] -= ca * (dy[k] + dy[km]) + cp * (ux[km] - ux[k])
+            force[v, 1] -= -ca * (dx[k] + dx[km]) + cp * (uy[km] - uy[k])
+            km = k
+    return energy, nshort
+
+
+@njit(cache=True)
+def t1_flagged(pos, cv, cn, vc, box, thr, new_len, counters, flags):
+    """As :func:`t1_pass`, visiting only cells whose flag bit 1 (short edge) is set."""
+    C = cn.shape[0]
+    thr2 = thr * thr
+    Lx = box[0]
+    Ly = box[1]
+    for c in range(C):
+        if (flags[c] & 2) == 0:
+            continue
+        k = 0
+        while k < cn[c]:
+            n = cn[c]
+            a = cv[c, k]
+            b = cv[c, k + 1] if k + 1 < n else cv[c, 0]
+            if a < b:
+                ex = _mi(pos[b, 0] - pos[a, 0], Lx)
+                ey = _mi(pos[b, 1] - pos[a, 1], Ly)
+                if ex * ex + ey * ey < thr2:
+                    if t1(a, b, c, pos, cv, cn, vc, box, new_len):
+                        counters[C_T1] += 1
+                        continue
+                    counters[C_T1_REFUSED] += 1
+            k += 1
 
 
 @njit(cache=True)
@@ -540,7 +597,7 @@ def check_and_repair(pos, cv, cn, vc, box, area, flags, new_len, counters, info,
     Y = np.empty(maxn + 1)
     before = counters[C_REPAIR]
     for c in range(C):
-        if flags[c] == 0:
+        if (flags[c] & 1) == 0:
             continue
         k1 = -1
         if cn[c] > 3:
@@ -577,10 +634,16 @@ def prepare_step(t, pos, cv, cn, vc, box, box_ref, force, area, perim, flags,
             box[0] = box_ref[0] * s_new
             box[1] = box_ref[1] * s_new
     P0 = p0_at(t + 1, p0a, p0b, p0_ramp) * np.sqrt(a0)
-    # 2. T1 transitions on short edges
-    t1_pass(pos, cv, cn, vc, box, t1_thr, t1_len, counters)
-    # 3. geometry and forces
-    energy = geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags)
+    # 2. geometry and forces; flags mark T1 candidates and cells needing the crossing test
+    energy, nshort = geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim,
+                                     flags, t1_thr)
+    # 3. T1 transitions on edges shorter than the threshold (then recompute)
+    if nshort > 0:
+        before = counters[C_T1]
+        t1_flagged(pos, cv, cn, vc, box, t1_thr, t1_len, counters, flags)
+        if counters[C_T1] != before:
+            energy, nshort = geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area,
+                                             perim, flags, t1_thr)
     # 4. crossings: repair, then recompute (repairs are rare)
     for _ in range(32):
         nrep = check_and_repair(pos, cv, cn, vc, box, area, flags, t1_len, counters, info,
@@ -591,7 +654,8 @@ def prepare_step(t, pos, cv, cn, vc, box, box_ref, force, area, perim, flags,
         if nrep == 0:
             break
         counters[C_REPAIR_STEPS] += 1
-        energy = geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags)
+        energy, nshort = geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim,
+                                         flags, t1_thr)
     # 5. sanity
     if not np.isfinite(energy):
         info[0] = NONFINITE
@@ -658,24 +722,39 @@ def run_elastic(pos, cv, cn, vc, box, box_ref, t0, nsteps, dt, zeta,
     return energy
 
 
+@njit(cache=True, inline="always")
+def _rotate(cx, cy, a):
+    """Rotate the unit vector (cx, cy) by angle a (Taylor series for small a, error < 1e-10)."""
+    if -0.3 < a < 0.3:
+        a2 = a * a
+        s = a * (1.0 - a2 / 6.0 * (1.0 - a2 / 20.0 * (1.0 - a2 / 42.0)))
+        c = 1.0 - a2 / 2.0 * (1.0 - a2 / 12.0 * (1.0 - a2 / 30.0 * (1.0 - a2 / 56.0)))
+    else:
+        s = np.sin(a)
+        c = np.cos(a)
+    nx = c * cx - s * cy
+    ny = s * cx + c * cy
+    inv = 1.0 / np.sqrt(nx * nx + ny * ny)
+    return nx * inv, ny * inv
+
+
 @njit(cache=True)
 def run_active(pos, cv, cn, vc, box, box_ref, t0, nsteps, dt, zeta,
                ka, kp, a0, p0a, p0b, p0_ramp, skind, se, sper, t1_thr, t1_len,
                max_disp, e_limit, max_repairs, counters, info,
-               rng, theta, v0, dr, temperature):
+               rng, pol, v0, dr, temperature):
     """As :func:`run_elastic` plus self-propulsion and/or thermal noise.
 
-    Cell a carries a polarity angle ``theta[a]`` with rotational diffusion
-    ``dtheta = sqrt(2 Dr dt) xi``; vertex i moves with ``v0`` times the mean polarity vector
-    of its three cells. Thermal noise adds ``sqrt(2 T dt / zeta) xi`` per coordinate."""
+    Cell a carries a unit polarity ``pol[a] = (cos θ_a, sin θ_a)`` whose angle diffuses,
+    ``dθ = sqrt(2 Dr dt) ξ`` (one standard normal per cell and step); vertex i moves with
+    ``v0`` times the mean polarity vector of its three cells. Thermal noise adds
+    ``sqrt(2 T dt / zeta) ξ`` per coordinate."""
     V = pos.shape[0]
     C = cn.shape[0]
     force = np.empty((V, 2))
     area = np.empty(C)
     perim = np.empty(C)
     flags = np.zeros(C, dtype=np.uint8)
-    cx = np.empty(C)
-    cy = np.empty(C)
     inv = 1.0 / zeta
     sth = np.sqrt(2.0 * dr * dt)
     snoise = np.sqrt(2.0 * temperature * dt * inv) / dt  # as a velocity, integrated with dt
@@ -692,18 +771,16 @@ def run_active(pos, cv, cn, vc, box, box_ref, t0, nsteps, dt, zeta,
             force[v, 0] *= inv
             force[v, 1] *= inv
         if motile:
-            for c in range(C):
-                cx[c] = np.cos(theta[c])
-                cy[c] = np.sin(theta[c])
             for v in range(V):
                 a = vc[v, 0]
                 b = vc[v, 1]
                 d = vc[v, 2]
-                force[v, 0] += third * (cx[a] + cx[b] + cx[d])
-                force[v, 1] += third * (cy[a] + cy[b] + cy[d])
+                force[v, 0] += third * (pol[a, 0] + pol[b, 0] + pol[d, 0])
+                force[v, 1] += third * (pol[a, 1] + pol[b, 1] + pol[d, 1])
             if dr != 0.0:
                 for c in range(C):
-                    theta[c] += sth * rng.standard_normal()
+                    pol[c, 0], pol[c, 1] = _rotate(pol[c, 0], pol[c, 1],
+                                                   sth * rng.standard_normal())
         if temperature > 0.0:
             for v in range(V):
                 force[v, 0] += snoise * rng.standard_normal()
@@ -724,14 +801,16 @@ def finalize(pos, cv, cn, vc, box, ka, kp, a0, P0, t1_thr, t1_len, counters, inf
     perim = np.empty(C)
     flags = np.zeros(C, dtype=np.uint8)
     t1_pass(pos, cv, cn, vc, box, t1_thr, t1_len, counters)
-    energy = geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags)
+    energy, nshort = geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags,
+                                     t1_thr)
     for _ in range(32):
         nrep = check_and_repair(pos, cv, cn, vc, box, area, flags, t1_len, counters, info,
                                 max_repairs)
         if nrep <= 0:
             break
         counters[C_REPAIR_STEPS] += 1
-        energy = geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags)
+        energy, nshort = geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim,
+                                         flags, t1_thr)
     if info[0] == 0:
         if not np.isfinite(energy):
             info[0] = NONFINITE

@@ -58,7 +58,7 @@ def forces(tissue: Tissue, p0: float, *, ka: float = 1.0, kp: float = 1.0,
     F = np.zeros((V, 2))
     K.geometry_forces(st.pos, st.cv, st.cn, st.box, float(ka), float(kp), float(a0),
                       float(p0) * np.sqrt(a0), F, np.zeros(C), np.zeros(C),
-                      np.zeros(C, dtype=np.uint8))
+                      np.zeros(C, dtype=np.uint8), 0.0)
     return F
 
 

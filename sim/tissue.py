@@ -101,6 +101,9 @@ class Tissue:
                          cell_offsets=np.ascontiguousarray(self.cell_offsets, dtype=np.int64),
                          box=np.ascontiguousarray(self.box, dtype=np.float64),
                          meta=np.array(json.dumps(self.meta, sort_keys=True, allow_nan=False)))
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o666 & ~umask)
             os.replace(tmp, path)
         except BaseException:
             if os.path.exists(tmp):
