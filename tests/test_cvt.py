@@ -259,3 +259,81 @@ def test_fourfold_rule_against_an_independent_implementation():
         expect = tot / (len(polys[c]) * np.sqrt(poly_moments(polys[c], polys[c][0])[0]))
         assert res.per_cell[c] == pytest.approx(expect, rel=1e-9, abs=1e-14), c
     assert res.value > 0.01
+
+
+def reference_delta_cvt(net):
+    """Plain-Python reimplementation of the three rules for an open network (all vertices ≤ 4-fold)."""
+    from scipy.spatial import Delaunay
+
+    C = net.n_cells
+    loops = [list(net.cell(c)) for c in range(C)]
+    polys = [np.asarray(net.vertices)[lp] for lp in loops]
+    cen = np.array([polygon_centroid(p) for p in polys])
+    tri = Delaunay(cen)
+    tris = {tuple(sorted(int(x) for x in t)) for t in tri.simplices}
+    cc = {t: circumcentre(cen[list(t)]) for t in tris}
+    cells_at = {}
+    for c, lp in enumerate(loops):
+        for v in lp:
+            cells_at.setdefault(v, set()).add(c)
+    edge_cells = {}
+    for c, lp in enumerate(loops):
+        for u, w in zip(lp, lp[1:] + lp[:1]):
+            edge_cells.setdefault(frozenset((u, w)), set()).add(c)
+    complete = [all(len(edge_cells[frozenset((u, w))]) == 2 for u, w in zip(lp, lp[1:] + lp[:1])) for lp in loops]
+    nbrs = [set().union(*(edge_cells[frozenset((u, w))] for u, w in zip(lp, lp[1:] + lp[:1]))) - {c}
+            for c, lp in enumerate(loops)]
+    eligible = [complete[c] and all(complete[b] for b in nbrs[c]) for c in range(C)]
+    r = np.asarray(net.vertices)
+
+    def matched(v):
+        S = cells_at[v]
+        return len(S) == 3 and tuple(sorted(S)) in tris
+
+    def swap_value(v):
+        vals = []
+        for e, cs in edge_cells.items():
+            if v not in e or len(cs) != 2:
+                continue
+            (w,) = e - {v}
+            if len(cells_at[v]) != 3 or len(cells_at[w]) != 3 or matched(v) or matched(w):
+                continue
+            a, b = sorted(cs)
+            (c,) = cells_at[v] - cs
+            (d,) = cells_at[w] - cs
+            t1, t2 = tuple(sorted((a, c, d))), tuple(sorted((b, c, d)))
+            if c != d and t1 in tris and t2 in tris:
+                vals.append(np.hypot(*((r[v] + r[w]) / 2 - (cc[t1] + cc[t2]) / 2)))
+        return np.mean(vals) if vals else None
+
+    out = np.full(C, np.nan)
+    for c in range(C):
+        if not eligible[c]:
+            continue
+        tot, n = 0.0, 0
+        for v in loops[c]:
+            S = cells_at[v]
+            if len(S) < 3:
+                continue
+            n += 1
+            inside = [t for t in tris if c in t and set(t) <= S]
+            if inside:
+                tot += np.hypot(*(r[v] - np.mean([cc[t] for t in inside], axis=0)))
+                continue
+            sv = swap_value(v) if len(S) == 3 else None
+            if sv is not None:
+                tot += sv
+                continue
+            tot += min(np.hypot(*(r[v] - cc[t])) for t in tris if c in t)
+        out[c] = tot / (n * np.sqrt(poly_moments(polys[c], polys[c][0])[0]))
+    return out
+
+
+def test_all_three_rules_against_the_reference_on_a_poisson_voronoi_window():
+    rng = np.random.default_rng(11)
+    net = voronoi_network(rng.uniform(0, 12, (144, 2)))  # far from a CVT: swaps and fallbacks occur
+    res = delta_cvt(net, used=~np.asarray(cell_table(net).border))
+    assert res.n_swapped > 0 and res.n_fallback > 0
+    ref = reference_delta_cvt(net)
+    np.testing.assert_array_equal(res.eligible, np.isfinite(ref))
+    np.testing.assert_allclose(res.per_cell[res.eligible], ref[res.eligible], rtol=1e-9)
