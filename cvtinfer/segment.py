@@ -228,27 +228,24 @@ def estimate_cell_diameter(image: np.ndarray) -> float:
     Returns
     -------
     float
-        Estimated diameter, clipped to [4, min(H, W) / 2]; computed on a central crop of at
-        most 768 x 768 px.
+        Estimated diameter, clipped to [4, min(H, W) / 2] (lags up to 256 px are searched).
     """
     img = np.asarray(image, dtype=np.float32)
-    # a central crop of at most 768 x 768 px holds enough cells for the statistics
-    h0, w0 = img.shape
-    ch, cw = min(h0, 768), min(w0, 768)
-    img = img[(h0 - ch) // 2:(h0 - ch) // 2 + ch, (w0 - cw) // 2:(w0 - cw) // 2 + cw]
     h, w = img.shape
+    rmax = int(min(256, min(h, w) // 2))
     ridge = _ridge(_normalise(img), 1.5)
     r = ridge - ridge.mean()
-    f = np.fft.rfft2(r, s=(2 * h, 2 * w))
-    ac = np.fft.irfft2(np.abs(f) ** 2, s=(2 * h, 2 * w))
-    ac = np.fft.fftshift(ac)
-    cy, cx = h, w
-    rmax = int(min(h, w) // 2)
-    yy, xx = np.ogrid[-cy:2 * h - cy, -cx:2 * w - cx]
+    # zero-padding by rmax keeps lags up to rmax free of wrap-around
+    shape = (h + rmax, w + rmax)
+    ac = np.fft.irfft2(np.abs(np.fft.rfft2(r, s=shape)) ** 2, s=shape)
+    win = np.concatenate([ac[: rmax + 1], ac[-rmax:]], axis=0)
+    win = np.concatenate([win[:, : rmax + 1], win[:, -rmax:]], axis=1)
+    win = np.fft.fftshift(win, axes=(0, 1))  # zero lag at (rmax, rmax)
+    yy, xx = np.ogrid[-rmax:rmax + 1, -rmax:rmax + 1]
     rad = np.sqrt(yy * yy + xx * xx)
     sel = rad < rmax
     ri = np.round(rad[sel]).astype(np.int64)
-    prof = np.bincount(ri, ac[sel], rmax + 1) / np.maximum(np.bincount(ri, minlength=rmax + 1), 1)
+    prof = np.bincount(ri, win[sel], rmax + 1) / np.maximum(np.bincount(ri, minlength=rmax + 1), 1)
     prof = prof / prof[0]
     prof = np.convolve(prof, np.ones(3) / 3.0, mode="same")
     # first local minimum, then the highest value after it (up to 4x that radius)
