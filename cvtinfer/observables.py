@@ -45,7 +45,7 @@ from cvtinfer.cvt import EQ_PAIRS, EQ_SIGMA, DeltaCVT, delta_cvt, eq_steepness
 from cvtinfer.errors import InputError
 from cvtinfer.polygon import polygon_is_simple, polygon_moments, polygon_perimeter, ring_coordinates
 
-__all__ = ["measure", "cell_table", "OBSERVABLES", "as_network"]
+__all__ = ["measure", "cell_table", "vertex_table", "edge_table", "OBSERVABLES", "as_network"]
 
 _QP = (10, 25, 50, 75, 90)
 _QD = (25, 50, 75)
@@ -376,5 +376,56 @@ def cell_table(net: Any) -> Any:
             "used": cells.used,
             "dcvt_eligible": elig,
             "eq_cell": eqc,
+        }
+    )
+
+
+def vertex_table(net: Any) -> Any:
+    """Per-vertex table of ``DESIGN.md``'s ``<stem>_vertices.csv``.
+
+    Parameters
+    ----------
+    net : Network, sim.Tissue or path
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``vertex, x, y, n_cells_meeting`` (the number of cell entries at the vertex:
+        3 at a tri-junction, 4+ at higher-order junctions, 1–2 on an open network's edge).
+    """
+    import pandas as pd
+
+    net = as_network(net)
+    v = np.asarray(net.vertices)
+    return pd.DataFrame(
+        {"vertex": np.arange(net.n_vertices), "x": v[:, 0], "y": v[:, 1], "n_cells_meeting": net.vertex_n_cells}
+    )
+
+
+def edge_table(net: Any) -> Any:
+    """Per-edge table of ``DESIGN.md``'s ``<stem>_edges.csv``.
+
+    Parameters
+    ----------
+    net : Network, sim.Tissue or path
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``edge, vertex_a, vertex_b, cell_a, cell_b, length`` (``cell_b = -1`` for an
+        edge facing the outside; lengths are minimum-image on a periodic network).
+    """
+    import pandas as pd
+
+    net = as_network(net)
+    ev, ec = np.asarray(net.edge_vertices), np.asarray(net.edge_cells)
+    return pd.DataFrame(
+        {
+            "edge": np.arange(net.n_edges),
+            "vertex_a": ev[:, 0],
+            "vertex_b": ev[:, 1],
+            "cell_a": ec[:, 0],
+            "cell_b": ec[:, 1],
+            "length": net.edge_length(),
         }
     )

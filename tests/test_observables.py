@@ -12,7 +12,7 @@ from scipy.spatial import Voronoi
 
 from cvtinfer.errors import InputError
 from cvtinfer.network import Network
-from cvtinfer.observables import OBSERVABLES, cell_table, measure
+from cvtinfer.observables import OBSERVABLES, cell_table, edge_table, measure, vertex_table
 
 HEX_P = np.sqrt(8 * np.sqrt(3))  # 3.72242
 HEX_EQ = 5 / (18 * np.sqrt(3))  # J / A² of a regular hexagon
@@ -234,3 +234,35 @@ def test_too_few_cells_raise_a_clear_error():
     # a single complete cell that nothing surrounds has no Δ_CVT
     with pytest.raises(InputError, match="eligible for Δ_CVT"):
         measure(flower(6, rings=1).with_border([False] * 7))
+
+
+def test_vertex_and_edge_tables_join_on_cells():
+    net = flower(6)
+    vt, et = vertex_table(net), edge_table(net)
+    assert list(vt.columns) == ["vertex", "x", "y", "n_cells_meeting"]
+    assert list(et.columns) == ["edge", "vertex_a", "vertex_b", "cell_a", "cell_b", "length"]
+    assert len(vt) == net.n_vertices and len(et) == net.n_edges
+    assert vt.n_cells_meeting.sum() == len(net.cell_vertices)
+    # the outline's edges face nothing; perimeters are sums of edge lengths
+    assert (et.cell_b == -1).sum() == 6
+    per = np.zeros(net.n_cells)
+    for row in et.itertuples():
+        per[row.cell_a] += row.length
+        if row.cell_b >= 0:
+            per[row.cell_b] += row.length
+    np.testing.assert_allclose(per, cell_table(net).perimeter, rtol=1e-12)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("p0, e", [(3.7, 0.0), (3.9, 0.2), (4.3, 0.0)])
+def test_measure_on_simulated_tissues(p0, e):
+    sim = pytest.importorskip("sim")
+    scene = sim.scenes.static(
+        p0=p0, e=e, seed=2, n_cells=64, prep_motility_steps=500, prep_relax_steps=500, steps=500, ramp_steps=200
+    )
+    tissue = sim.simulate(scene)
+    obs = measure(tissue)
+    assert obs["n_cells"] == 64 and obs["n_self_intersecting"] == 0 and obs["n_degenerate"] == 0
+    assert all(np.isfinite(v) for v in obs.values())
+    assert 3.72 < obs["mean_p"] < 4.4 and 0 < obs["delta_cvt"] < 0.2
+    assert obs["dcvt_frac_fallback"] < 0.05
