@@ -28,12 +28,10 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-import pandas as pd
 
 from cvtinfer._atomic import atomic_path
-from cvtinfer.network import Network
 
-__all__ = ["OUTPUT_SUFFIXES", "vertex_table", "edge_table", "to_jsonable", "save_analysis", "output_paths"]
+__all__ = ["OUTPUT_SUFFIXES", "to_jsonable", "save_analysis", "output_paths"]
 
 #: Suffix of every file :func:`save_analysis` writes, appended to the stem.
 OUTPUT_SUFFIXES = {
@@ -44,68 +42,6 @@ OUTPUT_SUFFIXES = {
     "network": "_network.npz",
     "overlay": "_overlay.png",
 }
-
-
-def vertex_table(net: Network) -> pd.DataFrame:
-    """One row per vertex: ``vertex, x, y, n_cells_meeting``.
-
-    Parameters
-    ----------
-    net : Network
-
-    Returns
-    -------
-    pandas.DataFrame
-
-    Examples
-    --------
-    >>> from cvtinfer.network import Network
-    >>> net = Network.from_polygons([[[0, 0], [1, 0], [1, 1], [0, 1]], [[1, 0], [2, 0], [2, 1], [1, 1]]])
-    >>> sorted(vertex_table(net)["n_cells_meeting"].tolist())
-    [1, 1, 1, 1, 2, 2]
-    """
-    return pd.DataFrame(
-        {
-            "vertex": np.arange(net.n_vertices),
-            "x": net.vertices[:, 0],
-            "y": net.vertices[:, 1],
-            "n_cells_meeting": net.vertex_n_cells,
-        }
-    )
-
-
-def edge_table(net: Network) -> pd.DataFrame:
-    """One row per distinct edge: ``edge, vertex_a, vertex_b, cell_a, cell_b, length``.
-
-    ``cell_b`` is ``-1`` on an edge with one cell only (image edge or background).
-
-    Parameters
-    ----------
-    net : Network
-
-    Returns
-    -------
-    pandas.DataFrame
-
-    Examples
-    --------
-    >>> from cvtinfer.network import Network
-    >>> net = Network.from_polygons([[[0, 0], [1, 0], [1, 1], [0, 1]], [[1, 0], [2, 0], [2, 1], [1, 1]]])
-    >>> t = edge_table(net)
-    >>> len(t), int((t.cell_b >= 0).sum()), float(t.length.sum())
-    (7, 1, 7.0)
-    """
-    ev, ec = net.edge_vertices, net.edge_cells
-    return pd.DataFrame(
-        {
-            "edge": np.arange(len(ev)),
-            "vertex_a": ev[:, 0],
-            "vertex_b": ev[:, 1],
-            "cell_a": ec[:, 0],
-            "cell_b": ec[:, 1],
-            "length": net.edge_length(),
-        }
-    )
 
 
 def to_jsonable(obj: Any) -> Any:
@@ -165,6 +101,8 @@ def save_analysis(result: Any, out_dir: str | os.PathLike, *, stem: str | None =
     dict of str to pathlib.Path
         The files written, keyed as in :data:`OUTPUT_SUFFIXES`.
     """
+    from cvtinfer.observables import edge_table, vertex_table
+
     stem = result.stem if stem is None else stem
     paths = output_paths(out_dir, stem, plot=plot)
     net = result.network
