@@ -296,45 +296,38 @@ class CentroidVoronoi:
 
 def _region_moments(tiled, simplices, cc, n, bad, edges: bool = False):
     """Area, centroid, polar moment (and, with ``edges``, Σ_j ∫_{e_ij} |x − x_i|² / d_ij ds) per region."""
-    p = tiled[simplices]  # (T, 3, 2)
-    area = np.zeros(n)
-    fx = np.zeros(n)
-    fy = np.zeros(n)
-    polar = np.zeros(n)
-    bnd = np.zeros(n)
-    for k in range(3):
-        i = simplices[:, k]
-        own = i < n
-        io = i[own]
-        a = p[own, k]
-        d1 = p[own, (k + 1) % 3] - a
-        d2 = p[own, (k + 2) % 3] - a
-        m1 = 0.5 * d1
-        m2 = 0.5 * d2
-        c = cc[own] - a
-        for u, v in ((m1, c), (c, m2)):
-            ar = 0.5 * (u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
-            w = u + v
-            q = (u * u).sum(1) + (u * v).sum(1) + (v * v).sum(1)
-            area += np.bincount(io, ar, minlength=n)
-            fx += np.bincount(io, ar * w[:, 0], minlength=n)
-            fy += np.bincount(io, ar * w[:, 1], minlength=n)
-            polar += np.bincount(io, ar * q, minlength=n)
-        if edges:
-            # boundary pieces m1 -> c (on the bisector of edge 1) and c -> m2 (edge 2), signed
-            # along the counter-clockwise tangent of the region, weighted by 1 / |x_j - x_i|
-            for dj, s0, s1 in ((d1, m1, c), (d2, c, m2)):
-                dl = np.hypot(dj[:, 0], dj[:, 1])
-                tang = np.stack([-dj[:, 1], dj[:, 0]], axis=1) / dl[:, None]
-                ell = ((s1 - s0) * tang).sum(1)
-                q = (s0 * s0).sum(1) + (s0 * s1).sum(1) + (s1 * s1).sum(1)
-                bnd += np.bincount(io, ell * q / (3.0 * dl), minlength=n)
-    polar /= 6.0
+    own = simplices < n  # (T, 3): corners that are original generators
+    t_idx, k_idx = np.nonzero(own)
+    io = simplices[t_idx, k_idx]
+    a = tiled[io]
+    d1 = tiled[simplices[t_idx, (k_idx + 1) % 3]] - a
+    d2 = tiled[simplices[t_idx, (k_idx + 2) % 3]] - a
+    c = cc[t_idx] - a
+    m1, m2 = 0.5 * d1, 0.5 * d2
+    # the kite (x_i, m1, c, m2) as two signed triangles (0, u, v)
+    u = np.concatenate([m1, c])
+    v = np.concatenate([c, m2])
+    ii = np.concatenate([io, io])
+    ar = 0.5 * (u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
+    w = u + v
+    q = (u * u).sum(1) + (u * v).sum(1) + (v * v).sum(1)
+    area = np.bincount(ii, ar, minlength=n)
+    fx = np.bincount(ii, ar * w[:, 0], minlength=n)
+    fy = np.bincount(ii, ar * w[:, 1], minlength=n)
+    polar = np.bincount(ii, ar * q, minlength=n) / 6.0
     with np.errstate(divide="ignore", invalid="ignore"):
         centroid = tiled[:n] + np.stack([fx, fy], axis=1) / (3.0 * area[:, None])
-    for arr in (area, polar, centroid, bnd):
+    out = [area, centroid, polar]
+    if edges:
+        # boundary pieces m1 -> c (on the bisector of edge 1) and c -> m2 (edge 2), signed
+        # along the counter-clockwise tangent of the region, weighted by 1 / |x_j - x_i|
+        dj = np.concatenate([d1, d2])
+        dl = np.hypot(dj[:, 0], dj[:, 1])
+        ell = ((v - u) * np.stack([-dj[:, 1], dj[:, 0]], axis=1)).sum(1) / dl
+        out.append(np.bincount(ii, ell * q / (3.0 * dl), minlength=n))
+    for arr in out:
         arr[bad] = np.nan
-    return (area, centroid, polar, bnd) if edges else (area, centroid, polar)
+    return tuple(out)
 
 
 def voronoi_of_centroids(points: Any, *, box: Any = None, what: str = "network") -> CentroidVoronoi:
@@ -518,7 +511,10 @@ def delta_cvt(net: Any, *, used: Any = None, centroids: Any = None, area: Any = 
     lost[sites[vor.missing | vor.unbounded]] = True
     eligible &= ~lost & ~with_neighbour(lost)
     if not eligible.any():
-        raise InputError(f"no cell is eligible for Δ_CVT: the centroids of {int(lost.sum())} cell(s) coincide")
+        raise InputError(
+            f"no cell is eligible for Δ_CVT: {int(lost.sum())} cell(s) have no bounded Voronoi region "
+            "(coincident centroids, or on the hull of the centroids)"
+        )
 
     box = None if net.box is None else np.asarray(net.box)
     verts = np.asarray(net.vertices, dtype=np.float64)
@@ -540,9 +536,10 @@ def delta_cvt(net: Any, *, used: Any = None, centroids: Any = None, area: Any = 
     disp = np.full(entries.size, np.nan)
     rule = np.zeros(entries.size, np.int8)  # 1 matched, 2 swapped, 3 fallback
 
-    # --- three-fold vertices: one lookup each
+    # --- three-fold vertices: one lookup each (also those of the neighbours of eligible cells, so
+    # that both ends of a swapped edge are known)
     jmask = np.zeros(net.n_vertices, bool)
-    jmask[e_vert] = True
+    jmask[cv[(eligible | with_neighbour(eligible))[coe]]] = True
     three = np.flatnonzero(jmask & (nvc == 3))
     vdisp = np.full(net.n_vertices, np.nan)
     vmatched = np.zeros(net.n_vertices, bool)

@@ -329,8 +329,9 @@ def reference_delta_cvt(net):
     return out
 
 
-def test_all_three_rules_against_the_reference_on_a_poisson_voronoi_window():
-    rng = np.random.default_rng(11)
+@pytest.mark.parametrize("seed", [11, 23, 37])
+def test_all_three_rules_against_the_reference_on_a_poisson_voronoi_window(seed):
+    rng = np.random.default_rng(seed)
     net = voronoi_network(rng.uniform(0, 12, (144, 2)))  # far from a CVT: swaps and fallbacks occur
     res = delta_cvt(net, used=~np.asarray(cell_table(net).border))
     assert res.n_swapped > 0 and res.n_fallback > 0
