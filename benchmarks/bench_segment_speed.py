@@ -11,7 +11,13 @@ Times, side by side in one run (best of ``--repeat``):
 Targets (issue 4): raw -> network <= 3 s, labels -> network <= 0.5 s.
 Writes ``benchmarks/results/segment/speed.csv`` and ``speed.md``.
 
-Run: ``python benchmarks/bench_segment_speed.py [--size 2048] [--repeat 3]``
+With ``--floor`` it also measures the *pixel floor* of the labels -> network step (not a
+speed, but the same step): on exactly known near-CVT Voronoi tissues (256 cells, 30 Lloyd
+steps) rasterised at cell sizes 10-40 px, Δ_CVT and ⟨p⟩ of the network built from the label
+image (pixel-corner vertices vs sub-pixel line intersections) against the exact polygons of the
+same cells. Writes ``floor.csv`` and ``floor.md``.
+
+Run: ``python benchmarks/bench_segment_speed.py [--size 2048] [--repeat 3] [--floor]``
 """
 
 from __future__ import annotations
@@ -40,12 +46,57 @@ def best_of(fn, repeat):
     return min(times), out
 
 
+def floor(sizes=(10, 15, 20, 26, 40), seeds=(1, 2)) -> None:
+    """Δ_CVT / <p> floor of labels -> network on exact Voronoi tissues (see module docstring)."""
+    from scipy.spatial import cKDTree
+
+    from cvtinfer._seg_synthetic import exact_voronoi_polygons
+    from cvtinfer.network import Network
+    from cvtinfer.observables import measure
+
+    rows = []
+    for d in sizes:
+        for seed in seeds:
+            size = int(d * 16)
+            pts, lab = voronoi_tissue(256, (size, size), seed=seed, lloyd=30)
+            exact = exact_voronoi_polygons(pts, lab.shape, margin=1.0)
+            for sub in (False, True):
+                net = network_from_labels(lab, min_edge=0, subpixel=sub)
+                ids = np.asarray(net.meta["label"])
+                cells = [c for c in range(net.n_cells) if int(ids[c]) in exact]
+                ours = Network.from_polygons([net.cell_coordinates(c) for c in cells], tol=1e-6)
+                ex = Network.from_polygons([exact[int(ids[c])] for c in cells], tol=1e-6)
+                mo, me = measure(ours, extended=False), measure(ex, extended=False)
+                dv, _ = cKDTree(net.vertices).query(ex.vertices)
+                rows.append({"cell_px": d, "seed": seed, "vertices": "sub-pixel" if sub else "pixel corners",
+                             "cells": mo["n_cells"], "delta_cvt": mo["delta_cvt"], "delta_cvt_exact": me["delta_cvt"],
+                             "mean_p": mo["mean_p"], "mean_p_exact": me["mean_p"],
+                             "vertex_err_median_px": float(np.median(dv))})
+    import pandas as pd
+
+    df = pd.DataFrame(rows)
+    OUT.mkdir(parents=True, exist_ok=True)
+    df.to_csv(OUT / "floor.csv", index=False, float_format="%.5f")
+    g = df.groupby(["cell_px", "vertices"]).mean(numeric_only=True).reset_index()
+    md = ["# Pixel floor of labels -> network (exact near-CVT Voronoi tissues, mean of %d seeds)" % len(seeds), "",
+          "| cell px | vertices | vertex err (px, median) | Δ_CVT | Δ_CVT exact | <p> | <p> exact |",
+          "|---|---|---|---|---|---|---|"]
+    for _, r in g.iterrows():
+        md.append(f"| {r.cell_px:g} | {r.vertices} | {r.vertex_err_median_px:.3f} | {r.delta_cvt:.4f} | "
+                  f"{r.delta_cvt_exact:.4f} | {r.mean_p:.4f} | {r.mean_p_exact:.4f} |")
+    (OUT / "floor.md").write_text("\n".join(md) + "\n")
+    print("\n".join(md))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--size", type=int, default=2048)
     ap.add_argument("--cell", type=float, default=26.0, help="cell diameter (sqrt of mean area), px")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--floor", action="store_true", help="also measure the Δ_CVT pixel floor")
     args = ap.parse_args()
+    if args.floor:
+        floor()
     n = int(args.size**2 / args.cell**2)
     seeds, labels = voronoi_tissue(n, (args.size, args.size), seed=0, lloyd=2)
     img = simple_render(labels, snr=8, blur=1.2)

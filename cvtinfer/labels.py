@@ -47,7 +47,7 @@ from cvtinfer.network import Network
 
 __all__ = ["network_from_labels", "fill_junctions", "label_vertices"]
 
-_EXCLUDE_NEAR_VERTEX = 1.0  # px: boundary points closer than this to a vertex are not fitted
+_EXCLUDE_NEAR_VERTEX = 0.5  # px: boundary points closer than this to a vertex are not fitted
 # Fit each edge's line to the whole edge (True; best for straight edges) or only to the
 # half next to the vertex (False; follows curved junctions, ~2x noisier on straight ones).
 _WHOLE_EDGE = True
