@@ -19,6 +19,7 @@ Writes ``benchmarks/results/measure/bench_measure.csv`` and ``.md``.
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import time
 from pathlib import Path
@@ -59,13 +60,15 @@ def open_network() -> tuple[Network, str]:
     return voronoi_network(pts), "open Voronoi window, 2 Lloyd steps (10 000 generators)"
 
 
-def best_of(fn, reps: int) -> float:
-    times = []
+def best_of(fn, reps: int) -> tuple[float, float, float]:
+    """Median and minimum wall time, and median CPU time of this process (less hurt by a busy machine)."""
+    wall, cpu = [], []
     for _ in range(reps):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t)
-    return float(np.median(times)), float(np.min(times))
+        wall.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+    return float(np.median(wall)), float(np.min(wall)), float(np.median(cpu))
 
 
 def bench(net: Network, label: str, reps: int) -> list[dict]:
@@ -95,7 +98,9 @@ def bench(net: Network, label: str, reps: int) -> list[dict]:
                 "what": name,
                 "median_ms": 1e3 * t[0],
                 "min_ms": 1e3 * t[1],
+                "cpu_ms": 1e3 * t[2],
                 "ratio_to_voronoi": t[0] / t_vor[0],
+                "cpu_ratio_to_voronoi": t[2] / t_vor[2],
             }
         )
     return rows
@@ -106,6 +111,8 @@ def main() -> None:
     ap.add_argument("--sim", action="store_true", help="use sim for the 256-cell periodic tissue")
     ap.add_argument("--quick", action="store_true", help="fewer repetitions")
     args = ap.parse_args()
+    load = " ".join(f"{x:.1f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "n/a"
+    print(f"load average {load} on {os.cpu_count()} CPUs")
     rows = []
     net, label = periodic_tissue(args.sim)
     rows += bench(net, label, reps=10 if args.quick else 40)
@@ -122,10 +129,12 @@ def main() -> None:
                  f"{platform.processor() or platform.machine()}, Python {platform.python_version()}; "
                  "median over repetitions, each on a freshly built Network (construction included "
                  "in the measure rows). Shared machine: trust the ratios more than the milliseconds.\n\n")
-        fh.write("| network | cells | what | median ms | min ms | × scipy Voronoi |\n|---|---|---|---|---|---|\n")
+        fh.write(f"Load average at the start: {load}.\n\n")
+        fh.write("| network | cells | what | median ms | min ms | CPU ms | × scipy Voronoi (wall) | × (CPU) |\n"
+                 "|---|---|---|---|---|---|---|---|\n")
         for r in rows:
             fh.write(f"| {r['network']} | {r['cells']} | {r['what']} | {r['median_ms']:.2f} | {r['min_ms']:.2f} | "
-                     f"{r['ratio_to_voronoi']:.2f} |\n")
+                     f"{r['cpu_ms']:.2f} | {r['ratio_to_voronoi']:.2f} | {r['cpu_ratio_to_voronoi']:.2f} |\n")
     with pd.option_context("display.width", 160, "display.max_colwidth", 60):
         print(df.to_string(index=False, float_format=lambda x: f"{x:.2f}"))
     print(f"wrote {OUT / 'bench_measure.csv'} and .md")

@@ -60,12 +60,18 @@ __all__ = [
     "voronoi_network",
     "EQ_SIGMA",
     "EQ_PAIRS",
+    "auto_pairs",
 ]
 
 EQ_SIGMA = 0.05
 """Default standard deviation of the centroid displacement in :func:`eq_steepness`, in units of √Ā."""
 EQ_PAIRS = 4
-"""Default number of antithetic noise pairs (± the same displacement) in :func:`eq_steepness`."""
+"""Antithetic noise pairs (± the same displacement) that :func:`eq_steepness` draws for 256 regions."""
+
+
+def auto_pairs(n_regions: int) -> int:
+    """Antithetic pairs for ``n_regions`` regions: ``ceil(EQ_PAIRS · 256 / n)``, between 1 and 16."""
+    return int(min(16, max(1, -(-EQ_PAIRS * 256 // max(n_regions, 1)))))
 
 
 # ---------------------------------------------------------------------------- Delaunay
@@ -157,6 +163,7 @@ class CentroidVoronoi:
     missing: np.ndarray
     unbounded: np.ndarray
     _h: int = 0
+    _margin: float = float("inf")
 
     @property
     def n_points(self) -> int:
@@ -399,7 +406,7 @@ def voronoi_of_centroids(points: Any, *, box: Any = None, what: str = "network")
         raise InputError(f"{what}: could not certify the periodic Delaunay triangulation of the centroids")
     missing = np.ones(n, bool)
     missing[simp[simp < n]] = False
-    return CentroidVoronoi(pts, box, tiled, tid, tsh, simp, cc, missing, np.zeros(n, bool), h)
+    return CentroidVoronoi(pts, box, tiled, tid, tsh, simp, cc, missing, np.zeros(n, bool), h, margin)
 
 
 def _ccw(p: np.ndarray, simp: np.ndarray) -> np.ndarray:
@@ -741,13 +748,36 @@ def voronoi_quantizer_energy(points: Any, *, box: Any = None, normalize: bool = 
     return e / (sel.sum() * area[sel].mean() ** 2) if normalize else e
 
 
+def _perturbed_polar(vor: CentroidVoronoi, delta: np.ndarray) -> np.ndarray:
+    """Polar moments of the Voronoi regions of ``vor.points + delta`` (NaN where unbounded).
+
+    Periodic: the same tiling is moved with its generators and re-certified, which saves
+    re-tiling; if the certificate fails the diagram is rebuilt from scratch.
+    """
+    n = vor.n_points
+    if vor.box is None:
+        return voronoi_of_centroids(vor.points + delta).region_moments()[2]
+    tiled = vor.tiled + delta[vor.tiled_id]
+    tri = _qhull(tiled, "eq_steepness")
+    simp = np.ascontiguousarray(tri.simplices, dtype=np.int64)
+    simp = _ccw(tiled, simp[(simp < n).any(axis=1)])
+    cc = _circumcentres(tiled[simp])
+    rad = np.hypot(*(cc - tiled[simp[:, 0]]).T)
+    m = vor._margin - np.abs(delta).max()  # images of points moved by delta are all present within m
+    if not (np.all(np.isfinite(cc)) and np.all(cc - rad[:, None] >= -m) and np.all(cc + rad[:, None] <= vor.box + m)):
+        return voronoi_of_centroids(vor.points + delta, box=vor.box).region_moments()[2]
+    missing = np.ones(n, bool)
+    missing[simp[simp < n]] = False
+    return _region_moments(tiled, simp, cc, n, missing)[2]
+
+
 def eq_steepness(
     points: Any,
     *,
     box: Any = None,
     which: Any = None,
     sigma: float = EQ_SIGMA,
-    pairs: int = EQ_PAIRS,
+    pairs: int | None = None,
     seed: int = 0,
     vor: CentroidVoronoi | None = None,
 ) -> tuple[float, float, float]:
@@ -769,8 +799,11 @@ def eq_steepness(
         generator is displaced. A region unbounded in a sample is left out of that sample.
     sigma : float, default :data:`EQ_SIGMA`
         Noise in units of √Ā (Ā the mean Voronoi-region area over ``which``).
-    pairs : int, default :data:`EQ_PAIRS`
-        Antithetic pairs (2·pairs Voronoi diagrams). 0 skips the Monte-Carlo estimate.
+    pairs : int, optional
+        Antithetic pairs (2·pairs Voronoi diagrams); 0 skips the Monte-Carlo estimate. By
+        default :func:`auto_pairs` of the number of regions summed: enough for about
+        ``2·EQ_PAIRS·256`` region samples, so a 256-cell tissue gets 4 pairs, a 10 000-cell
+        image 1 (its relative sampling error is ≈ 1/√(2·pairs·N) either way).
     seed : int, default 0
         Seed of the ``numpy.random.Generator``: the same input gives the same value.
     vor : CentroidVoronoi, optional
@@ -802,11 +835,12 @@ def eq_steepness(
     s = sigma * np.sqrt(abar)
     rng = np.random.default_rng(seed)
     fr = []
+    if pairs is None:
+        pairs = auto_pairs(int(sel.sum()))
     for _ in range(int(pairs)):
         xi = rng.standard_normal((n, 2)) * s
         for sign in (1.0, -1.0):
-            v = voronoi_of_centroids(vor.points + sign * xi, box=box)
-            _, _, pol = v.region_moments()
+            pol = _perturbed_polar(vor, sign * xi)
             ok = sel & np.isfinite(pol)
             fr.append(pol[ok].sum() / polar0[ok].sum() - 1.0)
     steep = float(np.mean(fr)) if fr else float("nan")

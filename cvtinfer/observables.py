@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from cvtinfer.cvt import EQ_PAIRS, EQ_SIGMA, DeltaCVT, delta_cvt, eq_steepness
+from cvtinfer.cvt import EQ_SIGMA, DeltaCVT, delta_cvt, eq_steepness
 from cvtinfer.errors import InputError
 from cvtinfer.polygon import polygon_is_simple, polygon_moments, polygon_perimeter, ring_coordinates
 
@@ -77,7 +77,7 @@ OBSERVABLES: dict[str, str] = {
     "aw_a": "Aboav-Weaire parameter a: least squares of n(m_n - 6) = -a (n - 6) + mu2 over used cells (0 if n is constant)",
     "eq_voronoi": "quantizer energy of the Voronoi regions of the centroids about the centroids, / (N Ā²)",
     "eq_curvature": "exact small-noise limit of eq_steepness / σ²: Ā Σ tr H_ii / (2 E_0), H the Hessian of the Voronoi quantizer energy",
-    "eq_steepness": "mean ΔE/E_0 of the Voronoi quantizer energy when every centroid moves by N(0, (σ√Ā)²) per axis, σ = 0.05, 4 antithetic pairs, seed 0 (Fig. S2)",
+    "eq_steepness": "mean ΔE/E_0 of the Voronoi quantizer energy when every centroid moves by N(0, (σ√Ā)²) per axis, σ = 0.05, antithetic pairs (4 for 256 cells), seed 0 (Fig. S2)",
     "n_cells_total": "cells in the network",
     "n_border": "cells left out as border (flagged, or on an open network with an edge facing the outside)",
     "n_self_intersecting": "cells whose outline crosses or touches itself (left out)",
@@ -199,7 +199,7 @@ def measure(
     *,
     extended: bool = True,
     sigma: float = EQ_SIGMA,
-    pairs: int = EQ_PAIRS,
+    pairs: int | None = None,
     seed: int = 0,
 ) -> dict[str, float | int]:
     """Tissue observables of a network: one flat row of plain Python numbers.
@@ -209,12 +209,13 @@ def measure(
     net : Network, sim.Tissue or path
         A periodic (simulated) or open (image) network; see :func:`as_network`.
     extended : bool, default True
-        Also compute the Monte-Carlo ``eq_steepness`` (2·``pairs`` extra Voronoi diagrams,
-        about 4× the time of the rest of the measurement). With False that key is absent;
-        ``eq_curvature``, its exact small-σ limit over σ², is always there.
+        Also compute the Monte-Carlo ``eq_steepness`` (2·``pairs`` extra Voronoi diagrams:
+        8 for a 256-cell tissue, about 3× the time of the rest of the measurement; 2 for a
+        10 000-cell image). With False that key is absent; ``eq_curvature``, its exact small-σ
+        limit over σ², is always there.
     sigma, pairs, seed
-        Noise (units of √Ā), antithetic pairs and seed of ``eq_steepness``; see
-        :func:`cvtinfer.cvt.eq_steepness`. Change them only together with the library you
+        Noise (units of √Ā), antithetic pairs (default :func:`cvtinfer.cvt.auto_pairs`) and
+        seed of ``eq_steepness``; see :func:`cvtinfer.cvt.eq_steepness`. Change them only together with the library you
         compare against.
 
     Returns

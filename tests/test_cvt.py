@@ -338,3 +338,17 @@ def test_all_three_rules_against_the_reference_on_a_poisson_voronoi_window(seed)
     ref = reference_delta_cvt(net)
     np.testing.assert_array_equal(res.eligible, np.isfinite(ref))
     np.testing.assert_allclose(res.per_cell[res.eligible], ref[res.eligible], rtol=1e-9)
+
+
+def test_moving_the_tiling_with_its_generators_equals_a_fresh_diagram():
+    from cvtinfer.cvt import _perturbed_polar, auto_pairs
+
+    rng = np.random.default_rng(8)
+    L = 8.0
+    pts = rng.uniform(0, L, (64, 2))
+    vor = voronoi_of_centroids(pts, box=[L, L])
+    for s in (0.01, 0.3):
+        d = rng.normal(scale=s, size=pts.shape)
+        fresh = voronoi_of_centroids(pts + d, box=[L, L]).region_moments()[2]
+        np.testing.assert_allclose(_perturbed_polar(vor, d), fresh, rtol=1e-10)
+    assert [auto_pairs(n) for n in (10, 64, 256, 300, 10_000)] == [16, 16, 4, 4, 1]
