@@ -13,7 +13,9 @@ Run::
     python benchmarks/bench_measure.py --sim      # the 256-cell tissue from sim (static, p0 3.9, e 0.2)
     python benchmarks/bench_measure.py --quick    # fewer repetitions
 
-Writes ``benchmarks/results/measure/bench_measure.csv`` and ``.md``.
+Without ``--quick`` a third network is traced from a 2000 × 2000 label image by
+``cvtinfer.labels`` (four-fold vertices, as images have). Writes
+``benchmarks/results/measure/bench_measure.csv``, ``.md`` and ``.png``.
 """
 
 from __future__ import annotations
@@ -60,6 +62,24 @@ def open_network() -> tuple[Network, str]:
     return voronoi_network(pts), "open Voronoi window, 2 Lloyd steps (10 000 generators)"
 
 
+def label_network() -> tuple[Network, str] | None:
+    """10 000 cells traced from a 2000 x 2000 label image by cvtinfer.labels (4-fold vertices and all)."""
+    try:
+        from cvtinfer.labels import network_from_labels
+    except ImportError:  # pragma: no cover - before the labels module exists
+        return None
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(3)
+    size, n = 2000, 10_000
+    pts, _ = lloyd_points(n, 2, seed=3, periodic=True)
+    pts = pts * (size / np.sqrt(n))
+    yy, xx = np.mgrid[0:size, 0:size]
+    _, lab = cKDTree(pts).query(np.stack([xx.ravel(), yy.ravel()], 1).astype(float) + rng.uniform(0, 1e-6, 2))
+    net = network_from_labels((lab + 1).reshape(size, size).astype(np.int32))
+    return net, f"labels -> network, 2000 px image ({net.meta.get('n_4fold', '?')} four-fold vertices)"
+
+
 def best_of(fn, reps: int) -> tuple[float, float, float]:
     """Median and minimum wall time, and median CPU time of this process (less hurt by a busy machine)."""
     wall, cpu = [], []
@@ -73,10 +93,10 @@ def best_of(fn, reps: int) -> tuple[float, float, float]:
 
 def bench(net: Network, label: str, reps: int) -> list[dict]:
     arrays = (np.asarray(net.vertices), np.asarray(net.cell_vertices), np.asarray(net.cell_offsets))
-    box = net.box
+    box, border = net.box, np.asarray(net.border)
 
     def fresh():
-        return Network(*arrays, box=box)
+        return Network(*arrays, box=box, border=border)
 
     centroids = np.asarray(net.cell_centroid())
     measure(fresh())  # warm-up (imports, caches of Qhull)
@@ -106,6 +126,29 @@ def bench(net: Network, label: str, reps: int) -> list[dict]:
     return rows
 
 
+def plot(df, path: Path) -> None:
+    """CPU time of each step, one panel per network (log scale)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    nets = list(dict.fromkeys(df.network))
+    fig, axes = plt.subplots(len(nets), 1, figsize=(8, 1.9 * len(nets)), squeeze=False)
+    for ax, name in zip(axes[:, 0], nets):
+        d = df[df.network == name]
+        ax.barh(d.what, d.cpu_ms, color=["0.6", "0.8", "C0", "C1"][: len(d)])
+        ax.set_xscale("log")
+        ax.set_title(f"{name}: {int(d.cells.iloc[0])} cells", fontsize=9)
+        for y, (v, r) in enumerate(zip(d.cpu_ms, d.cpu_ratio_to_voronoi)):
+            ax.text(v, y, f" {v:.1f} ms ({r:.1f}x)", va="center", fontsize=8)
+        ax.tick_params(labelsize=8)
+    axes[-1, 0].set_xlabel("CPU time per call (ms, median)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sim", action="store_true", help="use sim for the 256-cell periodic tissue")
@@ -118,6 +161,10 @@ def main() -> None:
     rows += bench(net, label, reps=10 if args.quick else 40)
     net, label = open_network()
     rows += bench(net, label, reps=2 if args.quick else 5)
+    if not args.quick:
+        got = label_network()
+        if got is not None:
+            rows += bench(*got, reps=5)
 
     import pandas as pd
 
@@ -135,6 +182,7 @@ def main() -> None:
         for r in rows:
             fh.write(f"| {r['network']} | {r['cells']} | {r['what']} | {r['median_ms']:.2f} | {r['min_ms']:.2f} | "
                      f"{r['cpu_ms']:.2f} | {r['ratio_to_voronoi']:.2f} | {r['cpu_ratio_to_voronoi']:.2f} |\n")
+    plot(df, OUT / "bench_measure.png")
     with pd.option_context("display.width", 160, "display.max_colwidth", 60):
         print(df.to_string(index=False, float_format=lambda x: f"{x:.2f}"))
     print(f"wrote {OUT / 'bench_measure.csv'} and .md")
