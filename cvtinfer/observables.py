@@ -146,6 +146,8 @@ def _entry_neighbours(net: Any) -> np.ndarray:
 
 
 def _cells(net: Any) -> _Cells:
+    if net.n_cells == 0:
+        raise InputError("the network has no cells")
     offsets = np.asarray(net.cell_offsets)
     rel = ring_coordinates(net)
     area, cen_rel, polar = polygon_moments(rel, offsets)

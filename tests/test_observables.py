@@ -225,6 +225,10 @@ def test_measure_accepts_a_path_and_a_tissue_like_object(tmp_path):
 
 
 def test_too_few_cells_raise_a_clear_error():
+    empty = Network(np.zeros((0, 2)), np.zeros(0, int), np.array([0]))
+    for fn in (measure, cell_table):
+        with pytest.raises(InputError, match="no cells"):
+            fn(empty)
     one = Network.from_polygons([[[0, 0], [1, 0], [1, 1], [0, 1]]])
     with pytest.raises(InputError, match="no cell is usable.*1 are border"):
         measure(one)
