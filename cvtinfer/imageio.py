@@ -596,7 +596,14 @@ def _skeleton_evidence(plane: np.ndarray, values: np.ndarray) -> str | None:
 
 def _convert(plane: np.ndarray, kind: str, where: Any) -> tuple[np.ndarray, str | None]:
     if kind == "raw":
-        return np.ascontiguousarray(plane, dtype=np.float32), None
+        out = np.ascontiguousarray(plane, dtype=np.float32)
+        if out.min() == out.max() or not np.all(np.isfinite(out)):
+            # values beyond float32 (1e-300 underflows to a uniform 0, 1e300 overflows to inf):
+            # rescale to [0, 1] in float64 first
+            lo, hi = float(plane.min()), float(plane.max())
+            out = ((plane.astype(np.float64) / 2 - lo / 2) / (hi / 2 - lo / 2)).astype(np.float32)
+            return np.ascontiguousarray(out), f"rescaled from [{lo:g}, {hi:g}] to [0, 1] (outside float32)"
+        return out, None
     if kind == "labels":
         if plane.dtype.kind == "f":
             if not np.all(plane == np.round(plane)):

@@ -65,6 +65,12 @@ def segment(img: ImageInput | np.ndarray, *, cell_diameter: float | None = None,
     where = img.path if img.path is not None else "<array>"
     if cell_diameter is not None and not (np.isfinite(cell_diameter) and cell_diameter > 0):
         raise InputError(f"cell_diameter must be a positive number of pixels, got {cell_diameter!r}", path=where)
+    if cell_diameter is not None and cell_diameter > max(img.shape):
+        # a cell larger than the image cannot give a network (and filters that large ran for
+        # minutes, then asked for 414 GiB at cell_diameter=1e6 on a 170-px image)
+        raise InputError(f"cell_diameter {cell_diameter:g} px is larger than the image "
+                         f"({img.shape[0]}x{img.shape[1]} px); give the diameter of one cell in pixels",
+                         path=where)
     if img.kind == "labels":
         labels, info = clean_labels(img.data)
     elif img.kind == "skeleton":
@@ -104,7 +110,10 @@ def clean_labels(labels: np.ndarray) -> tuple[np.ndarray, dict]:
 
     lab = np.asarray(labels)
     if lab.max() > np.iinfo(np.int32).max:
-        raise InputError(f"label values up to {int(lab.max())} do not fit in int32")
+        # label values are names, not counts: compress them (0 stays background) instead of
+        # refusing a 16-label image whose ids start at 2**40
+        uniq, inv = np.unique(lab, return_inverse=True)
+        lab = inv.reshape(lab.shape) + (0 if uniq[0] == 0 else 1)
     comp = cc_label(lab, background=0, connectivity=1)
     n_comp = int(comp.max())
     if n_comp == 0:
@@ -246,6 +255,8 @@ def estimate_cell_diameter(image: np.ndarray) -> float:
     sel = rad < rmax
     ri = np.round(rad[sel]).astype(np.int64)
     prof = np.bincount(ri, win[sel], rmax + 1) / np.maximum(np.bincount(ri, minlength=rmax + 1), 1)
+    if not prof[0] > 0:  # no ridge signal at all (e.g. a plane that is flat after normalising)
+        return float(np.clip(min(h, w) / 8, 4, min(h, w) / 2))
     prof = prof / prof[0]
     prof = np.convolve(prof, np.ones(3) / 3.0, mode="same")
     # first local minimum, then the highest value after it (up to 4x that radius)
