@@ -123,7 +123,7 @@ def simulate_and_measure(point: dict) -> dict:
     from cvtinfer.network import Network
     from cvtinfer.observables import measure
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     scene = sim.scenes.get(point["scene"], p0=point["p0"], e=point["e"], seed=point["seed"],
                            **point.get("overrides", {}))
     row = {k: point[k] for k in KEYS}
@@ -135,7 +135,12 @@ def simulate_and_measure(point: dict) -> dict:
         return row
     t1 = time.perf_counter()
     net = Network.from_tissue(tissue)
-    obs = measure(net)
+    try:
+        obs = measure(net)
+    except Exception as exc:  # noqa: BLE001 - recorded in the row; the sweep goes on
+        row.update(status=f"measure failed: {type(exc).__name__}: {exc}".replace("\n", " "),
+                   sim_s=t1 - t0)
+        return row
     row.update({k: v for k, v in obs.items() if isinstance(v, (int, float, np.floating, np.integer))})
     row["status"] = "ok"
     row["steps"] = scene.total_steps
@@ -143,9 +148,10 @@ def simulate_and_measure(point: dict) -> dict:
         if k in tissue.meta:
             row[f"sim_{k}"] = tissue.meta[k]
     row["sim_version"] = tissue.meta.get("sim_version", "")
-    row["code"] = _code_version()
+    row["code"] = point.get("code", "")
     row["sim_s"] = t1 - t0
     row["measure_s"] = time.perf_counter() - t1
+    row["cpu_s"] = time.process_time() - c0
     if point.get("keep"):
         path = network_path(point["scene"], point["p0"], point["e"], point["seed"])
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -167,6 +173,8 @@ def run_sweep(path: Path, points: Iterable[dict], *, workers: int = 1, fresh: bo
     if plot_only:
         todo = []
     if todo:
+        code = _code_version()      # the code the workers import now
+        todo = [dict(p, code=code) for p in todo]
         print(f"{path.name}: simulating {len(todo)} of {len(points)} tissues "
               f"({workers} worker{'s' * (workers > 1)})", flush=True)
         t0 = time.perf_counter()

@@ -74,15 +74,24 @@ def main(argv=None) -> int:
     p0s = sorted(set(p0.tolist()))
 
     # (a) monotone decrease with e at fixed p0
+    # (seed means; per seed as well, since a seed is one preparation followed through all e)
+    g = grouped(cyc, ("p0", "e"), "delta_cvt")
+    seeds = sorted({r["seed"] for r in cyc})
     mono = []
     for p in p0s:
-        sel = np.isclose(p0, p)
-        order = np.argsort(e[sel])
-        dd = d[sel][order]
+        dd = np.array([g[(p, ev)][0] for ev in es if (p, ev) in g])
+        per_seed = 0
+        for s_ in seeds:
+            sel = np.isclose(p0, p) & (np.array([r["seed"] for r in cyc]) == s_)
+            ds = d[sel][np.argsort(e[sel])]
+            per_seed += int(np.sum(np.diff(ds) < 0))
         mono.append({"p0": p, "steps_down": int(np.sum(np.diff(dd) < 0)), "steps": len(dd) - 1,
+                     "steps_down_per_seed": per_seed, "steps_per_seed": (len(dd) - 1) * len(seeds),
                      "delta_e0": float(dd[0]), "delta_emax": float(dd[-1])})
     n_down = sum(m["steps_down"] for m in mono)
     n_steps = sum(m["steps"] for m in mono)
+    n_down_s = sum(m["steps_down_per_seed"] for m in mono)
+    n_steps_s = sum(m["steps_per_seed"] for m in mono)
 
     # (b, c) collapse onto the unstretched curve
     stretched = e > 0
@@ -100,8 +109,10 @@ def main(argv=None) -> int:
     mp_err_half = float(np.mean(np.abs(mp[fluid] - pe_half[fluid]))) if fluid.any() else float("nan")
     mp_err_fast = float(np.mean(np.abs(mp[fluid] - pe_fast[fluid]))) if fluid.any() else float("nan")
 
-    summary = [{"claim": f"Delta_CVT falls with e at fixed p0 (grid steps)", "value": n_down,
-                "n": n_steps}]
+    summary = [{"claim": "Delta_CVT (seed mean) falls with e at fixed p0 (grid steps)", "value": n_down,
+                "n": n_steps},
+               {"claim": "Delta_CVT falls with e at fixed p0, per seed (grid steps)", "value": n_down_s,
+                "n": n_steps_s}]
     for k, (v, n) in scores.items():
         summary.append({"claim": f"collapse RMS {k}", "value": v, "n": n})
     summary.append({"claim": "fluid (p0/sqrt(1+e) > 3.9): mean |<p> - p0/(1+e/2)|", "value": mp_err_half,
@@ -115,7 +126,8 @@ def main(argv=None) -> int:
                [dict(scene="cyclic", e=float("nan"), seed=0, **m) for m in mono])
     for m in mono:
         print(f"  p0={m['p0']:.2f}: Delta_CVT {m['delta_e0']:.4f} (e=0) -> {m['delta_emax']:.4f} "
-              f"(e={es[-1]}), {m['steps_down']}/{m['steps']} steps down")
+              f"(e={es[-1]}), {m['steps_down']}/{m['steps']} steps down "
+              f"({m['steps_down_per_seed']}/{m['steps_per_seed']} per seed)")
     for s in summary:
         print(f"  {s['claim']}: {s['value']:.4g} (n={s['n']})")
 

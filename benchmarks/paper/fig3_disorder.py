@@ -9,8 +9,10 @@ Paper claims checked (printed, and in ``fig3_summary.csv``):
 
 "At equal ⟨p⟩" is made precise by comparing each stretched tissue with the unstretched curve
 (preparation-only sweep, mean over seeds) interpolated at the stretched tissue's own ⟨p⟩.
-Uniqueness is scored by leave-one-out nearest-neighbour recovery of (p0, e) from
-standardised (⟨p⟩, P(6)) over the cyclic grid (one seed per grid point).
+Uniqueness is scored by nearest-neighbour recovery of (p0, e) from standardised (⟨p⟩, P(6)):
+each tissue is matched to the nearest tissue of the *other* seed (a different preparation), and
+by counting pairs of grid points with stretches 0.2 or more apart whose seed-mean (⟨p⟩, P(6))
+lie within twice the typical seed-to-seed spread of each other.
 
 Run: ``python benchmarks/paper/fig3_disorder.py [--quick] [--workers 2]``
 """
@@ -37,14 +39,6 @@ def equal_p_comparison(stretched: list[dict], unstretched: list[dict], value: st
     mp, v = column(stretched, "mean_p"), column(stretched, value)
     m = (mp <= p_max) & (mp >= ref_p.min()) & (mp <= ref_p.max())
     return mp[m], v[m], np.interp(mp[m], ref_p, ref_v), m
-
-
-def loo_nearest(features: np.ndarray, targets: np.ndarray) -> np.ndarray:
-    """Leave-one-out 1-nearest-neighbour prediction of ``targets`` from standardised features."""
-    z = (features - features.mean(0)) / features.std(0)
-    d = np.linalg.norm(z[:, None, :] - z[None, :, :], axis=2)
-    np.fill_diagonal(d, np.inf)
-    return targets[np.argmin(d, axis=1)]
 
 
 def main(argv=None) -> int:
@@ -76,15 +70,31 @@ def main(argv=None) -> int:
             if len(diff) > 2:
                 summary.append({"claim": "Spearman(e, P6 residual) at equal <p>",
                                 "value": float(spearmanr(e_all[m], diff).statistic), "n": int(m.sum())})
-    # uniqueness of (p0, e) given (<p>, P6)
-    feats = np.column_stack([column(cyc, "mean_p"), column(cyc, "p6")])
+    # uniqueness of (p0, e) given (<p>, P6): nearest tissue of another seed (LOO if one seed)
+    from _collapse import nearest_neighbour_e
     p0, e = column(cyc, "p0"), column(cyc, "e")
-    pred = loo_nearest(feats, np.column_stack([p0, e]))
-    summary.append({"claim": "LOO 1-NN from (<p>,P6): MAE(e)", "value": float(np.mean(np.abs(pred[:, 1] - e))), "n": len(e)})
-    summary.append({"claim": "LOO 1-NN from (<p>,P6): MAE(p0)", "value": float(np.mean(np.abs(pred[:, 0] - p0))), "n": len(e)})
     solid = p0 / np.sqrt(1 + e) < P_C
-    summary.append({"claim": "LOO 1-NN MAE(e), solid p0/sqrt(1+e)<3.81", "value": float(np.mean(np.abs(pred[solid, 1] - e[solid]))) if solid.any() else float("nan"), "n": int(solid.sum())})
-    summary.append({"claim": "LOO 1-NN MAE(e), fluid", "value": float(np.mean(np.abs(pred[~solid, 1] - e[~solid]))) if (~solid).any() else float("nan"), "n": int((~solid).sum())})
+    for feats in (("mean_p", "p6"), ("mean_p", "p6", "var_p", "delta_cvt")):
+        pred = nearest_neighbour_e(cyc, feats)
+        name = "(" + ",".join(feats) + ")"
+        summary.append({"claim": f"1-NN across seeds from {name}: MAE(e)", "value": float(np.mean(np.abs(pred[:, 1] - e))), "n": len(e)})
+        summary.append({"claim": f"1-NN across seeds from {name}: MAE(p0)", "value": float(np.mean(np.abs(pred[:, 0] - p0))), "n": len(e)})
+        summary.append({"claim": f"1-NN across seeds from {name}: MAE(e), solid p0/sqrt(1+e)<3.81", "value": float(np.mean(np.abs(pred[solid, 1] - e[solid]))) if solid.any() else float("nan"), "n": int(solid.sum())})
+        summary.append({"claim": f"1-NN across seeds from {name}: MAE(e), fluid", "value": float(np.mean(np.abs(pred[~solid, 1] - e[~solid]))) if (~solid).any() else float("nan"), "n": int((~solid).sum())})
+        summary.append({"claim": f"1-NN across seeds from {name}: exact (p0,e) recovered", "value": int(np.sum(np.isclose(pred[:, 0], p0) & np.isclose(pred[:, 1], e))), "n": len(e)})
+    # distinct grid points that are indistinguishable: seed-to-seed spread vs distance
+    g_mp, g_p6 = grouped(cyc, ("p0", "e"), "mean_p"), grouped(cyc, ("p0", "e"), "p6")
+    keys = list(g_mp)
+    pts = np.array([[g_mp[k][0], g_p6[k][0]] for k in keys])
+    spread = np.array([[g_mp[k][1], g_p6[k][1]] for k in keys]) * np.sqrt(2)   # s.d. from s.e. of 2
+    tol = np.median(spread, axis=0) * 2 + 1e-12
+    close = 0
+    for i in range(len(keys)):
+        for j in range(i + 1, len(keys)):
+            if abs(keys[i][1] - keys[j][1]) >= 0.2 - 1e-9 and np.all(np.abs(pts[i] - pts[j]) <= tol):
+                close += 1
+    summary.append({"claim": "pairs of grid points with |de| >= 0.2 within 2x median seed s.d. in (<p>,P6)",
+                    "value": close, "n": len(keys) * (len(keys) - 1) // 2})
     name = "fig3_summary" + ("_quick" if args.quick else "")
     write_rows(RESULTS / f"{name}.csv", [dict(scene="cyclic", p0=float("nan"), e=float("nan"), seed=0, **s)
                                         for s in summary])

@@ -83,6 +83,26 @@ def main(argv=None) -> int:
         if c and u:
             summary.append({"claim": f"mean steepness stretched / unstretched, sigma={sigma}",
                             "value": float(np.mean(c) / np.mean(u)), "n": len(c) + len(u)})
+    # same preparation (p0, seed), solid both unstretched and stretched: does stretch deepen the minimum?
+    base = {(x["p0"], x["seed"], x["sigma"]): x for x in rows if x["scene"] == "cyclic" and x["e"] == 0}
+    for sigma in SIGMAS:
+        pairs_ = [(x, base[(x["p0"], x["seed"], sigma)]) for x in rows
+                  if x["scene"] == "cyclic" and x["e"] > 0 and x["sigma"] == sigma
+                  and (x["p0"], x["seed"], sigma) in base]
+        if pairs_:
+            r_ = np.array([a["steepness"] / b["steepness"] for a, b in pairs_])
+            summary.append({"claim": f"steepness stretched / unstretched, same preparation (p0,seed), sigma={sigma}: median",
+                            "value": float(np.median(r_)), "n": len(r_)})
+            summary.append({"claim": f"  ... fraction > 1, sigma={sigma}", "value": float(np.mean(r_ > 1)), "n": len(r_)})
+            if sigma == SIGMAS[0] and all(np.isfinite(a.get("curvature", np.nan)) for a, _ in pairs_):
+                c_ = np.array([a["curvature"] / b["curvature"] for a, b in pairs_])
+                summary.append({"claim": "exact curvature stretched / unstretched, same preparation: median",
+                                "value": float(np.median(c_)), "n": len(c_)})
+        sel = [x for x in rows if x["sigma"] == sigma]
+        if len(sel) > 2 and all(np.isfinite(x.get("curvature", np.nan)) for x in sel) and sigma == SIGMAS[0]:
+            summary.append({"claim": "Spearman(P6, exact curvature), all",
+                            "value": float(spearmanr([x["p6"] for x in sel], [x["curvature"] for x in sel]).statistic),
+                            "n": len(sel)})
     write_rows(RESULTS / f"figS2_summary{'_quick' if args.quick else ''}.csv",
                [dict(scene="cyclic", p0=float("nan"), e=float("nan"), seed=0, **s) for s in summary])
     for s in summary:
