@@ -217,8 +217,8 @@ def measure(
         limit over σ², is always there.
     sigma, pairs, seed
         Noise (units of √Ā), antithetic pairs (default :func:`cvtinfer.cvt.auto_pairs`) and
-        seed of ``eq_steepness``; see :func:`cvtinfer.cvt.eq_steepness`. Change them only together with the library you
-        compare against.
+        seed of ``eq_steepness``; see :func:`cvtinfer.cvt.eq_steepness`. Change them only
+        together with the library you compare against.
 
     Returns
     -------
