@@ -11,8 +11,10 @@ Method
    tissue). Every filled pixel remembers the pixel it copied, so boundary points can later
    be placed on the junction's mid-line instead of on one side of it.
 2. **Vertices.** The image gets a one-pixel ring of four "outside" labels (one per side).
-   Every pixel corner whose 2x2 window holds three or more labels is a vertex candidate;
-   8-connected candidates form one vertex cluster (three cells, or four and more).
+   Every pixel corner whose 2x2 window holds three or more labels is a vertex (three cells,
+   or four and more); where junction gaps were filled, 8-connected candidates form one
+   vertex cluster. On touching labels adjacent candidates stay apart (they are the ends of a
+   1-px edge, which ``min_edge`` may then collapse).
 3. **Cells.** Each cell's outer boundary is walked crack by crack (4-connected cells,
    counter-clockwise in x/y); the clusters passed, in order, are its polygon, and the
    cracks between two clusters are the boundary points of that edge.
@@ -71,7 +73,8 @@ def network_from_labels(
         Each label should be one 4-connected region (only the region holding its first
         pixel in raster order is traced).
     min_edge : float, default 0.05
-        Edges shorter than ``min_edge * sqrt(<A>)`` (mean cell area in px²) are collapsed.
+        Edges shorter than ``min_edge * sqrt(A)`` (A: median area in px² of the complete
+        cells off the border) are collapsed.
         0 keeps every edge. (0.15 collapses real short edges of disordered tissues and biases
         P(6) by -0.03 on rendered vertex-model tissues; on the MDCK images 0.05 matches the
         published polygon sides best: 76-84 % of cells exact, vs 72 % with 0.15.)
@@ -92,6 +95,7 @@ def network_from_labels(
     Network
         Open network (x = column, y = row, pixels). ``border`` flags cells touching the
         image edge or background. ``meta`` holds ``n_4fold``, ``merged_short_edges``,
+        ``typical_area_px`` (the area behind the ``min_edge`` threshold),
         ``split_4fold``, ``dropped_cells``, ``junction_radius``, ``n_labels``, ``label``
         (the input label of every cell) and ``image_shape``.
 
@@ -200,13 +204,17 @@ def fill_junctions(labels: np.ndarray, *, junction_radius: float | None = None
     return filled, src, radius
 
 
-def label_vertices(filled: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+def label_vertices(filled: np.ndarray, *, merge: bool = True) -> tuple[np.ndarray, np.ndarray, int]:
     """Pixel-corner vertex clusters of a gap-free label image.
 
     Parameters
     ----------
     filled : (H, W) int
         Label image without junction gaps (0 only as background).
+    merge : bool, default True
+        Merge 8-connected candidate corners into one vertex. Needed where junction gaps were
+        filled (ties of the nearest-label fill leave ragged clusters); on labels that touched
+        already, two adjacent corners are the two ends of a real 1-px edge and stay apart.
 
     Returns
     -------
@@ -229,7 +237,8 @@ def label_vertices(filled: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
     from cvtinfer._seg_kernels import corner_mask
 
     inner = corner_mask(padded)  # (hp-1, wp-1): corner (i+1, j+1)
-    cl, n_clusters = ndi.label(inner, structure=np.ones((3, 3), dtype=bool))
+    structure = np.ones((3, 3), dtype=bool) if merge else np.array([[0, 0, 0], [0, 1, 0], [0, 0, 0]], dtype=bool)
+    cl, n_clusters = ndi.label(inner, structure=structure)
     corner = np.full((hp + 1, wp + 1), -1, dtype=np.int32)
     corner[1:-1, 1:-1] = cl.astype(np.int32) - 1
     return corner, padded, int(n_clusters)
@@ -242,7 +251,7 @@ def _build(filled: np.ndarray, src: np.ndarray | None, k: int, *, min_edge: floa
     from cvtinfer._seg_kernels import first_pixels, trace_cells
 
     h, w = filled.shape
-    corner, padded, n_clusters = label_vertices(filled)
+    corner, padded, n_clusters = label_vertices(filled, merge=src is not None)
     if n_clusters < 3:
         raise InputError("no closed cells found: fewer than three points where three labels meet", path=where)
     hp, wp = padded.shape
@@ -277,7 +286,11 @@ def _build(filled: np.ndarray, src: np.ndarray | None, k: int, *, min_edge: floa
 
     # short-edge collapse
     cells_area = np.bincount(filled.ravel(), minlength=k + 1)[1:].astype(np.float64)
-    mean_area = float(cells_area[simple].mean()) if simple.any() else float(cells_area.mean())
+    # typical cell area: median over complete cells away from the border (robust to a huge
+    # background-like cell); the threshold is min_edge * sqrt of it
+    inner = simple & ~touches.astype(bool)
+    pool = cells_area[inner] if inner.any() else (cells_area[simple] if simple.any() else cells_area)
+    mean_area = float(np.median(pool))
     merged = 0
     root = np.arange(n_clusters)
     if min_edge > 0:
@@ -321,7 +334,7 @@ def _build(filled: np.ndarray, src: np.ndarray | None, k: int, *, min_edge: floa
         "dropped_cells": int(k - cells.size),
         "min_edge": float(min_edge),
         "subpixel": bool(subpixel),
-        "mean_area_px": mean_area,
+        "typical_area_px": mean_area,
     }
     if split_4fold and meta["n_4fold"]:
         vertices, cell_vertices, offsets, n_split = _split_4fold(vertices, cell_vertices, offsets, mean_area)

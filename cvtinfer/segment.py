@@ -92,7 +92,7 @@ def segment(img: ImageInput | np.ndarray, *, cell_diameter: float | None = None,
 
 # ---------------------------------------------------------------------------- labels
 def clean_labels(labels: np.ndarray) -> tuple[np.ndarray, dict]:
-    """Relabel to 1..K, keeping the largest 4-connected piece of every label.
+    """Relabel to 1..K in the order of the original values, keeping each label's largest 4-connected piece.
 
     Parameters
     ----------
@@ -129,8 +129,11 @@ def clean_labels(labels: np.ndarray) -> tuple[np.ndarray, dict]:
     first = np.concatenate([[True], comp_label[ids][1:] != comp_label[ids][:-1]])
     keep = np.zeros(n_comp + 1, dtype=bool)
     keep[ids[first]] = True
+    # new labels follow the order of the original values (labels 1..K stay 1..K)
+    kept = np.flatnonzero(keep)
+    rank = np.argsort(np.argsort(comp_label[kept], kind="stable"), kind="stable")
     lut = np.zeros(n_comp + 1, dtype=np.int32)
-    lut[keep] = np.arange(1, int(keep.sum()) + 1, dtype=np.int32)
+    lut[kept] = (rank + 1).astype(np.int32)
     return lut[comp], {"split_pieces": int(n_comp - keep.sum())}
 
 

@@ -87,11 +87,11 @@ def test_orientation_counter_clockwise(tissue):
 
 def test_translation_moves_vertices(tissue):
     _, labels, _ = tissue
-    net = network_from_labels(labels[20:200, 30:250])
-    shifted = np.zeros((200, 260), dtype=labels.dtype)
+    net = network_from_labels(labels[20:200, 30:250], min_edge=0)
+    shifted = np.full((200, 260), labels.max() + 1, dtype=labels.dtype)
     shifted[7:187, 11:231] = labels[20:200, 30:250]
-    # the shifted copy has a background margin: cells on it are border cells, interior ones move
-    net2 = network_from_labels(shifted)
+    # the shifted copy sits in one big extra cell; the interior cells just move
+    net2 = network_from_labels(shifted, min_edge=0)
     lab1 = dict(zip(net.meta["label"], range(net.n_cells)))
     moved = 0
     for c2, lab in enumerate(net2.meta["label"]):
@@ -102,7 +102,7 @@ def test_translation_moves_vertices(tissue):
         nb_idx, nb_off = net.cell_neighbours
         if net.border[nb_idx[nb_off[c1]:nb_off[c1 + 1]]].any():
             continue
-        np.testing.assert_allclose(net2.cell_centroid()[c2] - [11, 7], net.cell_centroid()[c1], atol=0.02)
+        np.testing.assert_allclose(net2.cell_centroid()[c2] - [11, 7], net.cell_centroid()[c1], atol=1e-9)
         moved += 1
     assert moved >= 5
 

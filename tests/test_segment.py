@@ -93,6 +93,14 @@ def test_clean_labels_keeps_largest_piece():
     assert info["split_pieces"] == 1
     assert set(np.unique(out)) == {0, 1, 2}
     assert np.all(out[8:, 8:] == 0)
+    # the order of the original values is kept: 3 -> 1, 7 -> 2
+    assert np.all(out[:5, 6:] == 1) and np.all(out[:5, :5] == 2)
+
+
+def test_clean_labels_keeps_consecutive_ids(tissue):
+    _, labels = tissue
+    out, _ = clean_labels(labels)
+    np.testing.assert_array_equal(out, labels)
 
 
 def test_cell_diameter_estimate(tissue):
