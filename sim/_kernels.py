@@ -617,6 +617,145 @@ def check_and_repair(pos, cv, cn, vc, box, area, flags, new_len, counters, info,
 
 
 @njit(cache=True)
+def _third_neighbour(v, prev, nxt, cv, cn, vc):
+    """The neighbour of 3-fold vertex v other than prev and nxt (-1 if not found)."""
+    for m in range(3):
+        c = vc[v, m]
+        n = cn[c]
+        k = _find(cv[c], n, v)
+        if k < 0:
+            continue
+        w = cv[c, k - 1 if k > 0 else n - 1]
+        if w != prev and w != nxt:
+            return w
+        w = cv[c, (k + 1) % n]
+        if w != prev and w != nxt:
+            return w
+    return -1
+
+
+@njit(cache=True)
+def repair_loop(pos, cv, cn, vc, box, force, area, perim, flags, ka, kp, a0, P0,
+                t1_thr, t1_len, counters, info, max_repairs, energy):
+    """Repair until no cell is bad: local T1s / swaps first; if that does not settle within
+    a few rounds (or a cell cannot be untangled that way), Tutte untangling of the bad
+    patches, with growing patches. Returns the energy of the final geometry."""
+    counted = False
+    it = 0
+    tutte_round = 0
+    while True:
+        if it < 8:
+            nrep = check_and_repair(pos, cv, cn, vc, box, area, flags, t1_len, counters, info,
+                                    max_repairs)
+            if nrep < 0:
+                if info[0] != UNREPAIRABLE:
+                    return energy
+                info[0] = 0
+                info[2] = 0
+                it = 8
+                continue
+            if nrep == 0:
+                return energy
+            it += 1
+        else:
+            if tutte_round >= 6:
+                # give up: report the first bad cell
+                maxn = cv.shape[1]
+                X = np.empty(maxn + 1)
+                Y = np.empty(maxn + 1)
+                for c in range(cn.shape[0]):
+                    if _cell_bad(c, pos, cv, cn, box, X, Y):
+                        info[0] = (UNREPAIRABLE if cell_area(c, pos, cv, cn, box) > 0.0
+                                   else INVERTED)
+                        info[2] = c
+                        return energy
+                return energy
+            nbad = untangle(pos, cv, cn, vc, box, counters, 1 + tutte_round, 20 + 20 * tutte_round)
+            tutte_round += 1
+            if nbad == 0:
+                return energy
+            it = 0  # local repairs again on the untangled patch
+        if not counted:
+            counters[C_REPAIR_STEPS] += 1
+            counted = True
+        energy, nshort = geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim,
+                                         flags, t1_thr)
+
+
+@njit(cache=True)
+def untangle(pos, cv, cn, vc, box, counters, rings, sweeps):
+    """Tutte-style untangling of every bad (inverted or self-intersecting) cell.
+
+    The vertices of the bad cells, grown by ``rings`` rings of cells, are moved
+    ``sweeps`` times (Gauss-Seidel) to the mean of their three neighbours while the vertices
+    around the patch stay fixed: a barycentric (Tutte) embedding, whose faces are convex when
+    the patch boundary is. Topology is unchanged. Returns the number of bad cells found."""
+    C = cn.shape[0]
+    V = pos.shape[0]
+    maxn = cv.shape[1]
+    X = np.empty(maxn + 1)
+    Y = np.empty(maxn + 1)
+    mark = np.zeros(C, dtype=np.uint8)
+    nbad = 0
+    for c in range(C):
+        if _cell_bad(c, pos, cv, cn, box, X, Y):
+            mark[c] = 1
+            nbad += 1
+    if nbad == 0:
+        return 0
+    inreg = np.zeros(V, dtype=np.uint8)
+    for c in range(C):
+        if mark[c]:
+            for k in range(cn[c]):
+                inreg[cv[c, k]] = 1
+    for _ in range(rings):
+        for v in range(V):
+            if inreg[v] == 1:
+                for m in range(3):
+                    mark[vc[v, m]] = 1
+        for c in range(C):
+            if mark[c]:
+                for k in range(cn[c]):
+                    if inreg[cv[c, k]] == 0:
+                        inreg[cv[c, k]] = 2
+        for v in range(V):
+            if inreg[v] == 2:
+                inreg[v] = 1
+    nreg = 0
+    for v in range(V):
+        if inreg[v]:
+            nreg += 1
+    verts = np.empty(nreg, dtype=np.int64)
+    nb = np.empty((nreg, 3), dtype=np.int64)
+    m = 0
+    for v in range(V):
+        if inreg[v]:
+            verts[m] = v
+            c = vc[v, 0]
+            n = cn[c]
+            k = _find(cv[c], n, v)
+            nb[m, 0] = cv[c, k - 1 if k > 0 else n - 1]
+            nb[m, 1] = cv[c, (k + 1) % n]
+            nb[m, 2] = _third_neighbour(v, nb[m, 0], nb[m, 1], cv, cn, vc)
+            m += 1
+    Lx = box[0]
+    Ly = box[1]
+    for _ in range(sweeps):
+        for m in range(nreg):
+            v = verts[m]
+            sx = 0.0
+            sy = 0.0
+            for q in range(3):
+                w = nb[m, q]
+                sx += _mi(pos[w, 0] - pos[v, 0], Lx)
+                sy += _mi(pos[w, 1] - pos[v, 1], Ly)
+            pos[v, 0] = _wrap(pos[v, 0] + sx / 3.0, Lx)
+            pos[v, 1] = _wrap(pos[v, 1] + sy / 3.0, Ly)
+    counters[C_REPAIR] += 1
+    return nbad
+
+
+@njit(cache=True)
 def prepare_step(t, pos, cv, cn, vc, box, box_ref, force, area, perim, flags,
                  ka, kp, a0, p0a, p0b, p0_ramp, skind, se, sper, t1_thr, t1_len,
                  counters, info, max_repairs, e_limit):
@@ -645,17 +784,11 @@ def prepare_step(t, pos, cv, cn, vc, box, box_ref, force, area, perim, flags,
             energy, nshort = geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area,
                                              perim, flags, t1_thr)
     # 4. crossings: repair, then recompute (repairs are rare)
-    for _ in range(32):
-        nrep = check_and_repair(pos, cv, cn, vc, box, area, flags, t1_len, counters, info,
-                                max_repairs)
-        if nrep < 0:
-            info[1] = t
-            return energy
-        if nrep == 0:
-            break
-        counters[C_REPAIR_STEPS] += 1
-        energy, nshort = geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim,
-                                         flags, t1_thr)
+    energy = repair_loop(pos, cv, cn, vc, box, force, area, perim, flags, ka, kp, a0, P0,
+                         t1_thr, t1_len, counters, info, max_repairs, energy)
+    if info[0] != 0:
+        info[1] = t
+        return energy
     # 5. sanity
     if not np.isfinite(energy):
         info[0] = NONFINITE
@@ -803,14 +936,8 @@ def finalize(pos, cv, cn, vc, box, ka, kp, a0, P0, t1_thr, t1_len, counters, inf
     t1_pass(pos, cv, cn, vc, box, t1_thr, t1_len, counters)
     energy, nshort = geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags,
                                      t1_thr)
-    for _ in range(32):
-        nrep = check_and_repair(pos, cv, cn, vc, box, area, flags, t1_len, counters, info,
-                                max_repairs)
-        if nrep <= 0:
-            break
-        counters[C_REPAIR_STEPS] += 1
-        energy, nshort = geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim,
-                                         flags, t1_thr)
+    energy = repair_loop(pos, cv, cn, vc, box, force, area, perim, flags, ka, kp, a0, P0,
+                         t1_thr, t1_len, counters, info, max_repairs, energy)
     if info[0] == 0:
         if not np.isfinite(energy):
             info[0] = NONFINITE

@@ -122,15 +122,18 @@ def repair(tissue: Tissue, *, new_length: float = 0.02) -> tuple[Tissue, int]:
 
     st = _state(tissue)
     C = len(st.cn)
-    for _ in range(32):
-        flags = np.ones(C, dtype=np.uint8)
-        area = np.array([K.cell_area(c, st.pos, st.cv, st.cn, st.box) for c in range(C)])
-        nrep = K.check_and_repair(st.pos, st.cv, st.cn, st.vc, st.box, area, flags,
-                                  float(new_length), st.counters, st.info, 10 ** 9)
-        if nrep < 0:
-            raise ValueError(f"cell {int(st.info[2])} could not be untangled")
-        if nrep == 0:
-            break
+    V = len(st.pos)
+    force = np.zeros((V, 2))
+    area = np.zeros(C)
+    perim = np.zeros(C)
+    flags = np.zeros(C, dtype=np.uint8)
+    energy, _ = K.geometry_forces(st.pos, st.cv, st.cn, st.box, 1.0, 1.0, 1.0, 1.0, force, area,
+                                  perim, flags, 0.0)
+    flags[:] |= 1  # check every cell, not only the non-convex ones
+    K.repair_loop(st.pos, st.cv, st.cn, st.vc, st.box, force, area, perim, flags, 1.0, 1.0, 1.0,
+                  1.0, 0.0, float(new_length), st.counters, st.info, 10 ** 9, energy)
+    if st.info[0]:
+        raise ValueError(f"cell {int(st.info[2])} could not be untangled")
     return st.tissue(dict(tissue.meta)), int(st.counters[K.C_REPAIR])
 
 
