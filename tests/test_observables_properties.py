@@ -99,3 +99,32 @@ def test_relabelling_cells_and_vertices_changes_nothing(seed, periodic, perm_see
     ref, got = measure(net), measure(relabelled)
     same(ref, got, skip=MC, rtol=1e-9)
     assert np.isfinite(got["eq_steepness"])
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 10**6),
+    periodic=st.booleans(),
+    jitter=st.sampled_from([0.0, 0.05, 0.3, 1.0, 3.0]),
+    collapse=st.integers(0, 3),
+)
+def test_mangled_networks_give_finite_rows_or_a_clear_error(seed, periodic, jitter, collapse):
+    """Vertices thrown about (crossings, folds) and cells collapsed to a point: never NaN, never a crash."""
+    from cvtinfer.errors import InputError
+
+    net = tissue(seed, 40 if periodic else 90, periodic)
+    rng = np.random.default_rng(seed)
+    v = np.array(net.vertices) + rng.normal(scale=jitter * 0.6, size=(net.n_vertices, 2))
+    for c in rng.choice(net.n_cells, size=collapse, replace=False):
+        v[net.cell(c)] = v[net.cell(c)[0]]
+    if periodic:
+        v = np.mod(v, net.box)
+    mangled = rebuilt(net, v)
+    try:
+        obs = measure(mangled)
+    except InputError as exc:
+        assert str(exc)  # a clear message, e.g. no usable cell left
+        return
+    assert all(np.isfinite(x) for x in obs.values())
+    assert 1 <= obs["n_cells"] <= obs["n_cells_total"] - obs["n_self_intersecting"] - obs["n_degenerate"]
+    assert obs["n_degenerate"] >= collapse
