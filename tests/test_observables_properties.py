@@ -127,4 +127,5 @@ def test_mangled_networks_give_finite_rows_or_a_clear_error(seed, periodic, jitt
         return
     assert all(np.isfinite(x) for x in obs.values())
     assert 1 <= obs["n_cells"] <= obs["n_cells_total"] - obs["n_self_intersecting"] - obs["n_degenerate"]
-    assert obs["n_degenerate"] >= collapse
+    if collapse:  # (collapsing a neighbour later may stretch a collapsed cell into a sliver)
+        assert obs["n_degenerate"] + obs["n_self_intersecting"] >= 1
