@@ -29,7 +29,7 @@ __all__ = ["overlay_figure", "voronoi_segments", "P_RANGE"]
 P_RANGE = (3.5, 4.6)
 
 
-def voronoi_segments(points: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
+def voronoi_segments(points: np.ndarray, keep: np.ndarray | None = None, *, box: np.ndarray | None = None) -> np.ndarray:
     """Finite ridges of the Voronoi diagram of ``points`` as segments.
 
     Parameters
@@ -38,6 +38,9 @@ def voronoi_segments(points: np.ndarray, keep: np.ndarray | None = None) -> np.n
         Seeds (cell centroids).
     keep : (N,) ndarray of bool, optional
         Only ridges next to at least one kept seed are returned.
+    box : (2,) array_like, optional
+        Periodic box: the seeds' periodic images take part, so every seed gets its whole
+        periodic region, drawn next to the seed as given (which may lie outside the box).
 
     Returns
     -------
@@ -59,15 +62,22 @@ def voronoi_segments(points: np.ndarray, keep: np.ndarray | None = None) -> np.n
     if ok.sum() < 3:
         return np.zeros((0, 2, 2))
     idx = np.flatnonzero(ok)
+    seeds = points[idx]
+    owner = idx
+    if box is not None:
+        box = np.asarray(box, dtype=np.float64)
+        shifts = np.array([(i, j) for i in (0, -1, 1) for j in (0, -1, 1)], float) * box  # (0, 0) first
+        seeds = (seeds[None, :, :] + shifts[:, None, :]).reshape(-1, 2)
+        owner = np.concatenate([idx, np.full(len(seeds) - len(idx), -1)])  # images own nothing
     try:
-        vor = Voronoi(points[idx])
+        vor = Voronoi(seeds)
     except QhullError:
         return np.zeros((0, 2, 2))
     rv = np.asarray(vor.ridge_vertices, dtype=np.int64)
-    rp = idx[np.asarray(vor.ridge_points, dtype=np.int64)]
-    finite = np.all(rv >= 0, axis=1)
+    rp = owner[np.asarray(vor.ridge_points, dtype=np.int64)]
+    finite = np.all(rv >= 0, axis=1) & ((rp[:, 0] >= 0) | (rp[:, 1] >= 0))
     if keep is not None:
-        keep = np.asarray(keep, bool)
+        keep = np.append(np.asarray(keep, bool), False)  # index -1: an image, never kept itself
         finite &= keep[rp[:, 0]] | keep[rp[:, 1]]
     return vor.vertices[rv[finite]]
 
@@ -167,7 +177,7 @@ def overlay_figure(
     ax.add_collection(LineCollection(edges, colors="k", linewidths=lw))
     # Periodic cells are drawn unwrapped, so their centroids must be taken the same way.
     centroids = _unwrapped_centroids(net) if net.periodic else net.cell_centroid()
-    vor = voronoi_segments(centroids, keep=inner)
+    vor = voronoi_segments(centroids, keep=inner, box=net.box if net.periodic else None)
     ax.add_collection(LineCollection(vor, colors="tab:red", linewidths=lw, alpha=0.9))
     ax.plot(centroids[inner, 0], centroids[inner, 1], ".", color="tab:red", ms=1.5)
     ax.set_xlim(*xlim)

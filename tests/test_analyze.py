@@ -245,3 +245,22 @@ def test_periodic_network_input_plots_without_an_image(tmp_path):
     assert ax.get_xlim() == pytest.approx((-0.14, 7.14), abs=0.01)
     paths = res.save(tmp_path)
     assert load_network(paths["network"]).periodic
+
+
+def test_periodic_voronoi_regions_tile_the_box():
+    from cvtinfer.overlay import voronoi_segments
+
+    rng = np.random.default_rng(1)
+    box = np.array([6.0, 4.0])
+    pts = rng.uniform(0, 1, size=(30, 2)) * box
+    seg = voronoi_segments(pts, box=box)
+    # Each seed's region, as triangles (seed, ridge ends): together they tile the box once.
+    # Ridges between two seeds count for both; the nearer seed (of each ridge's two) is found by distance.
+    total = 0.0
+    for a, b in seg:
+        mid = 0.5 * (a + b)
+        d = np.linalg.norm(pts - mid, axis=1)
+        for i in np.flatnonzero(np.isclose(d, d.min(), rtol=1e-9, atol=1e-9)):
+            u, v = a - pts[i], b - pts[i]
+            total += 0.5 * abs(u[0] * v[1] - u[1] * v[0])
+    assert total == pytest.approx(box.prod(), rel=1e-9)
