@@ -45,6 +45,8 @@ __all__ = [
     "FittedModel",
     "fit_model",
     "cross_validate",
+    "calibrate_intervals",
+    "feature_weights",
     "summarize_errors",
 ]
 
@@ -219,6 +221,18 @@ class FittedModel:
     regressors: dict[str, Any] = field(default_factory=dict)
     classifier: Any = None
     feature_ranges: dict[str, tuple[float, float]] = field(default_factory=dict)
+    weights: dict[str, np.ndarray] = field(default_factory=dict)
+    _index: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    def _nn(self, key: str, Z: np.ndarray):
+        """Neighbours of standardised rows ``Z`` in the metric of ``key`` (a target, or "plain")."""
+        from sklearn.neighbors import NearestNeighbors
+
+        w = self.weights.get(key) if key != "plain" else None
+        if key not in self._index:
+            lib = self.Z if w is None else self.Z * w
+            self._index[key] = NearestNeighbors(n_neighbors=min(self.k, len(lib))).fit(lib)
+        return self._index[key].kneighbors(Z if w is None else Z * w)
 
     # -- prediction -------------------------------------------------------------------------
     def _matrix(self, rows: pd.DataFrame | Mapping[str, Any]) -> np.ndarray:
@@ -232,14 +246,17 @@ class FittedModel:
     def predict_points(self, rows: pd.DataFrame | Mapping[str, Any]) -> dict[str, np.ndarray]:
         """Point predictions, normalisers and p_solid for every row (arrays of length N)."""
         Z = self.standardizer.transform(self._matrix(rows))
-        dist, idx = _neighbours(self.Z, Z, self.k)
+        dist, idx = self._nn("plain", Z)
         out: dict[str, np.ndarray] = {"nn_distance": dist[:, 0]}
         for t in TARGETS:
+            if t in self.weights:
+                dist, idx = self._nn(t, Z)
             mean, sd = _weighted_spread(self.Y[t], idx, dist)
             point = mean if self.method == "knn" else self.regressors[t].predict(Z)
             out[t] = point
             out[f"{t}_sigma"] = sd
         if self.method == "knn" or self.classifier is None:
+            dist, idx = self._nn("p0_eff" if "p0_eff" in self.weights else "plain", Z)
             w = 1.0 / (dist + 1e-3)
             out["p_solid"] = (w * self.solid[idx]).sum(axis=1) / w.sum(axis=1)
         else:
@@ -312,6 +329,7 @@ def fit_model(
     calibration: Mapping[str, Any] | None = None,
     condition_on_e: bool = False,
     seed: int = 0,
+    weights: Mapping[str, Sequence[float]] | None | bool = None,
 ) -> FittedModel:
     """Fit the inference model on a library table.
 
@@ -334,6 +352,10 @@ def fit_model(
         pins the stretch.
     seed : int
         Random state of the tree ensembles.
+    weights : mapping or bool, optional
+        Per-target feature weights of the neighbour metric (``{target: [w_1 ... w_F]}``, e.g.
+        from a model card). ``None`` computes them (:func:`feature_weights`); ``False`` uses
+        the plain standardised metric.
 
     Returns
     -------
@@ -375,6 +397,12 @@ def fit_model(
         ranges={t: (float(Y[t].min()), float(Y[t].max())) for t in TARGETS},
         feature_ranges={f: (float(np.nanmin(X[:, j])), float(np.nanmax(X[:, j]))) for j, f in enumerate(features)},
     )
+    if weights is None:
+        weights = feature_weights(Z, Y, seed=seed)
+    if weights:
+        model.weights = {t: np.asarray(w, dtype=float) for t, w in weights.items()}
+        if any(w.shape != (len(features),) for w in model.weights.values()):
+            raise LibraryError(f"feature weights must have one entry per feature ({len(features)})")
     if method != "knn":
         for t in TARGETS:
             model.regressors[t] = _make_regressor(method, seed).fit(Z, Y[t])
@@ -387,6 +415,35 @@ def fit_model(
                                           condition_on_e=condition_on_e, seed=seed)
     model.calibration = dict(calibration)
     return model
+
+
+def feature_weights(Z: np.ndarray, Y: Mapping[str, np.ndarray], *, seed: int = 0) -> dict[str, list[float]]:
+    """Per-target weights of the neighbour metric from extremely randomised trees' importances.
+
+    ``w_j = sqrt(F * importance_j)``, so that equally important features all weigh 1 and a feature
+    that does not help predict the target drops out of that target's neighbour search.
+
+    Parameters
+    ----------
+    Z : (N, F) ndarray
+        Standardised features.
+    Y : mapping of target -> (N,) ndarray
+
+    Returns
+    -------
+    dict of target -> list of float (JSON-serialisable)
+    """
+    from sklearn.ensemble import ExtraTreesRegressor
+
+    out = {}
+    F = Z.shape[1]
+    for t in TARGETS:
+        et = ExtraTreesRegressor(n_estimators=25, min_samples_leaf=5, max_features=0.5, n_jobs=1,
+                                 random_state=seed).fit(Z, Y[t])
+        imp = np.clip(et.feature_importances_, 0.0, None)
+        imp = imp / imp.sum() if imp.sum() > 0 else np.full(F, 1.0 / F)
+        out[t] = np.sqrt(F * imp).round(6).tolist()
+    return out
 
 
 def _groups(table: pd.DataFrame) -> np.ndarray:

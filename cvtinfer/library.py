@@ -213,11 +213,11 @@ class Library:
 
         if condition_on_e not in self._models:
             inf = self.card.get("inference", {})
-            cal_key = "calibration_e_known" if condition_on_e else "calibration"
+            suffix = "_e_known" if condition_on_e else ""
             self._models[condition_on_e] = fit_model(
                 self.training_table, method=inf.get("method", "knn"), k=int(inf.get("k", 10)),
-                features=_features(inf, condition_on_e), calibration=inf.get(cal_key),
-                condition_on_e=condition_on_e,
+                features=_features(inf, condition_on_e), calibration=inf.get("calibration" + suffix),
+                condition_on_e=condition_on_e, weights=inf.get("weights" + suffix),
             )
         return self._models[condition_on_e]
 
@@ -240,6 +240,12 @@ class Library:
         inf["calibration"] = calibrate_intervals(table, method=inf["method"], features=feats, k=inf["k"])
         inf["calibration_e_known"] = calibrate_intervals(table, method=inf["method"], features=[*feats, "e_known"],
                                                          k=inf["k"], condition_on_e=True)
+        inf.pop("weights", None)
+        inf.pop("weights_e_known", None)
+        self.card["inference"] = inf
+        self._models.clear()
+        inf["weights"] = {t: list(map(float, w)) for t, w in self.model().weights.items()}
+        inf["weights_e_known"] = {t: list(map(float, w)) for t, w in self.model(condition_on_e=True).weights.items()}
         cv = cross_validate(table, method=inf["method"], features=feats, k=inf["k"], calibration=inf["calibration"])
         summary = summarize_errors(cv)
         inf["cv"] = {idx: {c: _finite(v) for c, v in row.items()} for idx, row in summary.to_dict("index").items()}

@@ -60,7 +60,7 @@ def test_standardizer_matches_numpy_and_maps_nan_to_centre():
     assert Z[2, 0] == pytest.approx((4.0 - 2.0) / np.std([1.0, 2.0, 4.0]))
 
 
-@pytest.mark.parametrize("method", ["knn", "gbr"])
+@pytest.mark.parametrize("method", ["knn", pytest.param("gbr", marks=pytest.mark.slow)])
 def test_recovers_targets_and_covers_at_nominal_level(method):
     t = synthetic_table(seeds=4)
     feats = ["mean_p", "var_p", "p6", "junk"]
