@@ -81,7 +81,7 @@ OBSERVABLES: dict[str, str] = {
     "n_cells_total": "cells in the network",
     "n_border": "cells left out as border (flagged, or on an open network with an edge facing the outside)",
     "n_self_intersecting": "cells whose outline crosses or touches itself (left out)",
-    "n_degenerate": "cells of zero area: collapsed to a point, or simple with A <= 1e-14 P² (left out)",
+    "n_degenerate": "cells of zero area, |A| <= 1e-14 P² (collapsed to a point or a sliver; left out)",
     "n_dcvt_cells": "cells entering Δ_CVT",
     "dcvt_frac_swapped": "fraction of Δ_CVT cell-vertex entries resolved by the swapped-junction rule",
     "dcvt_frac_fallback": "fraction of Δ_CVT cell-vertex entries resolved by the nearest-Voronoi-vertex fallback",
@@ -163,8 +163,8 @@ def _cells(net: Any) -> _Cells:
     diam = np.hypot(*(hi - lo).T)
     collapsed = diam <= 1e-9 * max(float(np.median(diam)), 1e-300)
     with np.errstate(invalid="ignore"):
-        degenerate = collapsed | (simple & ~(area > 1e-14 * perimeter**2))
-    simple |= collapsed  # counted as degenerate, not as self-intersecting
+        degenerate = collapsed | ~(np.abs(area) > 1e-14 * perimeter**2)
+    simple |= degenerate  # zero area (points, slivers) counts as degenerate, not as self-intersecting
     nb = _entry_neighbours(net)
     # corner = the neighbour across the edge changes at this vertex
     prev = np.empty_like(net.next_entry)
