@@ -217,7 +217,11 @@ class Scene:
         return any(p.is_active and p.steps > 0 for p in self.phases)
 
     def replace(self, **changes) -> "Scene":
-        """A copy with some fields changed (``dataclasses.replace``; errors as SceneError)."""
+        """A copy with some fields changed (``dataclasses.replace``; errors as SceneError).
+
+        The phases are kept as they are: changing ``p0`` or ``e`` here does not change a
+        stretch or quench effect. Use :func:`sim.scenes.retarget` for another ``(p0, e)``.
+        """
         try:
             return dataclasses.replace(self, **changes)
         except TypeError as exc:

@@ -47,7 +47,7 @@ def register(app: typer.Typer) -> None:
         p0: Optional[float] = typer.Option(None, "--p0", help="Target shape index (required unless --scene is given)."),
         e: float = typer.Option(0.0, "--e", help="Stretch (static/cyclic) or quench depth: p0 -> p0/(1+e)."),
         protocol: Protocol = typer.Option(Protocol.static, "--protocol", help="Built-in scene."),
-        scene_file: Optional[Path] = typer.Option(None, "--scene", help="Scene TOML file (overrides --protocol; --p0/--e/--cells/--seed given explicitly override its values)."),
+        scene_file: Optional[Path] = typer.Option(None, "--scene", help="Scene TOML file (instead of --protocol); --p0/--e/--cells/--seed/--start given explicitly override its values (stretch and quench effects follow --p0/--e)."),
         cells: int = typer.Option(256, "--cells", help="Number of cells."),
         seed: int = typer.Option(0, "--seed", help="Random seed (same seed, same file)."),
         start: Optional[str] = typer.Option(None, "--start", help="Initial network: honeycomb (default) or voronoi."),
@@ -60,10 +60,17 @@ def register(app: typer.Typer) -> None:
         try:
             if scene_file is not None:
                 scene = sim.Scene.from_toml(scene_file)
+                scene = sim.scenes.retarget(
+                    scene,
+                    p0=p0 if _given(ctx, "p0") else None,
+                    e=e if _given(ctx, "e") else None,
+                    seed=seed if _given(ctx, "seed") else None,
+                )
                 changes = {}
-                for name, value in (("p0", p0), ("e", e), ("n_cells", cells), ("seed", seed), ("start", start)):
-                    if value is not None and _given(ctx, {"n_cells": "cells"}.get(name, name)):
-                        changes[name] = value
+                if _given(ctx, "cells"):
+                    changes["n_cells"] = cells
+                if start is not None:
+                    changes["start"] = start
                 scene = scene.replace(**changes)
             else:
                 if p0 is None:

@@ -38,8 +38,8 @@ from ..effects import CyclicStretch, Motility, Noise, Quench, StaticStretch
 from ..errors import SceneError
 from ..scene import Phase, Scene
 
-__all__ = ["none", "static", "cyclic", "quench", "static_surrogate", "get", "NAMES",
-           "OVERRIDES", "surrogate_stretch"]
+__all__ = ["none", "static", "cyclic", "quench", "static_surrogate", "get", "retarget",
+           "NAMES", "OVERRIDES", "surrogate_stretch"]
 
 #: keyword overrides every builder accepts, with their defaults
 OVERRIDES = {
@@ -183,3 +183,42 @@ def get(name: str, p0: float, e: float = 0.0, seed: int = 0, **overrides) -> Sce
     except (KeyError, TypeError):
         raise SceneError(f"unknown scene {name!r}; valid scenes: {', '.join(NAMES)}") from None
     return builder(p0, e, seed, **overrides)
+
+
+def retarget(scene: Scene, *, p0: float | None = None, e: float | None = None,
+             seed: int | None = None) -> Scene:
+    """The same protocol at another ``(p0, e)`` (and/or seed), effects updated consistently.
+
+    Unlike ``scene.replace(e=...)``, which only changes the recorded value, this rewrites the
+    effects that depend on them: every ``StaticStretch`` and ``CyclicStretch`` gets ``e``
+    (``sqrt(1 + e) - 1`` for a stretch in a scene named ``static_surrogate``), every
+    ``Quench`` gets ``p0_final = p0 / (1 + e)``. Use it to run a scene file over a grid.
+
+    Examples
+    --------
+    >>> import sim
+    >>> s = sim.scenes.quench(p0=4.0, e=0.25)
+    >>> t = sim.scenes.retarget(s, p0=4.4, e=0.1)
+    >>> round(t.phases[-1].effect("quench").p0_final, 6), t.p0, t.e
+    (4.0, 4.4, 0.1)
+    """
+    import dataclasses
+
+    p0 = scene.p0 if p0 is None else p0
+    e = scene.e if e is None else e
+    seed = scene.seed if seed is None else seed
+    if not e > -1.0:
+        raise SceneError(f"e must be > -1, got {e!r}")
+    phases = []
+    for ph in scene.phases:
+        effects = []
+        for eff in ph.effects:
+            if isinstance(eff, (StaticStretch, CyclicStretch)):
+                val = surrogate_stretch(e) if (scene.name == "static_surrogate"
+                                               and isinstance(eff, StaticStretch)) else e
+                eff = dataclasses.replace(eff, e=val)
+            elif isinstance(eff, Quench):
+                eff = dataclasses.replace(eff, p0_final=p0 / (1.0 + e))
+            effects.append(eff)
+        phases.append(dataclasses.replace(ph, effects=tuple(effects)))
+    return scene.replace(p0=p0, e=e, seed=seed, phases=tuple(phases))

@@ -70,3 +70,13 @@ def test_errors_are_one_line_exit_2(tmp_path, fast_scene):
     assert r.exit_code == 2 and "step" in r.output and "Traceback" not in r.output
     assert not out.exists()
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+
+
+def test_scene_file_e_override_changes_the_stretch(tmp_path, fast_scene):
+    out = tmp_path / "e.npz"
+    r = CliRunner().invoke(app, ["simulate", "--scene", str(fast_scene), "--e", "0.3",
+                                 "--out", str(out), "-q"])
+    assert r.exit_code == 0, r.output
+    t = sim.Tissue.load(out)
+    assert t.meta["e"] == 0.3
+    np.testing.assert_allclose(np.prod(t.box), 36 * 1.3 ** 2)

@@ -38,7 +38,7 @@ def test_energy_never_rises_in_noise_free_relaxation():
     t = sim.simulate(s)
     energies = [sim.mechanics.energy(t, 3.7)]
     for _ in range(40):
-        t = sim.simulate(s.replace(phases=(Phase("relax", 25, 1.0),)), ) if False else _relax(t, 25)
+        t = _relax(t, 25)
         energies.append(sim.mechanics.energy(t, 3.7))
     assert np.all(np.diff(energies) <= 1e-12)
     assert energies[-1] < energies[0]
@@ -75,9 +75,7 @@ def test_static_stretch_is_affine_at_the_moment_of_stretch():
     e = 0.3
     base = quick("none", p0=3.5, seed=1, n_cells=36)
     before = sim.simulate(base)
-    # one ramp of a single step: all coordinates and the box scale by 1 + e, no relaxation
-    s = base.replace(phases=base.phases + (Phase("stretch", 0, 1.0,
-                                                 (sim.StaticStretch(e, 1),)),))
+    # the stretch part of one step of a one-step ramp: coordinates and box scale by 1 + e
     st_before = _engine.run(base)[0]
     st = _engine.State(st_before.pos.copy(), st_before.tissue({}).cells(), st_before.box.copy())
     f = 1 + e
@@ -88,7 +86,6 @@ def test_static_stretch_is_affine_at_the_moment_of_stretch():
     after = st.tissue({})
     np.testing.assert_allclose(after.cell_areas(), before.cell_areas() * f ** 2, rtol=1e-10)
     np.testing.assert_allclose(after.box, before.box * f)
-    assert s.phases[-1].steps == 0
 
 
 def test_static_scene_final_box_and_areas():

@@ -142,3 +142,17 @@ def test_import_is_light():
     code = "import sys, sim; sim.scenes.static(p0=3.9); print('numba' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_retarget_updates_effects():
+    s = sim.scenes.static(p0=3.9, e=0.2, seed=1, n_cells=64, steps=777)
+    t = sim.scenes.retarget(s, p0=4.3, e=0.35, seed=9)
+    assert (t.p0, t.e, t.seed, t.n_cells) == (4.3, 0.35, 9, 64)
+    assert t.phases[-1].effect("static_stretch").e == 0.35 and t.phases[-1].steps == 777
+    assert t == sim.scenes.static(p0=4.3, e=0.35, seed=9, n_cells=64, steps=777)
+    c = sim.scenes.retarget(sim.scenes.cyclic(p0=4.0, e=0.1), e=0.4)
+    assert c.phases[-1].effect("cyclic_stretch").e == 0.4
+    q = sim.scenes.retarget(sim.scenes.quench(p0=4.0, e=0.1), p0=4.4)
+    assert q.phases[-1].effect("quench").p0_final == pytest.approx(4.0)
+    h = sim.scenes.retarget(sim.scenes.static_surrogate(p0=4.0, e=0.1), e=0.44)
+    assert h == sim.scenes.static_surrogate(p0=4.0, e=0.44)
