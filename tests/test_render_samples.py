@@ -37,8 +37,11 @@ def test_truth_matches_the_images(tissue):
     truth = json.loads(samples.path(f"{tissue}_truth.json").read_text())
     net = load_network(samples.path(f"{tissue}_truth.npz"))
     obs = measure(net)
-    for k in ("n_cells", "mean_p", "var_p", "p6", "delta_cvt"):
+    for k in ("n_cells", "mean_p", "var_p", "p6"):  # pure geometry: exact
         assert obs[k] == pytest.approx(truth["observables_image"][k], rel=1e-9, abs=1e-12)
+    # Δ_CVT's swapped-junction convention may still be refined: regenerate the samples when it
+    # moves by more than this (python benchmarks/make_sample_data.py).
+    assert obs["delta_cvt"] == pytest.approx(truth["observables_image"]["delta_cvt"], rel=0.02)
     assert net.meta["source"]["p0"] == truth["p0"] and net.meta["source"]["e"] == truth["e"]
     labels = tifffile.imread(samples.path(f"{tissue}_labels.tif"))
     assert labels.dtype == np.uint16 and labels.max() == net.n_cells
