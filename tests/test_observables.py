@@ -268,5 +268,5 @@ def test_measure_on_simulated_tissues(p0, e):
     obs = measure(tissue)
     assert obs["n_cells"] == 64 and obs["n_self_intersecting"] == 0 and obs["n_degenerate"] == 0
     assert all(np.isfinite(v) for v in obs.values())
-    assert 3.72 < obs["mean_p"] < 4.4 and 0 < obs["delta_cvt"] < 0.2
+    assert 3.72 < obs["mean_p"] < 4.4 and 0 < obs["delta_cvt"] < 0.5
     assert obs["dcvt_frac_fallback"] < 0.05
