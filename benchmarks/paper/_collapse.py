@@ -61,19 +61,22 @@ def analyse(rows, none_rows, scene: str) -> list[dict]:
         out.append({"claim": "fluid p0_eff>3.9: mean |<p> - p0/(1+e)|",
                     "value": float(np.mean(np.abs(mp[fl] - pe[fl]))), "n": int(fl.sum())})
     out.append({"claim": "min <p> over the sweep", "value": float(mp.min()), "n": len(mp)})
+    how = "across seeds" if len({r["seed"] for r in rows}) > 1 else "leave-one-out (1 seed)"
+    base = float(np.mean(np.abs(e - np.mean(e))))
+    out.append({"claim": "baseline: MAE(e) of always guessing the mean e", "value": base, "n": len(e)})
     for feats in (("mean_p", "p6"), ("mean_p", "p6", "var_p", "delta_cvt")):
         pred = nearest_neighbour_e(rows, feats)
         solid = pe < P_C
-        name = "(" + ",".join(feats) + ")"
-        out.append({"claim": f"1-NN across seeds from {name}: MAE(e)",
+        name = "(" + ",".join(feats) + ") " + how
+        out.append({"claim": f"1-NN from {name}: MAE(e)",
                     "value": float(np.mean(np.abs(pred[:, 1] - e))), "n": len(e)})
-        out.append({"claim": f"1-NN across seeds from {name}: MAE(e) solid",
+        out.append({"claim": f"1-NN from {name}: MAE(e) solid",
                     "value": float(np.mean(np.abs(pred[solid, 1] - e[solid]))) if solid.any() else float("nan"),
                     "n": int(solid.sum())})
-        out.append({"claim": f"1-NN across seeds from {name}: MAE(e) fluid",
+        out.append({"claim": f"1-NN from {name}: MAE(e) fluid",
                     "value": float(np.mean(np.abs(pred[~solid, 1] - e[~solid]))) if (~solid).any() else float("nan"),
                     "n": int((~solid).sum())})
-        out.append({"claim": f"1-NN across seeds from {name}: MAE(p0)",
+        out.append({"claim": f"1-NN from {name}: MAE(p0)",
                     "value": float(np.mean(np.abs(pred[:, 0] - p0))), "n": len(e)})
     return out
 

@@ -38,6 +38,8 @@ def main(argv=None) -> int:
         k = (round(r["p0"], 6), r["seed"])
         s_h = by.get(("static_surrogate", k[0], round(r["e"], 6), k[1]))
         s_half = by.get(("static", k[0], round(r["e"] / 2, 6), k[1]))
+        if s_h is None and s_half is None:
+            continue      # no static counterpart simulated for this seed
         row = {"scene": "cyclic", "p0": r["p0"], "e": r["e"], "seed": r["seed"],
                "p0_eff_fast": r["p0"] / math.sqrt(1 + r["e"]), "p0_eff_half": r["p0"] / (1 + r["e"] / 2)}
         for o in OBS:

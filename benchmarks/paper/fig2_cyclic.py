@@ -104,6 +104,15 @@ def main(argv=None) -> int:
     for label, pe in (("vs p0/(1+e/2), paper", pe_half), ("vs p0/sqrt(1+e), fast-cycle", pe_fast)):
         scores[label + ", fluid p0_eff>3.81"] = collapse_rms(pe, d, ref_p0, ref_d, stretched & (pe > P_C))
         scores[label + ", solid p0_eff<3.81"] = collapse_rms(pe, d, ref_p0, ref_d, stretched & (pe < P_C))
+    # signed offset from the unstretched curve at equal <p> ("slightly reduced Delta_CVT" near the solid)
+    ref_at_mp = np.interp(mp, ref_mp[order], ref_d[order])
+    for lo, hi in ((3.70, 3.90), (3.90, 4.6)):
+        m = stretched & (mp > lo) & (mp <= hi) & (mp >= ref_mp.min())
+        if m.any():
+            scores[f"signed mean (stretched - unstretched) at equal <p>, {lo} < <p> <= {hi}"] = (
+                float(np.mean(d[m] - ref_at_mp[m])), int(m.sum()))
+            scores[f"fraction below the unstretched curve, {lo} < <p> <= {hi}"] = (
+                float(np.mean(d[m] < ref_at_mp[m])), int(m.sum()))
     # fluid <p> against the two p0_eff predictions
     fluid = stretched & (pe_fast > 3.9)
     mp_err_half = float(np.mean(np.abs(mp[fluid] - pe_half[fluid]))) if fluid.any() else float("nan")
@@ -114,7 +123,8 @@ def main(argv=None) -> int:
                {"claim": "Delta_CVT falls with e at fixed p0, per seed (grid steps)", "value": n_down_s,
                 "n": n_steps_s}]
     for k, (v, n) in scores.items():
-        summary.append({"claim": f"collapse RMS {k}", "value": v, "n": n})
+        summary.append({"claim": k if k.startswith(("signed", "fraction")) else f"collapse RMS {k}",
+                        "value": v, "n": n})
     summary.append({"claim": "fluid (p0/sqrt(1+e) > 3.9): mean |<p> - p0/(1+e/2)|", "value": mp_err_half,
                     "n": int(fluid.sum())})
     summary.append({"claim": "fluid (p0/sqrt(1+e) > 3.9): mean |<p> - p0/sqrt(1+e)|", "value": mp_err_fast,

@@ -74,6 +74,8 @@ def main(argv=None) -> int:
     from _collapse import nearest_neighbour_e
     p0, e = column(cyc, "p0"), column(cyc, "e")
     solid = p0 / np.sqrt(1 + e) < P_C
+    summary.append({"claim": "baseline: MAE(e) of always guessing the mean e",
+                    "value": float(np.mean(np.abs(e - e.mean()))), "n": len(e)})
     for feats in (("mean_p", "p6"), ("mean_p", "p6", "var_p", "delta_cvt")):
         pred = nearest_neighbour_e(cyc, feats)
         name = "(" + ",".join(feats) + ")"
