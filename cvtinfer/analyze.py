@@ -264,7 +264,8 @@ def analyze(
 
     if pixel_size is not None:
         info["pixel_size_um"] = float(pixel_size)
-        net.meta.setdefault("pixel_size_um", float(pixel_size))
+        if not isinstance(path, Network):  # never edit a caller's network
+            net.meta.setdefault("pixel_size_um", float(pixel_size))
     if cell_diameter is not None:
         info["cell_diameter_px"] = float(cell_diameter)
 

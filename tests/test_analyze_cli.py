@@ -157,3 +157,15 @@ def test_bad_options_fail_in_one_line(inputs, args, match):
 def test_forced_kind_is_used(inputs, tmp_path):
     res = invoke(inputs / "b_skeleton.tif", "--kind", "skeleton", "--no-infer")
     assert res.exit_code == 0 and "kind skeleton" in res.stderr
+
+
+def test_interrupt_stops_cleanly(inputs, tmp_path, monkeypatch):
+    import cvtinfer.analyze as mod
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(mod, "analyze", interrupted)
+    res = invoke(inputs, "--no-infer", "--out", tmp_path / "o")
+    assert res.exit_code == 130 and "interrupted after 0 of 3" in res.stderr
+    assert files_in(tmp_path / "o") == []

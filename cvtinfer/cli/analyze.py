@@ -172,9 +172,10 @@ def register(app: typer.Typer) -> None:
                 _fmt(obs.get("delta_cvt"), 4), _fmt(e, 2), str(inf.get("phase", "–")) if inf else "–", "ok",
             ))
 
-        if single:
-            process(files[0], stems[0])
-        else:
+        def run_all() -> None:
+            if single:
+                process(files[0], stems[0])
+                return
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
             with Progress(
@@ -186,6 +187,12 @@ def register(app: typer.Typer) -> None:
                     bar.update(task, description=f"analysing {f.name}")
                     process(f, s)
                     bar.advance(task)
+
+        try:
+            run_all()
+        except KeyboardInterrupt:
+            err.print(f"interrupted after {len(results)} of {len(files)} inputs", markup=False)
+            raise typer.Exit(130) from None
 
         if single and failures:
             raise typer.Exit(2)
