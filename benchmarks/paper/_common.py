@@ -168,8 +168,9 @@ def run_sweep(path: Path, points: Iterable[dict], *, workers: int = 1, fresh: bo
     points = list(points)
     rows = [] if fresh else read_rows(path)
     done = {_key(r) for r in rows}
-    todo = [p for p in points if _key(p) not in done
-            or (p.get("keep") and not network_path(p["scene"], p["p0"], p["e"], p["seed"]).exists())]
+    # (a cached row whose network file is absent is not re-simulated: only insets and Fig. S2
+    # need network files, and they skip what is missing or use their own cached tables)
+    todo = [p for p in points if _key(p) not in done]
     if plot_only:
         todo = []
     if todo:

@@ -45,15 +45,13 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     for r in solid:
         path = network_path(r["scene"], r["p0"], r["e"], r["seed"])
-        if not path.exists():
-            continue
         net = None
         for sigma in SIGMAS:
             key = (r["scene"], r["p0"], r["e"], r["seed"], sigma)
             if key in cached:
                 rows.append(cached[key])
                 continue
-            if args.plot_only:
+            if args.plot_only or not path.exists():
                 continue
             net = net or Network.load(path)
             # (steepness, [curvature,] eq0): the small-sigma curvature came in a later version
