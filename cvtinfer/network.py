@@ -277,8 +277,19 @@ class Network:
         path = Path(path)
         if not path.exists():
             raise InputError("no such file", path=path)
+        if path.is_dir():
+            raise InputError("is a directory, not a network .npz file", path=path)
+        with open(path, "rb") as fh:
+            magic = fh.read(6)
+        if not magic:
+            raise InputError("empty file; expected a network .npz archive", path=path)
+        if magic.startswith(b"\x93NUMPY"):
+            raise InputError("a single .npy array, not a network .npz archive (see docs/formats.md)", path=path)
+        if not magic.startswith(b"PK"):
+            raise InputError("not an .npz archive (a network file is a NumPy .npz zip of arrays)", path=path)
         try:
-            with np.load(path, allow_pickle=False) as data:
+            # our own handle, so a corrupt archive is closed too (np.load left it open: ResourceWarning)
+            with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as data:
                 arrays = {k: data[k] for k in data.files}
         except ValueError as exc:
             raise InputError(f"not a network file (object arrays are refused: {exc})", path=path) from None
