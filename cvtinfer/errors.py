@@ -22,8 +22,16 @@ class CvtinferError(Exception):
         The file the error is about; it is prefixed to the message.
     """
 
+    #: longest message kept; longer ones (e.g. a decoder's dump of a corrupt header) are cut
+    MAX_MESSAGE = 600
+
     def __init__(self, message: str, *, path: str | os.PathLike | None = None):
         self.path = None if path is None else os.fspath(path)
+        # one line, bounded: messages embed third-party exception texts, which may hold
+        # newlines or kilobytes of a corrupt header (found by tests/test_fuzz_readers.py)
+        message = " ".join(str(message).split())
+        if len(message) > self.MAX_MESSAGE:
+            message = message[: self.MAX_MESSAGE - 3] + "..."
         self.message = message
         super().__init__(f"{self.path}: {message}" if self.path else message)
 

@@ -51,6 +51,28 @@ _TIFF_SUFFIXES = {".tif", ".tiff"}
 _PIL_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".gif", ".webp"}
 _TA_NAMES = ("handCorrection.tif", "handCorrection.tiff", "handCorrection.png")
 
+#: Largest image plane accepted, in pixels (8192 x 8192). Analysing a raw image takes about
+#: 110 bytes per pixel at its peak (measured at 2048 x 2048, see docs/robustness.md), so this
+#: keeps one image under ~7 GiB. Override with the environment variable CVTINFER_MAX_PIXELS.
+MAX_PIXELS = 8192 * 8192
+#: Largest decoded file content (all planes and channels) read into memory, in bytes.
+MAX_FILE_BYTES = 4 << 30
+
+
+def _check_size(shape: tuple[int, ...], itemsize: int, path: Any, *, planes_shape: tuple[int, ...] | None = None,
+                n_items: int | None = None) -> None:
+    """Refuse, before any allocation, arrays whose declared size is beyond the memory bound."""
+    max_px = int(os.environ.get("CVTINFER_MAX_PIXELS", MAX_PIXELS))
+    n_items = int(np.prod(shape, dtype=np.float64)) if n_items is None else n_items
+    total = n_items * int(itemsize)
+    plane = planes_shape if planes_shape is not None else shape[-2:]
+    n_px = int(np.prod(plane, dtype=np.float64))
+    if n_px > max_px or total > max(MAX_FILE_BYTES, max_px * 16):
+        raise InputError(
+            f"image is too large: declared shape {tuple(int(x) for x in shape)} ({total / 2**30:.1f} GiB decoded); "
+            f"cvtinfer reads planes of at most {max_px} pixels (set CVTINFER_MAX_PIXELS to raise it) - "
+            "crop or downsample the image first", path=path)
+
 
 @dataclass(frozen=True)
 class ImageInput:
@@ -102,6 +124,7 @@ class ImageInput:
         arr = np.asarray(data)
         if arr.ndim != 2:
             raise InputError(f"expected a 2-D image, got shape {arr.shape}", path=p or "<array>")
+        _check_size(arr.shape, arr.itemsize, p or "<array>")
         info = {"dtype": str(arr.dtype), "shape": list(arr.shape), "axes": "YX"}
         return _finish(arr, kind, p, info, hint=None)
 
@@ -208,7 +231,24 @@ def _load(path: Path) -> tuple[np.ndarray, str, dict]:
 
 def _load_npy(path: Path) -> tuple[np.ndarray, str, dict]:
     try:
-        arr = np.load(path, allow_pickle=False)
+        with open(path, "rb") as fh:  # declared shape first: never allocate what the header claims blindly
+            version = np.lib.format.read_magic(fh)
+            read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+            shape, _, dtype = read_header(fh)
+        if dtype.kind in "biuf" and len(shape) >= 2:
+            _check_size(shape, dtype.itemsize, path)
+    except InputError:
+        raise
+    except Exception:  # noqa: BLE001 - not a plain .npy header: let np.load say what it is
+        pass
+    try:
+        with open(path, "rb") as fh:  # our handle: closed even when np.load fails half-way
+            arr = np.load(fh, allow_pickle=False)
+            if isinstance(arr, np.lib.npyio.NpzFile):
+                arr.close()
+                raise InputError("is an .npz archive, not an image array", path=path)
+    except InputError:
+        raise
     except ValueError as exc:
         if "pickle" in str(exc).lower():
             raise InputError(
@@ -218,8 +258,9 @@ def _load_npy(path: Path) -> tuple[np.ndarray, str, dict]:
                 path=path,
             ) from None
         raise InputError(f"not a readable .npy array ({exc})", path=path) from None
-    except (OSError, EOFError) as exc:
-        raise InputError(f"not a readable .npy array (truncated or corrupt: {exc})", path=path) from None
+    except Exception as exc:  # noqa: BLE001 - OSError, EOFError, a mangled header (SyntaxError, TokenError), zip errors
+        raise InputError(f"not a readable .npy array (truncated or corrupt: {type(exc).__name__}: {exc})",
+                         path=path) from None
     if isinstance(arr, np.lib.npyio.NpzFile):  # pragma: no cover - .npy suffix but zip content
         arr.close()
         raise InputError("is an .npz archive, not an image array", path=path)
@@ -238,6 +279,7 @@ def _load_pil(path: Path) -> tuple[np.ndarray, str, dict]:
             with Image.open(path) as im:
                 fmt = im.format
                 mode = im.mode
+                _check_size((im.size[1], im.size[0], len(im.getbands())), 1, path, planes_shape=im.size)
                 if mode in ("P", "PA"):
                     im = im.convert("RGBA" if mode == "PA" else "RGB")
                 elif mode in ("LA",):
@@ -245,8 +287,12 @@ def _load_pil(path: Path) -> tuple[np.ndarray, str, dict]:
                 elif mode == "RGBA":
                     im = im.convert("RGB")
                 arr = np.asarray(im)
+    except InputError:
+        raise
     except UnidentifiedImageError:
         raise InputError("not an image file (no TIFF, PNG, JPEG or BMP content found)", path=path) from None
+    except Image.DecompressionBombError as exc:
+        raise InputError(f"image is too large ({exc})", path=path) from None
     except (OSError, SyntaxError, ValueError) as exc:
         raise InputError(f"cannot read the image (truncated or corrupt: {exc})", path=path) from None
     if mode.startswith("I;16") and arr.dtype != np.uint16:
@@ -270,6 +316,13 @@ def _load_tiff(path: Path) -> tuple[np.ndarray, str, dict]:
                 raise InputError("TIFF file holds no image pages", path=path)
             series = tf.series[0]
             axes = series.axes
+            page0 = tf.pages[0]
+            # headers may claim more planes than exist: bound by the pages actually present
+            n_pages = len(tf.pages)
+            per_page = int(np.prod(page0.shape, dtype=np.float64))
+            declared = min(int(np.prod(series.shape, dtype=np.float64)), per_page * n_pages)
+            _check_size(tuple(series.shape), np.dtype(series.dtype).itemsize, path, n_items=declared,
+                        planes_shape=tuple(page0.shape[-3:-1] if page0.samplesperpixel > 1 else page0.shape[-2:]))
             info.update(dtype=str(series.dtype), shape=list(series.shape), axes=axes,
                         imagej=bool(tf.is_imagej), ome=bool(tf.is_ome), pages=len(tf.pages))
             try:
@@ -287,7 +340,9 @@ def _load_tiff(path: Path) -> tuple[np.ndarray, str, dict]:
         raise
     except tifffile.TiffFileError as exc:
         raise InputError(f"not a readable TIFF file ({exc})", path=path) from None
-    except (OSError, EOFError, ValueError, IndexError, struct.error) as exc:
+    except Exception as exc:  # noqa: BLE001 - corrupt TIFFs make tifffile/imagecodecs raise almost anything
+        # (seen in tests/test_fuzz_readers.py: ZeroDivisionError, TypeError, KeyError, RuntimeError,
+        # imagecodecs errors besides OSError/ValueError/struct.error)
         raise InputError(f"cannot read the TIFF file (truncated or corrupt: {type(exc).__name__}: {exc})",
                          path=path) from None
     finally:
@@ -335,6 +390,10 @@ def _reduce(arr: np.ndarray, axes: str, info: dict, *, channel: int | None, proj
     """Reduce an (..., Y, X[, S]) array with named axes to one (Y, X) plane."""
     info = dict(info)
     axes = axes.upper()
+    if arr.size == 0:
+        raise InputError(f"holds no pixels (array shape {arr.shape})", path=path)
+    if len(axes) != arr.ndim:  # metadata that disagrees with the data (a corrupt header)
+        axes = _guess_axes(arr.shape)
     if "Y" not in axes or "X" not in axes:
         raise InputError(f"cannot find the image plane in axes {axes!r} (shape {arr.shape})", path=path)
     # Drop singleton axes, but never Y or X.
