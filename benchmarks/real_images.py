@@ -62,7 +62,7 @@ def run_all(root: Path) -> list[dict]:
         t = time.perf_counter()
         img = read_image(f)
         lab, info = segment(img, return_info=True)
-        net = network_from_labels(lab, path=f)
+        net = network_from_labels(lab, path=f, vertex_exclusion=info.get("vertex_exclusion"))
         s = _stats(net)
         rows.append({"file": rel, "kind": img.kind, "cell_diameter": info.get("cell_diameter", ""),
                      "cells": net.n_cells, "interior": int((~net.border).sum()), **s,
@@ -109,7 +109,7 @@ def mdck(root: Path) -> list[dict]:
         pnet = Network.from_polygons(polys, tol=1e-6)
         img = read_image(root / "armengol2023_mdck" / "data" / "tif" / f"{name}.tif", channel=1, project="max")
         lab, info = segment(img, return_info=True)
-        net = network_from_labels(lab)
+        net = network_from_labels(lab, vertex_exclusion=info["vertex_exclusion"])
         inner = ~net.border
         pc = pnet.cell_centroid()
         oc = net.cell_centroid()

@@ -62,6 +62,7 @@ def network_from_labels(
     split_4fold: bool = False,
     junction_radius: float | None = None,
     subpixel: bool = True,
+    vertex_exclusion: float | None = None,
     path: str | os.PathLike | None = None,
 ) -> Network:
     """Build the polygon network of a label image.
@@ -87,6 +88,12 @@ def network_from_labels(
     subpixel : bool, default True
         Refine vertices by intersecting lines fitted to the junctions; False keeps the
         centres of the pixel-corner clusters.
+    vertex_exclusion : float, optional
+        Boundary points closer than this (px) to a vertex are left out of the line fits.
+        Default 0.5 (exact rasterised labels). For labels from :func:`cvtinfer.segment.segment`
+        of a raw image pass ``info["vertex_exclusion"]`` (``0.5 + ridge sigma``): the ridge
+        filter rounds the corners of the watershed boundaries within about one sigma of a
+        vertex, which otherwise shortens perimeters (Δ⟨p⟩ ≈ -0.02 on fluid tissues at 40 px).
     path : path-like, optional
         File the labels came from, named in error messages.
 
@@ -125,8 +132,13 @@ def network_from_labels(
     k = int(ids.size)
 
     filled, src, r_j = fill_junctions(lab, junction_radius=junction_radius)
+    excl = _EXCLUDE_NEAR_VERTEX if vertex_exclusion is None else float(vertex_exclusion)
+    if not (np.isfinite(excl) and excl >= 0):
+        raise InputError(f"vertex_exclusion must be a non-negative number of pixels, got {vertex_exclusion!r}",
+                         path=where)
     cells, vertices, cell_vertices, cell_offsets, border, meta = _build(
-        filled, src, k, min_edge=min_edge, subpixel=subpixel, split_4fold=split_4fold, where=where)
+        filled, src, k, min_edge=min_edge, subpixel=subpixel, split_4fold=split_4fold, where=where,
+        exclusion=excl)
     if cell_offsets.size < 2:
         raise InputError("no closed cells found: no cell is surrounded by at least three vertices", path=where)
     meta.update(
@@ -245,7 +257,7 @@ def label_vertices(filled: np.ndarray, *, merge: bool = True) -> tuple[np.ndarra
 
 
 def _build(filled: np.ndarray, src: np.ndarray | None, k: int, *, min_edge: float, subpixel: bool,
-           split_4fold: bool, where: Any):
+           split_4fold: bool, where: Any, exclusion: float):
     from scipy import ndimage as ndi
 
     from cvtinfer._seg_kernels import first_pixels, trace_cells
@@ -282,7 +294,7 @@ def _build(filled: np.ndarray, src: np.ndarray | None, k: int, *, min_edge: floa
 
     vpos = v0.copy()
     if subpixel:
-        vpos = _refine(vpos, loop_ids, loop_off, crack_xy, crack_cell, crack_seg, simple)
+        vpos = _refine(vpos, loop_ids, loop_off, crack_xy, crack_cell, crack_seg, simple, exclusion)
 
     # short-edge collapse
     cells_area = np.bincount(filled.ravel(), minlength=k + 1)[1:].astype(np.float64)
@@ -313,7 +325,7 @@ def _build(filled: np.ndarray, src: np.ndarray | None, k: int, *, min_edge: floa
             simple &= keep
             vpos = vmerged
             if subpixel:
-                vpos = _refine(vmerged, loop_ids, loop_off, crack_xy, crack_cell, crack_seg, simple)
+                vpos = _refine(vmerged, loop_ids, loop_off, crack_xy, crack_cell, crack_seg, simple, exclusion)
     n_v = vpos.shape[0]
     # compact: only vertices used by kept cells
     cells = np.flatnonzero(simple)
@@ -334,6 +346,7 @@ def _build(filled: np.ndarray, src: np.ndarray | None, k: int, *, min_edge: floa
         "dropped_cells": int(k - cells.size),
         "min_edge": float(min_edge),
         "subpixel": bool(subpixel),
+        "vertex_exclusion": float(exclusion),
         "typical_area_px": mean_area,
     }
     if split_4fold and meta["n_4fold"]:
@@ -392,7 +405,7 @@ def _relabel_loops(root, loop_ids, loop_off, crack_cell, crack_seg):
     return loop_ids_new, new_off, crack_seg_new.astype(np.int32), keep
 
 
-def _refine(v0, loop_ids, loop_off, crack_xy, crack_cell, crack_seg, keep):
+def _refine(v0, loop_ids, loop_off, crack_xy, crack_cell, crack_seg, keep, exclusion):
     """Least-squares intersection of lines fitted to the edges around every vertex."""
     from cvtinfer._seg_kernels import refine_normal_equations
 
@@ -400,7 +413,7 @@ def _refine(v0, loop_ids, loop_off, crack_xy, crack_cell, crack_seg, keep):
         return v0
     eq = refine_normal_equations(np.ascontiguousarray(v0, dtype=np.float64), loop_ids.astype(np.int64),
                                  loop_off.astype(np.int64), crack_xy, crack_cell, crack_seg,
-                                 np.ascontiguousarray(keep, dtype=np.bool_), _EXCLUDE_NEAR_VERTEX, _WHOLE_EDGE)
+                                 np.ascontiguousarray(keep, dtype=np.bool_), exclusion, _WHOLE_EDGE)
     a11, a12, a22, b1, b2 = eq.T
     # weak pull towards the cluster centre keeps the system regular when lines are parallel
     lam = 1e-3 * (a11 + a22) + 1e-9

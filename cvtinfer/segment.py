@@ -301,7 +301,8 @@ def _ridge(img: np.ndarray, sigma: float) -> np.ndarray:
     return np.maximum(0.0, -lam_min) * np.float32(sigma * sigma)
 
 
-def segment_raw(image: np.ndarray, *, cell_diameter: float | None = None) -> tuple[np.ndarray, dict]:
+def segment_raw(image: np.ndarray, *, cell_diameter: float | None = None, seed_spacing: float = 1.0 / 3.0,
+                seed_smoothing: float = 1.0 / 6.0, weak_boundary: float = 0.0) -> tuple[np.ndarray, dict]:
     """Segment a raw junction micrograph by a seeded watershed on its ridge image.
 
     Steps: robust normalisation; illumination correction (subtract a Gaussian background of
@@ -317,6 +318,16 @@ def segment_raw(image: np.ndarray, *, cell_diameter: float | None = None) -> tup
         Bright junctions on a dark background.
     cell_diameter : float, optional
         Typical cell diameter (px); estimated with :func:`estimate_cell_diameter` if None.
+    seed_spacing, seed_smoothing : float, default 1/3 and 1/6
+        Minimum seed distance and smoothing of the ridge image before seeding, in units of
+        the cell diameter.
+    weak_boundary : float, default 0 (off)
+        Merge neighbouring regions whose shared boundary has less than this fraction of the
+        median boundary ridge strength (false splits). For tissues with very unequal cell
+        sizes, denser seeds plus merging (``seed_spacing=0.25, seed_smoothing=0.125,
+        weak_boundary=0.35``) keep small cells: on a rendered Lloyd-1 Voronoi tiling 3 % of
+        the cells are lost instead of 10 %; on the MDCK images the defaults match the
+        published polygons better (76 % vs 70 % of cells with the same side count).
 
     Returns
     -------
@@ -324,7 +335,8 @@ def segment_raw(image: np.ndarray, *, cell_diameter: float | None = None) -> tup
         Touching cells (no junction pixels), 0 for background.
     info : dict
         ``cell_diameter``, ``cell_diameter_estimated``, ``ridge_sigma``, ``seeds``,
-        ``tiny_merged``, ``huge_removed``.
+        ``tiny_merged``, ``huge_removed``, and ``vertex_exclusion`` (``0.5 + ridge_sigma``,
+        to pass to :func:`cvtinfer.labels.network_from_labels`).
     """
     from cvtinfer._seg_kernels import watershed_levels
 
@@ -339,12 +351,15 @@ def segment_raw(image: np.ndarray, *, cell_diameter: float | None = None) -> tup
     ridge = _ridge(x, sr)
     ridge /= max(float(np.percentile(ridge, 99.5)), 1e-6)
     np.clip(ridge, 0, 1, out=ridge)
-    smooth = _blur(ridge, d / 6.0)
-    seeds = _local_minima(smooth, max(2, int(round(d / 3.0))))
+    smooth = _blur(ridge, d * seed_smoothing)
+    seeds = _local_minima(smooth, max(2, int(round(d * seed_spacing))))
     n_levels = 1024
     elev = np.ascontiguousarray((_blur(ridge, 0.5 * sr) * (n_levels - 1)).clip(0, n_levels - 1).astype(np.int32))
     labels = watershed_levels(elev, seeds.copy(), n_levels)
     a_cell = np.pi * d * d / 4.0
+    n_weak = 0
+    if weak_boundary > 0:
+        labels, n_weak = _merge_weak(labels, ridge, weak_boundary)
     labels, n_tiny = _merge_tiny(labels, 0.15 * a_cell)
     area = np.bincount(labels.ravel())
     huge = np.flatnonzero(area > 8 * a_cell)
@@ -357,7 +372,8 @@ def segment_raw(image: np.ndarray, *, cell_diameter: float | None = None) -> tup
     lut[keep] = np.arange(1, int(keep.sum()) + 1, dtype=np.int32)
     labels = lut[labels]
     info = {"cell_diameter": round(d, 2), "cell_diameter_estimated": estimated, "ridge_sigma": round(sr, 2),
-            "seeds": int(seeds.max()), "tiny_merged": n_tiny, "huge_removed": int(huge.size)}
+            "vertex_exclusion": round(0.5 + sr, 2),
+            "seeds": int(seeds.max()), "weak_merged": n_weak, "tiny_merged": n_tiny, "huge_removed": int(huge.size)}
     return labels, info
 
 
@@ -372,6 +388,46 @@ def _blur_large(img: np.ndarray, sigma: float) -> np.ndarray:
     small = cv2.resize(img, (max(1, w // f), max(1, h // f)), interpolation=cv2.INTER_AREA)
     small = _blur(small, sigma / f)
     return cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
+
+
+def _merge_weak(labels: np.ndarray, ridge: np.ndarray, fraction: float) -> tuple[np.ndarray, int]:
+    """Merge neighbouring regions whose shared boundary carries little ridge signal.
+
+    The strength of a boundary is the mean, over its pixel pairs, of the larger ridge value
+    of the two pixels; boundaries weaker than ``fraction`` times the median boundary strength
+    are false splits (no junction there) and their two regions are merged.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = int(labels.max()) + 1
+    a = np.concatenate([labels[:, 1:].ravel(), labels[1:, :].ravel()])
+    b = np.concatenate([labels[:, :-1].ravel(), labels[:-1, :].ravel()])
+    r = np.maximum(np.concatenate([ridge[:, 1:].ravel(), ridge[1:, :].ravel()]),
+                   np.concatenate([ridge[:, :-1].ravel(), ridge[:-1, :].ravel()]))
+    sel = (a != b) & (a > 0) & (b > 0)
+    a, b, r = a[sel], b[sel], r[sel]
+    if a.size == 0:
+        return labels, 0
+    lo, hi = np.minimum(a, b).astype(np.int64), np.maximum(a, b).astype(np.int64)
+    key = lo * n + hi
+    uk, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+    strength = np.bincount(inv, r) / cnt
+    # short contacts (a few pixels at a vertex) say nothing about a junction
+    long_enough = cnt >= 4
+    if not long_enough.any():
+        return labels, 0
+    weak = long_enough & (strength < fraction * np.median(strength[long_enough]))
+    if not weak.any():
+        return labels, 0
+    g = coo_matrix((np.ones(int(weak.sum())), (uk[weak] // n, uk[weak] % n)), shape=(n, n))
+    _, comp = connected_components(g, directed=False)
+    # representative: the smallest label of each component; 0 stays 0
+    rep = np.full(comp.max() + 1, n, dtype=np.int64)
+    np.minimum.at(rep, comp, np.arange(n))
+    lut = rep[comp].astype(labels.dtype)
+    lut[0] = 0
+    return lut[labels], int(weak.sum())
 
 
 def _merge_tiny(labels: np.ndarray, min_area: float) -> tuple[np.ndarray, int]:

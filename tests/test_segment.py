@@ -117,7 +117,8 @@ def test_raw_segmentation_recovers_tissue(tissue, snr, blur):
     img = simple_render(labels, snr=snr, blur=blur, seed=3)
     lab, info = segment(ImageInput.from_array(img, kind="raw"), return_info=True)
     assert info["cell_diameter_estimated"]
-    net = network_from_labels(lab)
+    assert info["vertex_exclusion"] == pytest.approx(0.5 + info["ridge_sigma"])
+    net = network_from_labels(lab, vertex_exclusion=info["vertex_exclusion"])
     ref = network_from_labels(labels)
     n, p, p6 = _interior_stats(net)
     nr, pr, p6r = _interior_stats(ref)
@@ -162,3 +163,67 @@ def test_segment_errors():
     raw = ImageInput.from_array(np.random.default_rng(0).random((40, 40)).astype(np.float32), kind="raw")
     with pytest.raises(InputError, match="cell_diameter must be a positive"):
         segment(raw, cell_diameter=-3)
+
+
+def test_raw_vertex_exclusion_against_renderer():
+    """Rendered tissue, large cells: with the ridge-scale exclusion <p> stays unbiased."""
+    render = pytest.importorskip("cvtinfer.render")
+    from scipy.spatial import cKDTree
+
+    truth = render.voronoi_network(150, seed=3, lloyd=3)
+    r = render.render_network(truth, cell_diameter_px=36, snr=20, blur_px=0.7, seed=1)
+    lab, info = segment(ImageInput.from_array(r.image, kind="raw"), return_info=True)
+    exact = r.network
+    inner = ~exact.border
+    p_true = np.mean(exact.cell_perimeter()[inner] / np.sqrt(exact.cell_area()[inner]))
+
+    def mean_p(net):
+        d, j = cKDTree(net.cell_centroid()).query(exact.cell_centroid()[inner])
+        ok = (d < 3) & ~net.border[j]
+        assert ok.sum() > 0.8 * inner.sum()
+        jj = j[ok]
+        return np.mean(net.cell_perimeter()[jj] / np.sqrt(net.cell_area()[jj]))
+
+    err_default = abs(mean_p(network_from_labels(lab)) - p_true)
+    err_excl = abs(mean_p(network_from_labels(lab, vertex_exclusion=info["vertex_exclusion"])) - p_true)
+    assert err_excl < 0.015
+    assert err_excl <= err_default + 0.002
+
+
+def test_vertex_exclusion_validated(tissue):
+    _, labels = tissue
+    with pytest.raises(InputError, match="vertex_exclusion must be a non-negative"):
+        network_from_labels(labels, vertex_exclusion=-1)
+    assert network_from_labels(labels, vertex_exclusion=2.0).meta["vertex_exclusion"] == 2.0
+
+
+def test_weak_boundaries_are_merged(tissue):
+    from cvtinfer.segment import _merge_weak
+
+    _, labels = tissue
+    ridge = np.zeros(labels.shape, np.float32)
+    ridge[_skeleton(labels)] = 1.0
+    split = labels.copy()
+    # cut cell 5 in two along a line where the ridge image is dark
+    rr, cc = np.nonzero(labels == 5)
+    mid = int(np.median(cc))
+    split[(labels == 5) & (np.arange(labels.shape[1])[None, :] >= mid)] = labels.max() + 1
+    merged, n = _merge_weak(split, ridge, 0.35)
+    assert n == 1
+    assert len(np.unique(merged[labels == 5])) == 1
+    assert len(np.unique(merged)) == len(np.unique(labels))
+
+
+def test_dense_seeds_with_merging_segment_unequal_cells():
+    seeds, labels = voronoi_tissue(140, (260, 280), seed=11, lloyd=1)
+    img = simple_render(labels, snr=10, blur=1.0, seed=2)
+    from cvtinfer.segment import segment_raw
+
+    dense, info = segment_raw(img, seed_spacing=0.25, seed_smoothing=0.125, weak_boundary=0.35)
+    assert info["weak_merged"] >= 0
+    ref = network_from_labels(labels)
+    net = network_from_labels(dense, vertex_exclusion=info["vertex_exclusion"])
+    n, p, _ = _interior_stats(net)
+    nr, pr, _ = _interior_stats(ref)
+    assert abs(n - nr) <= 0.12 * nr
+    assert abs(p - pr) < 0.04
