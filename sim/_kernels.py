@@ -111,13 +111,30 @@ def geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags,
     for c in range(C):
         n = cn[c]
         short = False
-        # edge vectors d_k = r_{k+1} - r_k (minimum image) and their unit vectors
+        # one pass: edge vectors d_k = r_{k+1} - r_k (minimum image), unit vectors, perimeter,
+        # shoelace on the unwrapped loop, convexity (left turns) and winding (sign changes of dy)
         P = 0.0
+        X = 0.0
+        Y = 0.0
+        A2 = 0.0
+        convex = True
+        signchanges = 0
+        a = cv[c, n - 1]
+        b = cv[c, 0]
+        lx = _mi(pos[b, 0] - pos[a, 0], Lx)   # edge n-1, the predecessor of edge 0
+        ly = _mi(pos[b, 1] - pos[a, 1], Ly)
+        pdx = lx
+        pdy = ly
+        prev_up = ly >= 0.0
         for k in range(n):
-            a = cv[c, k]
-            b = cv[c, k + 1] if k + 1 < n else cv[c, 0]
-            ex = _mi(pos[b, 0] - pos[a, 0], Lx)
-            ey = _mi(pos[b, 1] - pos[a, 1], Ly)
+            if k + 1 < n:
+                a = b
+                b = cv[c, k + 1]
+                ex = _mi(pos[b, 0] - pos[a, 0], Lx)
+                ey = _mi(pos[b, 1] - pos[a, 1], Ly)
+            else:
+                ex = lx
+                ey = ly
             l2 = ex * ex + ey * ey
             if l2 < thr2:
                 short = True
@@ -128,25 +145,17 @@ def geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags,
             il = 1.0 / ln
             ux[k] = ex * il
             uy[k] = ey * il
-        # shoelace on the unwrapped loop, convexity
-        X = 0.0
-        Y = 0.0
-        A2 = 0.0
-        convex = True
-        signchanges = 0
-        prev_up = dy[n - 1] >= 0.0
-        km = n - 1
-        for k in range(n):
-            A2 += X * dy[k] - Y * dx[k]
-            X += dx[k]
-            Y += dy[k]
-            if dx[km] * dy[k] - dy[km] * dx[k] <= 0.0:
+            A2 += X * ey - Y * ex
+            X += ex
+            Y += ey
+            if pdx * ey - pdy * ex <= 0.0:
                 convex = False
-            up = dy[k] >= 0.0
+            up = ey >= 0.0
             if up != prev_up:
                 signchanges += 1
             prev_up = up
-            km = k
+            pdx = ex
+            pdy = ey
         A = 0.5 * A2
         area[c] = A
         perim[c] = P
@@ -846,10 +855,7 @@ def run_elastic(pos, cv, cn, vc, box, box_ref, t0, nsteps, dt, zeta,
                               counters, info, max_repairs, e_limit)
         if info[0] != 0:
             return energy
-        for v in range(V):
-            force[v, 0] *= inv
-            force[v, 1] *= inv
-        _integrate(pos, force, box, dt, max_disp, info, t)
+        _integrate(pos, force, box, dt * inv, max_disp, info, t)
         if info[0] != 0:
             return energy
     return energy
