@@ -165,12 +165,16 @@ def _illumination(shape: tuple[int, int], amplitude: float, rng: np.random.Gener
     h, w = shape
     if amplitude == 0:
         return np.ones(shape)
-    rows = (np.arange(h) / max(h, 1))[:, None]
-    cols = (np.arange(w) / max(w, 1))[None, :]
+    rows = np.arange(h) / max(h, 1)
+    cols = np.arange(w) / max(w, 1)
     u = np.zeros(shape)
     for _ in range(3):
         fy, fx = rng.uniform(-1.0, 1.0, size=2)
-        u += rng.standard_normal() * np.cos(2 * np.pi * (fx * cols + fy * rows) + rng.uniform(0, 2 * np.pi))
+        a, phase = rng.standard_normal(), rng.uniform(0, 2 * np.pi)
+        # a cos(kx x + ky y + phase), as two outer products (separable, cheap)
+        cy, sy = np.cos(2 * np.pi * fy * rows + phase), np.sin(2 * np.pi * fy * rows + phase)
+        cx, sx = np.cos(2 * np.pi * fx * cols), np.sin(2 * np.pi * fx * cols)
+        u += a * (np.outer(cy, cx) - np.outer(sy, sx))
     u -= u.mean()
     m = np.abs(u).max()
     return 1.0 + amplitude * (u / m if m > 0 else u)
@@ -263,7 +267,7 @@ def render_network(
     win = _window(net, window)
     width = max(1, int(round((win[2] - win[0]) * scale)))
     height = max(1, int(round((win[3] - win[1]) * scale)))
-    reach = 0.5 * junction_width_px + 4.0 * blur_px + 1.0
+    reach = 0.5 * junction_width_px + 3.5 * blur_px + 0.5  # g < 3e-4 g(0) beyond
     label_half = 0.5 * max(junction_width_px, 1.0)
     reach = max(reach, label_half + 1.0)
 
