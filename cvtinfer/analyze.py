@@ -318,7 +318,9 @@ def _network_from_image(img: Any, where: str, cell_diameter: float | None, info:
     try:
         labels, seg_info = segment(img, cell_diameter=cell_diameter, return_info=True)
         info["segmentation"] = dict(seg_info)
-        net = network_from_labels(labels, path=where)
+        # The segmenter says how far from a vertex its boundaries are unreliable (ridge blur).
+        excl = seg_info.get("vertex_exclusion")
+        net = network_from_labels(labels, path=where, **({} if excl is None else {"vertex_exclusion": excl}))
     except CvtinferError as exc:
         raise _with_path(exc, where) from None
     return net, labels
