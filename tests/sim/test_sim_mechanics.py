@@ -191,3 +191,32 @@ def test_thousands_of_t1s_keep_invariants():
     t = sim.simulate(s)
     assert t.meta["n_t1"] > 1000
     check_invariants(t)
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.integers(min_value=0, max_value=10 ** 6), min_size=1, max_size=60))
+def test_random_t1_sequences_keep_topology(picks):
+    """Any sequence of (allowed) T1s keeps a consistent torus tiling."""
+    t = honeycomb_tissue(36)
+    for k in picks:
+        idx = t.cells()[k % t.n_cells]
+        m = (k // t.n_cells) % len(idx)
+        try:
+            t = sim.mechanics.flip_edge(t, int(idx[m]), int(idx[(m + 1) % len(idx)]))
+        except ValueError:
+            pass  # refused: a cell would drop below three sides
+    counts = np.bincount(t.cell_vertices, minlength=len(t.vertices))
+    assert np.all(counts == 3) and t.n_sides().min() >= 3
+    directed = {(int(a), int(b)) for idx in t.cells() for a, b in zip(idx, np.roll(idx, -1))}
+    assert all((b, a) in directed for a, b in directed)
+    assert len(t.vertices) - len(directed) // 2 + t.n_cells == 0
+    np.testing.assert_allclose(t.cell_areas().sum(), np.prod(t.box), rtol=1e-9)
+
+
+def test_odd_cell_count_with_voronoi_start():
+    t = sim.simulate(quick("none", p0=3.9, n_cells=35, start="voronoi"))
+    check_invariants(t)
+    assert t.n_cells == 35
