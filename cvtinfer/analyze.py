@@ -294,7 +294,12 @@ def analyze(
             from cvtinfer.library import Library
 
             lib = Library.load(library if library is not None else scene)
-        inference = dict(lib.infer(observables, reference_area=reference_area, pixel_size=pixel_size))
+        given = observables
+        if reference_area is not None and "mean_area" not in observables and "area" in cells:
+            # --reference-area compares mean areas; the library reads the image's own (in px²).
+            used = cells["used"].to_numpy(bool) if "used" in cells else ~cells["border"].to_numpy(bool)
+            given = dict(observables, mean_area=float(np.nanmean(cells["area"].to_numpy(float)[used])))
+        inference = dict(lib.infer(given, reference_area=reference_area, pixel_size=pixel_size))
 
     return AnalysisResult(
         input=where,

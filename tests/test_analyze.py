@@ -104,7 +104,14 @@ def test_inference_gets_the_observables_and_the_scale(files):
     res = analyze(files / "cells_labels.tif", library=lib, pixel_size=0.5, reference_area=30.0)
     assert res.inference["phase"] == "solid"
     (obs, ref, px), = lib.calls
-    assert obs == res.observables and ref == 30.0 and px == 0.5
+    assert ref == 30.0 and px == 0.5
+    # The library also gets the mean area (px²) of the cells the statistics use, to pin e.
+    used = res.cells[res.cells.used]
+    assert obs.pop("mean_area") == pytest.approx(used.area.mean(), rel=1e-12)
+    assert obs == res.observables
+    lib2 = FakeLibrary()
+    analyze(files / "cells_labels.tif", library=lib2)
+    assert "mean_area" not in lib2.calls[0][0]  # only with a reference area
     np.testing.assert_allclose(res.cells["area_um2"], res.cells["area"] * 0.25)
     np.testing.assert_allclose(res.cells["perimeter_um"], res.cells["perimeter"] * 0.5)
     doc = json.loads(res.to_json())
