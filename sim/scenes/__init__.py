@@ -38,7 +38,7 @@ from ..effects import CyclicStretch, Motility, Noise, Quench, StaticStretch
 from ..errors import SceneError
 from ..scene import Phase, Scene
 
-__all__ = ["none", "static", "cyclic", "quench", "static_surrogate", "get", "retarget",
+__all__ = ["none", "static", "cyclic", "quench", "static_surrogate", "get", "retarget", "resolve",
            "NAMES", "OVERRIDES", "surrogate_stretch"]
 
 #: keyword overrides every builder accepts, with their defaults
@@ -56,7 +56,7 @@ OVERRIDES = {
     "prep_relax_steps": 3000,
     "v0": 0.5,
     "dr": 1.0,
-    "noise": 0.0,
+    "noise": 0.0,         # thermal-noise temperature added to every phase (0: off)
     "zeta": None,         # main-phase friction: 1 (static, quench), 100 (cyclic)
     "steps": None,        # main-phase steps: 5000 (static, quench), cycles * period (cyclic)
     "ramp_steps": 1000,   # static stretch / quench ramp
@@ -222,3 +222,41 @@ def retarget(scene: Scene, *, p0: float | None = None, e: float | None = None,
             effects.append(eff)
         phases.append(dataclasses.replace(ph, effects=tuple(effects)))
     return scene.replace(p0=p0, e=e, seed=seed, phases=tuple(phases))
+
+
+def resolve(name_or_path, p0: float | None = None, e: float | None = None,
+            seed: int | None = None, **overrides) -> Scene:
+    """A built-in scene by name, or a scene TOML file, at the given ``(p0, e, seed)``.
+
+    Parameters
+    ----------
+    name_or_path : str or os.PathLike
+        A name from :data:`NAMES`, or a path to a TOML file (anything ending in ``.toml`` or
+        naming an existing file).
+    p0, e, seed : optional
+        For a file: override its values through :func:`retarget` (None keeps them). For a
+        name: ``p0`` is required, ``e`` and ``seed`` default to 0.
+    **overrides
+        For a name: any key of :data:`OVERRIDES`. For a file: scene-level fields only
+        (``n_cells, start, dt, ka, kp, a0, t1_threshold, t1_length``).
+
+    Raises
+    ------
+    SceneError
+        Unknown name (the message lists the valid ones), bad file, bad override.
+    FileNotFoundError
+        A ``.toml`` path that does not exist.
+    """
+    import os
+
+    text = os.fspath(name_or_path)
+    if text.endswith(".toml") or (text not in _BUILDERS and os.path.isfile(text)):
+        scene = Scene.from_toml(text)
+        bad = set(overrides) - set(_SCENE_KEYS)
+        if bad:
+            raise SceneError(f"{text}: cannot override {', '.join(sorted(bad))} of a scene file; "
+                             f"only {', '.join(_SCENE_KEYS)} (edit the file for the rest)")
+        return retarget(scene, p0=p0, e=e, seed=seed).replace(**overrides)
+    if p0 is None:
+        raise SceneError(f"scene {text!r}: p0 is required")
+    return get(text, p0, 0.0 if e is None else e, 0 if seed is None else seed, **overrides)

@@ -156,3 +156,18 @@ def test_retarget_updates_effects():
     assert q.phases[-1].effect("quench").p0_final == pytest.approx(4.0)
     h = sim.scenes.retarget(sim.scenes.static_surrogate(p0=4.0, e=0.1), e=0.44)
     assert h == sim.scenes.static_surrogate(p0=4.0, e=0.44)
+
+
+def test_resolve_name_or_file(tmp_path):
+    assert sim.scenes.resolve("static", p0=3.9, e=0.2, seed=1) == sim.scenes.static(3.9, 0.2, 1)
+    path = tmp_path / "mine.toml"
+    sim.scenes.quench(p0=4.0, e=0.1, n_cells=64).to_toml(path)
+    s = sim.scenes.resolve(path, p0=4.4, e=0.1, seed=3, n_cells=100)
+    assert s.n_cells == 100 and s.seed == 3
+    assert s.phases[-1].effect("quench").p0_final == pytest.approx(4.0)
+    with pytest.raises(sim.SceneError, match="cannot override"):
+        sim.scenes.resolve(path, v0=1.0)
+    with pytest.raises(sim.SceneError, match="valid scenes"):
+        sim.scenes.resolve("nonsense", p0=3.9)
+    with pytest.raises(FileNotFoundError):
+        sim.scenes.resolve(tmp_path / "nope.toml")
