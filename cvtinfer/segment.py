@@ -32,7 +32,8 @@ import numpy as np
 from cvtinfer.errors import InputError
 from cvtinfer.imageio import ImageInput
 
-__all__ = ["segment", "segment_raw", "labels_from_skeleton", "clean_labels", "estimate_cell_diameter"]
+__all__ = ["segment", "segment_raw", "labels_from_skeleton", "clean_labels", "estimate_cell_diameter",
+           "junction_sigma"]
 
 
 def segment(img: ImageInput | np.ndarray, *, cell_diameter: float | None = None, return_info: bool = False
@@ -272,6 +273,49 @@ def estimate_cell_diameter(image: np.ndarray) -> float:
     return float(np.clip(peak, 4, min(h, w) / 2))
 
 
+def junction_sigma(image: np.ndarray, *, sigmas: tuple[float, ...] = (1.0, 1.25, 1.5, 2.0, 2.5, 3.0)) -> float:
+    """Width scale (px) of the junction lines: the scale of the strongest normalised ridge response.
+
+    For a bright line with a Gaussian profile of s.d. ``s``, the ridge strength
+    ``sigma**1.5 * max(0, -λ_min)`` (Lindeberg's γ = 3/4 normalisation) peaks at
+    ``sigma = s``; the response is averaged over the junction centre lines of a central crop
+    (at most 512 x 512 px; the strongest 2 % of the response at sigma = 2) and the best of
+    ``sigmas`` is returned.
+
+    Parameters
+    ----------
+    image : (H, W) ndarray of float
+        Background-corrected intensities (bright junctions).
+    sigmas : tuple of float
+        Candidate scales, px.
+
+    Returns
+    -------
+    float
+    """
+    import cv2
+
+    img = np.asarray(image, dtype=np.float32)
+    h, w = img.shape
+    ch, cw = min(h, 512), min(w, 512)
+    crop = np.ascontiguousarray(img[(h - ch) // 2:(h - ch) // 2 + ch, (w - cw) // 2:(w - cw) // 2 + cw])
+    resp = {}
+    for s in sigmas:
+        g = _blur(crop, s)
+        hrr = cv2.Sobel(g, cv2.CV_32F, 0, 2, ksize=3, borderType=cv2.BORDER_REFLECT)
+        hcc = cv2.Sobel(g, cv2.CV_32F, 2, 0, ksize=3, borderType=cv2.BORDER_REFLECT)
+        hrc = cv2.Sobel(g, cv2.CV_32F, 1, 1, ksize=3, borderType=cv2.BORDER_REFLECT)
+        lam = 0.5 * (hrr + hcc) - np.sqrt(0.25 * (hrr - hcc) ** 2 + hrc * hrc)
+        resp[s] = np.maximum(0.0, -lam) * np.float32(s**1.5)
+    # score every scale on the same pixels, the junction centre lines found at a middle
+    # scale, so that noise (strongest at the smallest scale) does not pick the scale
+    ref = resp[min(sigmas, key=lambda v: abs(v - 2.0))]
+    mask = ref >= np.quantile(ref, 0.98)
+    scores = {s: float(r[mask].mean()) for s, r in resp.items()}
+    best_s = max(scores, key=scores.get)
+    return float(best_s)
+
+
 def _normalise(img: np.ndarray) -> np.ndarray:
     lo, hi = np.percentile(img[:: max(1, img.shape[0] // 512), :: max(1, img.shape[1] // 512)], [0.5, 99.8])
     if hi <= lo:
@@ -302,12 +346,13 @@ def _ridge(img: np.ndarray, sigma: float) -> np.ndarray:
 
 
 def segment_raw(image: np.ndarray, *, cell_diameter: float | None = None, seed_spacing: float = 1.0 / 3.0,
-                seed_smoothing: float = 1.0 / 6.0, weak_boundary: float = 0.0) -> tuple[np.ndarray, dict]:
+                seed_smoothing: float = 1.0 / 6.0, weak_boundary: float = 0.0, ridge_sigma: float | None = None
+                ) -> tuple[np.ndarray, dict]:
     """Segment a raw junction micrograph by a seeded watershed on its ridge image.
 
     Steps: robust normalisation; illumination correction (subtract a Gaussian background of
     width ``cell_diameter`` and divide by the local contrast); ridge enhancement (Hessian at
-    the junction scale, ``clip(d / 16, 1, 3)`` px); seeds at the minima of the ridge image
+    the junction scale, measured by :func:`junction_sigma`); seeds at the minima of the ridge image
     smoothed at ``d / 6``, at least ``d / 3`` apart; a 4-connected watershed on the ridge
     image; regions smaller than 15 % of a typical cell are merged away (their seeds dropped,
     flooded again) and regions larger than 8 typical cells set to 0 (background or failure).
@@ -318,6 +363,9 @@ def segment_raw(image: np.ndarray, *, cell_diameter: float | None = None, seed_s
         Bright junctions on a dark background.
     cell_diameter : float, optional
         Typical cell diameter (px); estimated with :func:`estimate_cell_diameter` if None.
+    ridge_sigma : float, optional
+        Scale (px) of the Hessian ridge filter; default: the junction width measured by
+        :func:`junction_sigma`.
     seed_spacing, seed_smoothing : float, default 1/3 and 1/6
         Minimum seed distance and smoothing of the ridge image before seeding, in units of
         the cell diameter.
@@ -347,7 +395,7 @@ def segment_raw(image: np.ndarray, *, cell_diameter: float | None = None, seed_s
     x = x - _blur_large(x, d)
     scale = np.sqrt(_blur_large(x * x, d)) + 1e-3
     x = x / scale
-    sr = float(np.clip(d / 16.0, 1.0, 3.0))
+    sr = junction_sigma(x) if ridge_sigma is None else float(ridge_sigma)
     ridge = _ridge(x, sr)
     ridge /= max(float(np.percentile(ridge, 99.5)), 1e-6)
     np.clip(ridge, 0, 1, out=ridge)

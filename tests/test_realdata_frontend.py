@@ -60,7 +60,8 @@ def test_real_file_loads_and_segments(rel):
     img = read_image(ROOT / rel)
     assert img.kind == kind, img.reason
     assert img.data.ndim == 2
-    net = network_from_labels(segment(img), path=ROOT / rel)
+    labels, info = segment(img, return_info=True)
+    net = network_from_labels(labels, path=ROOT / rel, vertex_exclusion=info.get("vertex_exclusion"))
     inner = ~net.border
     assert inner.sum() >= min_cells
     p = net.cell_perimeter()[inner] / np.sqrt(net.cell_area()[inner])

@@ -227,3 +227,18 @@ def test_dense_seeds_with_merging_segment_unequal_cells():
     nr, pr, _ = _interior_stats(ref)
     assert abs(n - nr) <= 0.12 * nr
     assert abs(p - pr) < 0.04
+
+
+@pytest.mark.parametrize("blur", [1.0, 2.5])
+def test_junction_sigma_follows_line_width(tissue, blur):
+    from cvtinfer.segment import junction_sigma
+
+    _, labels = tissue
+    line = np.zeros(labels.shape, np.float32)
+    line[_skeleton(labels)] = 1.0
+    import cv2
+
+    img = cv2.GaussianBlur(line, (0, 0), blur)
+    s = junction_sigma(img)
+    # a 1-px line blurred by `blur` has a profile s.d. of about sqrt(blur^2 + 1/12)
+    assert abs(s - np.sqrt(blur**2 + 1 / 12)) <= 0.35
