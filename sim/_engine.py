@@ -84,7 +84,8 @@ def run(scene: Scene, progress: Callable[[int, int, str], None] | None = None,
         *, state: State | None = None) -> tuple[State, dict]:
     """Run every phase of ``scene``; returns the final state and summary numbers."""
     rng = np.random.default_rng(scene.seed)
-    if state is None:
+    fresh = state is None
+    if fresh:
         state = initial_state(scene, rng)
     C = len(state.cn)
     if scene.has_motility:
@@ -96,7 +97,8 @@ def run(scene: Scene, progress: Callable[[int, int, str], None] | None = None,
     max_repairs = max(16, C // 8)
     max_disp = MAX_DISP * math.sqrt(scene.a0)
     total = scene.total_steps
-    if scene.start == "voronoi" and not getattr(state, "relaxed", False):
+    start_relax = 0
+    if scene.start == "voronoi" and fresh:
         # random Voronoi cells have edges much shorter than dt * |F|: relax them gently
         # (purely elastic, dt / 10, zeta = 1) before the protocol starts
         K.run_elastic(state.pos, state.cv, state.cn, state.vc, state.box, state.box.copy(), 0,
@@ -107,7 +109,7 @@ def run(scene: Scene, progress: Callable[[int, int, str], None] | None = None,
             raise SimulationError(_message(int(state.info[0]), state.info, scene, _NoPhase),
                                   step=int(state.info[1]), phase="voronoi_relax",
                                   scene=scene.name)
-        state.relaxed = True
+        start_relax = VORONOI_RELAX_STEPS
     done = 0
     p0_cur = scene.p0
     energy = float("nan")
@@ -163,7 +165,8 @@ def run(scene: Scene, progress: Callable[[int, int, str], None] | None = None,
                "n_t1": int(state.counters[K.C_T1]),
                "n_t1_refused": int(state.counters[K.C_T1_REFUSED]),
                "n_crossing_repairs": int(state.counters[K.C_REPAIR]),
-               "n_repair_steps": int(state.counters[K.C_REPAIR_STEPS])}
+               "n_repair_steps": int(state.counters[K.C_REPAIR_STEPS]),
+               "start_relax_steps": start_relax}
     return state, summary
 
 
