@@ -220,3 +220,23 @@ def test_odd_cell_count_with_voronoi_start():
     t = sim.simulate(quick("none", p0=3.9, n_cells=35, start="voronoi"))
     check_invariants(t)
     assert t.n_cells == 35
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_crossing_kernel_matches_numpy_reference(seed):
+    """The kernel's self-intersection test agrees with the NumPy one on tangled tissues."""
+    from sim import _engine, _kernels
+
+    t = _perturbed(seed, n=64, sigma=0.25)
+    st = _engine.State(t.vertices.copy(), t.cells(), t.box.copy())
+    X = np.empty(40)
+    Y = np.empty(40)
+    kernel = [c for c in range(t.n_cells)
+              if _kernels.find_crossing(c, st.pos, st.cv, st.cn, st.box, X, Y)[0] >= 0]
+    ref = sim.mechanics.self_intersecting(t)
+    assert len(ref) > 0
+    assert kernel == list(ref)
+    fixed, n = sim.mechanics.repair(t)
+    assert n > 0
+    assert len(sim.mechanics.self_intersecting(fixed)) == 0
+    assert np.all(fixed.cell_areas() > 0)
