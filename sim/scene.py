@@ -38,12 +38,16 @@ import hashlib
 import json
 import math
 import os
-import tomllib
 from dataclasses import dataclass, field, fields
 
 from .effects import (CyclicStretch, Motility, Noise, Quench, StaticStretch, effect_from_dict,
                       effect_to_dict, _check_number)
 from .errors import SceneError
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10 needs the tomli backport
+    import tomli as tomllib
 
 __all__ = ["Phase", "Scene", "STARTS"]
 
