@@ -8,7 +8,7 @@ Factors (one at a time around a base, subsampled so that the sweep stays afforda
   subset *is* the library a smaller build would have produced; its cost is the dense build's CPU
   time per tissue times the tissues kept;
 * **cells per tissue** (64 ... 1024) and **preparation/relaxation steps** (x1/4 ... x2) -- built
-  here on a coarse grid (p0 3.7:4.9:0.2, e 0:0.5:0.1, 1 seed, one image view ``img24``); the
+  here on a coarse grid (p0 3.7:5.7:0.2, e 0:0.5:0.1, 1 seed, one image view ``img24``); the
   build with 256 cells and x1 steps is their common base.
 
 Every library is scored on the same held-out rendered raw images (256 cells, the paper's
@@ -36,7 +36,7 @@ import pandas as pd
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_inference_e2e import RESULTS, evaluate, holdout_set, summary  # noqa: E402
 
-COARSE = {"p0": "3.7:4.9:0.2", "e": "0:0.5:0.1", "seeds": 1}
+COARSE = {"p0": "3.7:5.7:0.2", "e": "0:0.5:0.1", "seeds": 1}
 COARSE_VIEW = "img24"
 STEP_KEYS = ("prep_motility_steps", "prep_relax_steps", "steps", "ramp_steps")
 STEP_BASE = {"prep_motility_steps": 3000, "prep_relax_steps": 3000, "steps": 5000, "ramp_steps": 1000}
@@ -63,11 +63,13 @@ def subset(table: pd.DataFrame, *, p0_step=None, e_step=None, seeds=None, p0_max
 def score(table: pd.DataFrame, card: dict, hold: pd.DataFrame, name: str) -> dict:
     from cvtinfer.library import Library
 
+    # point errors and phase do not depend on the interval calibration: skip its cross-validation
     inf = {k: v for k, v in card.get("inference", {}).items() if k in ("method", "k")}
+    inf["calibration"] = {"q": {}, "sigma_floor": {}, "distance_q99": None}
     lib = Library(table, {**card, "inference": inf}, name=name)
     s = summary(evaluate(lib, hold))
     return {f"{part}_{c}": s.loc[part, c] for part in ("all", "solid", "fluid")
-            for c in ("mae_e", "mae_p0", "mae_p0_eff", "phase_acc", "cover_e", "cover_p0_eff", "bias_p0_eff")}
+            for c in ("mae_e", "mae_p0", "mae_p0_eff", "phase_acc", "bias_p0_eff")}
 
 
 def build(name: str, overrides: dict, workers: int) -> tuple[pd.DataFrame, dict]:

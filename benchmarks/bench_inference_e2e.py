@@ -10,7 +10,8 @@ library fitted on the exactly measured periodic networks ("exact view").
 
 Run::
 
-    python benchmarks/bench_inference_e2e.py --library models/static.csv --scene static --n 120
+    python benchmarks/bench_inference_e2e.py --library models/static.csv --scene static --n 100
+    python benchmarks/bench_inference_e2e.py --library models/cyclic.csv --scene cyclic --n 24
 
 Writes ``benchmarks/results/library/e2e_<name>.csv`` (per image) and ``e2e_<name>_summary.csv``.
 """
@@ -51,12 +52,12 @@ def _one_image(args):
             "cpu_s": time.process_time() - t0}
 
 
-def holdout_set(scene: str = "static", n: int = 120, *, p0_range=(3.7, 5.0), e_range=(0.0, 0.5), seed: int = 0,
+def holdout_set(scene: str = "static", n: int = 120, *, p0_range=(3.7, 5.8), e_range=(0.0, 0.5), seed: int = 0,
                 workers: int = 2, overrides: dict | None = None, cache: bool = True) -> pd.DataFrame:
     """Observables of ``n`` held-out rendered raw images (cached under benchmarks/results/library)."""
     from cvtinfer.calibrate import effective_stretch
 
-    path = RESULTS / f"holdout_{scene}_{n}_{seed}.csv"
+    path = RESULTS / f"holdout_{scene}_{n}_{seed}_p0-{p0_range[0]:g}-{p0_range[1]:g}.csv"
     if cache and path.exists() and not overrides:
         return pd.read_csv(path)
     rng = np.random.default_rng(seed)
@@ -112,7 +113,7 @@ def main(argv=None):
     ap.add_argument("--library", default="static", help="shipped name or library CSV")
     ap.add_argument("--scene", default="static")
     ap.add_argument("--n", type=int, default=120)
-    ap.add_argument("--p0-max", type=float, default=5.0)
+    ap.add_argument("--p0-max", type=float, default=5.8)
     ap.add_argument("--workers", type=int, default=2)
     a = ap.parse_args(argv)
 
@@ -122,7 +123,7 @@ def main(argv=None):
     hold = holdout_set(a.scene, a.n, p0_range=(3.7, a.p0_max), workers=a.workers)
     print(f"held-out images: {len(hold)} ({time.perf_counter() - t0:.0f} s)")
     lib = Library.load(a.library)
-    name = Path(a.library).stem
+    name = Path(a.library).stem if a.scene == "static" or Path(a.library).stem == a.scene else f"{Path(a.library).stem}_on_{a.scene}"
     pred = evaluate(lib, hold)
     RESULTS.mkdir(parents=True, exist_ok=True)
     pred.to_csv(RESULTS / f"e2e_{name}.csv", index=False)

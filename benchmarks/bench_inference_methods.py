@@ -31,7 +31,7 @@ def main(argv=None):
     ap.add_argument("--library", required=True)
     ap.add_argument("--scene", default="static")
     ap.add_argument("--n", type=int, default=100)
-    ap.add_argument("--p0-max", type=float, default=5.0)
+    ap.add_argument("--p0-max", type=float, default=5.8)
     ap.add_argument("--methods", default=",".join(f"{m}:{k}" for m, k in CANDIDATES))
     a = ap.parse_args(argv)
 

@@ -27,15 +27,15 @@ RESULTS = ROOT / "benchmarks" / "results" / "library"
 #: What each shipped library is built from. Grids are START:STOP:STEP, both ends included.
 SPECS = {
     "static": {
-        "scene": "static", "p0": "3.7:5.0:0.1", "e": "0:0.5:0.05", "seeds": 2, "method": "knn", "k": 10,
+        "scene": "static", "p0": "3.7:5.8:0.1", "e": "0:0.5:0.05", "seeds": 2, "method": "gbr", "k": 10,
         "area_pins_e": True,
         "protocol": "Paper's static scene: 256 cells, honeycomb start; 3000 steps with self-propelled cells "
                     "(v0 = 1, Dr = 1) and 3000 of relaxation (zeta = 1); isotropic stretch of coordinates and box "
                     "to 1 + e over 1000 steps, held to 5000 steps; dt = 0.01, KA = KP = 1, A0 = 1.",
     },
     "cyclic": {
-        "scene": "static_surrogate", "card_scene": "cyclic", "p0": "3.7:5.0:0.1", "e": "0:0.5:0.1", "seeds": 2,
-        "method": "knn", "k": 10, "area_pins_e": False,
+        "scene": "static_surrogate", "card_scene": "cyclic", "p0": "3.7:5.8:0.1", "e": "0:0.5:0.1", "seeds": 2,
+        "method": "gbr", "k": 10, "area_pins_e": False,
         "protocol": "Cyclic stretch (paper: sinusoid between 1 and 1 + e, period 50 steps, zeta = 100, ends "
                     "unstretched) represented by the simulator's static surrogate: the static scene at "
                     "e_h = sqrt(1 + e) - 1 (the fast-cycle average of the stretch felt by the perimeter term). "
@@ -45,20 +45,25 @@ SPECS = {
 }
 
 
-def build(name: str, workers: int = 2) -> dict:
+def build(name: str, workers: int = 2, card_only: bool = False) -> dict:
     from cvtinfer.calibrate import calibrate
     from cvtinfer.library import Library
 
     spec = SPECS[name]
     out = MODELS / f"{name}.csv"
-    t0 = time.perf_counter()
-    calibrate(spec["scene"], out, p0=spec["p0"], e=spec["e"], seeds=spec["seeds"], workers=workers, resume=True)
-    wall = time.perf_counter() - t0
-    lib = Library.read(out)
-    t1 = time.perf_counter()
-    lib.finalize_card(method=spec["method"], k=spec["k"])
-    lib.card["fit_s"] = time.perf_counter() - t1
-    lib.card["wall_s_build"] = wall
+    if card_only:
+        lib = Library.read(out)
+    else:
+        t0 = time.perf_counter()
+        calibrate(spec["scene"], out, p0=spec["p0"], e=spec["e"], seeds=spec["seeds"], workers=workers, resume=True)
+        wall = time.perf_counter() - t0
+        lib = Library.read(out)
+        lib.card["name"] = name
+        lib.finalize_card(method=spec["method"], k=spec["k"])
+        t1 = time.perf_counter()
+        lib.model()
+        lib.card["fit_s"] = time.perf_counter() - t1
+        lib.card["wall_s_build"] = lib.card.get("wall_s_last_run", wall)
     lib.card["protocol"] = spec["protocol"]
     lib.card["area_pins_e"] = spec["area_pins_e"]
     if "card_scene" in spec:
@@ -99,9 +104,10 @@ def write_markdown(card: dict, path: Path) -> None:
         "SNR 6/10/15) segmented and measured by `cvtinfer.analyze(image, kind='raw')`, exactly as a user's image. "
         "The model is fitted on the image views.",
         f"- **Cost**: {card['cpu_s'] / 60:.1f} CPU-minutes to generate "
-        f"({_fmt(card.get('wall_s_build'), 0)} s wall for the last run); refit at load {_fmt(card.get('fit_s'), 1)} s.",
+        f"(wall {_fmt(card.get('wall_s_build'), 0)} s on the shared 2-core machine); model refit at load {_fmt(card.get('fit_s'), 1)} s.",
         f"- **Model**: `{inf.get('method')}` (k = {inf.get('k')}) on {len(inf.get('features', []))} standardised, "
-        "scale-free observables; 90 % normalised conformal intervals; p_solid from the neighbours' phases.",
+        "scale-free observables; 90 % normalised conformal intervals (normaliser: target spread over the k nearest library "
+        "tissues in an importance-weighted metric); p_solid from a gradient-boosting classifier.",
         f"- **Version**: cvtinfer {card.get('version')}; CSV SHA-256 `{card.get('csv_sha256')}`.",
         "",
         "## Accuracy",
@@ -131,7 +137,7 @@ def main(argv=None):
     ap.add_argument("--card-only", action="store_true", help="refit and rewrite cards of existing libraries")
     a = ap.parse_args(argv)
     for name in a.names:
-        card = build(name, a.workers)
+        card = build(name, a.workers, a.card_only)
         cv = card["inference"]["cv"]["all"]
         print(f"{name}: {card['n_tissues']} tissues, {card['cpu_s'] / 60:.1f} CPU-min; CV MAE e {cv['mae_e']:.3f}, "
               f"p0_eff {cv['mae_p0_eff']:.3f}, phase {cv['phase_acc']:.3f}")

@@ -209,60 +209,12 @@ def load_scene(scene: Any, **overrides):
 def scene_at(template, p0: float, e: float, seed: int):
     """The template scene at grid point ``(p0, e)`` with simulator seed ``seed``.
 
-    Built-in scenes are rebuilt by their builder (so derived effect parameters such as the
-    surrogate's ``e_h`` follow). For any other scene, every effect with a stretch amplitude ``e``
-    takes the grid ``e`` and a quench's ``p0_final`` becomes ``p0 / (1 + e)``.
+    Uses :func:`sim.scenes.retarget`: every stretch effect takes the grid ``e`` (``sqrt(1 + e) - 1``
+    in a scene named ``static_surrogate``) and a quench's ``p0_final`` becomes ``p0 / (1 + e)``.
     """
     import sim
-    from sim.effects import effect_from_dict, effect_to_dict
 
-    builtin = sim.scenes.get(template.name, p0=4.0, e=0.0, seed=0, **_builtin_overrides(template)) \
-        if template.name in sim.scenes.NAMES else None
-    if builtin is not None and builtin.hash() == template.replace(p0=4.0, e=0.0, seed=0).hash():
-        return sim.scenes.get(template.name, p0=float(p0), e=float(e), seed=int(seed), **_builtin_overrides(template))
-    phases = []
-    for ph in template.phases:
-        effects = []
-        for eff in ph.effects:
-            d = effect_to_dict(eff)
-            if "e" in d:
-                d["e"] = float(e)
-            if "p0_final" in d:
-                d["p0_final"] = float(p0) / (1.0 + float(e))
-            effects.append(effect_from_dict(d))
-        phases.append(sim.Phase(ph.name, ph.steps, ph.zeta, tuple(effects)))
-    return template.replace(p0=float(p0), e=float(e), seed=int(seed), phases=tuple(phases))
-
-
-def _builtin_overrides(template) -> dict:
-    """Recover the keyword overrides that rebuild a built-in template scene (best effort)."""
-    import sim
-
-    o: dict[str, Any] = {k: getattr(template, k) for k in ("n_cells", "start", "dt", "ka", "kp", "a0",
-                                                           "t1_threshold", "t1_length")}
-    by_name = {p.name: p for p in template.phases}
-    if "prep_motility" in by_name:
-        ph = by_name["prep_motility"]
-        o["prep_motility_steps"] = ph.steps
-        o["prep_zeta"] = ph.zeta
-        mot = ph.effect("motility")
-        if mot is not None:
-            o["v0"], o["dr"] = mot.v0, mot.dr
-    if "prep_relax" in by_name:
-        o["prep_relax_steps"] = by_name["prep_relax"].steps
-    for ph in template.phases:
-        if ph.name in ("stretch", "cyclic", "quench"):
-            o["steps"] = ph.steps
-            o["zeta"] = ph.zeta
-            for eff in ph.effects:
-                if hasattr(eff, "ramp_steps"):
-                    o["ramp_steps"] = eff.ramp_steps
-                if hasattr(eff, "period_steps"):
-                    o["period_steps"] = eff.period_steps
-        noise = ph.effect("noise")
-        if noise is not None and noise.temperature:
-            o["noise"] = noise.temperature
-    return {k: v for k, v in o.items() if k in sim.scenes.OVERRIDES}
+    return sim.scenes.retarget(template, p0=float(p0), e=float(e), seed=int(seed))
 
 
 def protocol_hash(template) -> str:

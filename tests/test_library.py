@@ -129,3 +129,44 @@ def test_finalize_card_stores_calibration_and_cv(tmp_path):
     json.dumps(lib.card, allow_nan=False)
     # the card's calibration is what the model then uses
     assert lib.model().calibration == inf["calibration"]
+
+
+# -- the shipped libraries ----------------------------------------------------------------------
+SHIPPED = ("static", "cyclic")
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_library_loads_with_a_consistent_card(name):
+    assert name in Library.available()
+    lib = Library.load(name)  # verifies the CSV's SHA-256 against the card
+    card = lib.card
+    g = card["grid"]
+    assert card["n_tissues"] + card["n_failed"] == len(g["p0"]) * len(g["e"]) * g["seeds"]
+    assert lib.table.groupby(["p0", "e", "seed"]).ngroups == card["n_tissues"]
+    assert set(lib.table["view"]) == {"exact", "img16", "img24", "img36"}
+    np.testing.assert_allclose(lib.table["p0_eff"], lib.table["p0"] / (1 + lib.table["e_eff"]))
+    inf = card["inference"]
+    assert inf["method"] in ("knn", "gbr", "trees") and inf["features"]
+    assert 0.8 <= inf["cv"]["all"]["cover_e"] <= 1.0
+    # the card's Markdown twin quotes the same checksum
+    from importlib.resources import files
+    assert card["csv_sha256"] in (files("cvtinfer.models") / f"{name}.md").read_text()
+
+
+def test_shipped_static_library_reads_rendered_raw_images_of_unseen_tissues():
+    """End to end on two fresh tissues: a relaxed fluid and a stretched solid."""
+    from cvtinfer.analyze import analyze
+    from cvtinfer.network import Network
+    from cvtinfer.render import render_network
+
+    lib = Library.load("static")
+    for p0, e, phase in ((4.4, 0.0, "fluid"), (3.8, 0.3, "solid")):
+        tissue = sim.simulate(sim.scenes.get("static", p0=p0, e=e, seed=987_654 + int(10 * p0)))
+        img = render_network(Network.from_tissue(tissue), cell_diameter_px=22, snr=9, seed=5).image
+        r = lib.infer(analyze(img, kind="raw", infer=False).observables)
+        assert r["phase"] == phase, r
+        assert r["in_distribution"], r["why_out_of_distribution"]
+        p0_eff = p0 / (1 + e)
+        assert r["p0_eff"]["low"] - 0.02 <= p0_eff <= r["p0_eff"]["high"] + 0.02, r
+        assert abs(r["e"]["value"] - e) < 0.15, r
+    assert r["identifiable"]["phase"] is True
