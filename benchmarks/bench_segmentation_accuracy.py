@@ -72,11 +72,13 @@ def run_one(net, kind: str, *, diameter: float, snr: float, blur: float, seed: i
     from cvtinfer.observables import measure
     from cvtinfer.render import render_network
 
+    t0 = time.perf_counter()
     r = render_network(net, cell_diameter_px=diameter, snr=snr, blur_px=blur, seed=seed)
+    render_s = time.perf_counter() - t0
     truth = measure(r.network, extended=False)
     data = {"raw": r.image, "labels": r.labels, "labels_min_edge0": r.labels, "skeleton": r.skeleton}[kind]
     row = {"kind": kind, "diameter_px": diameter, "snr": snr, "blur_px": blur, "image_h": r.image.shape[0],
-           "image_w": r.image.shape[1]}
+           "image_w": r.image.shape[1], "render_seconds": render_s}
     row.update({f"true_{k}": truth[k] for k in KEYS})
     t0 = time.perf_counter()
     try:
@@ -237,6 +239,20 @@ def plots(df: pd.DataFrame, out: Path) -> None:
     plt.close(fig)
 
 
+def timing(df: pd.DataFrame) -> str:
+    """Rendering against analysing the same raw images, measured side by side."""
+    if "render_seconds" not in df:
+        return ""
+    lines = ["## Time per image (raw kind, medians, same run, same images)", "",
+             "| cell diameter (px) | image (px) | render (ms) | analyze (ms) | analyze / render |", "|---|---|---|---|---|"]
+    raw = df[df.kind == "raw"]
+    for d, g in raw.groupby("diameter_px"):
+        r, a = g.render_seconds.median(), g.seconds.median()
+        lines.append(f"| {d:g} | {int(g.image_h.median())} x {int(g.image_w.median())} | {1e3 * r:.1f} | "
+                     f"{1e3 * a:.0f} | {a / r:.1f} |")
+    return "\n".join(lines)
+
+
 def version() -> str:
     """The code measured: git commit, and whether the front end's files had local changes."""
     import subprocess
@@ -298,6 +314,7 @@ def main() -> None:
         f.write("## Mean errors by tissue (cells >= 20 px; raw: SNR >= 5, all blurs)\n\n" + markdown(bt) + "\n\n")
         if len(floor):
             f.write("## Δ_CVT floor on a near-CVT tiling (Lloyd 60)\n\n" + markdown(floor) + "\n\n")
+        f.write(timing(df) + "\n\n")
         f.write(f"## Failed runs ({len(failures)})\n\n")
         f.write((markdown(failures) if len(failures) else "none") + "\n")
     plots(df, args.out)
