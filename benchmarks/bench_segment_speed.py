@@ -23,6 +23,7 @@ Run: ``python benchmarks/bench_segment_speed.py [--size 2048] [--repeat 3] [--fl
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -129,6 +130,7 @@ def main() -> None:
         t_obs = float("nan")
     rows.append(("observables measure(extended=False)", t_obs))
     rows.append(("raw -> labels -> network -> observables", t_seg + t_net + t_obs))
+    rows.append(("raw -> labels -> network -> observables (diameter estimated)", t_seg_est + t_net + t_obs))
 
     # the flooding step alone: skimage vs ours on identical elevation and seeds
     from skimage.segmentation import watershed
@@ -150,8 +152,10 @@ def main() -> None:
     OUT.mkdir(parents=True, exist_ok=True)
     lines = ["step,seconds"] + [f"{name},{t:.4f}" for name, t in rows]
     (OUT / "speed.csv").write_text("\n".join(lines) + "\n")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     md = [f"# Front-end speed, {args.size}x{args.size} synthetic image, {n} cells of {args.cell:g} px",
-          "", "Best of %d runs, one process, measured side by side in one run." % args.repeat, "",
+          "", "Best of %d runs, one process, measured side by side in one run "
+          "(1-min load average %.1f on %d cores)." % (args.repeat, load, os.cpu_count() or 0), "",
           "| step | s |", "|---|---|"]
     md += [f"| {name} | {t:.3f} |" for name, t in rows]
     md += ["", f"Our watershed vs skimage on identical input: {agree:.2%} of pixels get the same label; "
