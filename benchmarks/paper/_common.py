@@ -93,9 +93,10 @@ def write_rows(path: Path, rows: list[dict]) -> None:
     os.replace(tmp, path)
 
 
-def network_path(scene: str, p0: float, e: float, seed: int) -> Path:
-    """Where the kept network file of one tissue lives."""
-    return NETWORKS / f"{scene}_p0{p0:.3f}_e{e:.3f}_s{seed}.npz"
+def network_path(scene: str, p0: float, e: float, seed: int, quick: bool = False) -> Path:
+    """Where the kept network file of one tissue lives (``networks_quick/`` for ``--quick``)."""
+    folder = NETWORKS.with_name("networks_quick") if quick else NETWORKS
+    return folder / f"{scene}_p0{p0:.3f}_e{e:.3f}_s{seed}.npz"
 
 
 def _code_version() -> str:
@@ -153,7 +154,8 @@ def simulate_and_measure(point: dict) -> dict:
     row["measure_s"] = time.perf_counter() - t1
     row["cpu_s"] = time.process_time() - c0
     if point.get("keep"):
-        path = network_path(point["scene"], point["p0"], point["e"], point["seed"])
+        path = network_path(point["scene"], point["p0"], point["e"], point["seed"],
+                            point.get("quick", False))
         path.parent.mkdir(parents=True, exist_ok=True)
         net.save(path)
     return row

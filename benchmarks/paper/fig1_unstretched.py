@@ -106,12 +106,15 @@ def main(argv=None) -> int:
     seed = int(min(r["seed"] for r in rows))
     for i, ip0 in enumerate(INSET_P0):
         ax = fig.add_subplot(gs[0, i])
-        path = network_path("none", ip0, 0.0, seed)
+        path = network_path("none", ip0, 0.0, seed, args.quick)
         if not path.exists():
             ax.set_axis_off()
             continue
         from cvtinfer.cvt import voronoi_network
         from cvtinfer.network import Network
+        if next((r for r in rows if abs(r["p0"] - ip0) < 1e-9 and r["seed"] == seed), None) is None:
+            ax.set_axis_off()
+            continue
         net = Network.load(path)
         draw_network(ax, voronoi_network(net.cell_centroid(), box=net.box), color="r", lw=0.5)
         draw_network(ax, net, color="k", lw=0.5)

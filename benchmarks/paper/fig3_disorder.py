@@ -113,7 +113,7 @@ def main(argv=None) -> int:
         best = min(pool, key=lambda r: abs(r["mean_p"] - P_TARGET))
         picks.append((label, best))
     for i, (label, r) in enumerate(picks):
-        path = network_path(r["scene"], r["p0"], r["e"], r["seed"])
+        path = network_path(r["scene"], r["p0"], r["e"], r["seed"], args.quick)
         ax_l, ax_r = fig.add_subplot(gs[0, 2 * i]), fig.add_subplot(gs[0, 2 * i + 1])
         if path.exists():
             net = Network.load(path)

@@ -44,7 +44,7 @@ def main(argv=None) -> int:
     rows = []
     t0 = time.perf_counter()
     for r in solid:
-        path = network_path(r["scene"], r["p0"], r["e"], r["seed"])
+        path = network_path(r["scene"], r["p0"], r["e"], r["seed"], args.quick)
         net = None
         for sigma in SIGMAS:
             key = (r["scene"], r["p0"], r["e"], r["seed"], sigma)

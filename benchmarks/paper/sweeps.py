@@ -38,8 +38,9 @@ def e_values(quick: bool) -> list[float]:
 
 
 def _points(scene, p0s, es, seeds, overrides, keep=False):
+    quick = overrides.get("n_cells") == QUICK["n_cells"]
     return [{"scene": scene, "p0": p0, "e": e, "seed": s, "overrides": dict(overrides),
-             "keep": keep} for p0 in p0s for e in es for s in seeds]
+             "keep": keep, "quick": quick} for p0 in p0s for e in es for s in seeds]
 
 
 def none_points(quick: bool) -> list[dict]:
