@@ -153,6 +153,17 @@ class Network:
         self.meta = meta
         if orient not in ("fix", "check"):
             raise ValueError(f"orient must be 'fix' or 'check', got {orient!r}")
+        if self.box is not None and n_cells:
+            # minimum-image edges must close every cell's loop; an edge longer than half the box
+            # is aliased by a box vector and the loop sums to ±L (a 9-cell Voronoi torus did this
+            # silently: wrong areas, "self-intersecting" cells; tests/test_properties.py)
+            gap = np.abs(_segment_sum(self.edge_vectors, self.cell_offsets)).max(axis=1)
+            if np.any(gap > 1e-6 * self.box.min()):
+                bad = int(np.argmax(gap))
+                raise NetworkError(
+                    f"cell {bad} does not close with minimum-image edges (gap {gap[bad]:.3g}): an edge or "
+                    f"the cell spans more than half the box {self.box.tolist()}; use a larger box or more cells"
+                )
         negative = self.cell_signed_area() < 0
         if np.any(negative):
             if orient == "check":

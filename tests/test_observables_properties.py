@@ -119,8 +119,8 @@ def test_mangled_networks_give_finite_rows_or_a_clear_error(seed, periodic, jitt
         v[net.cell(c)] = v[net.cell(c)[0]]
     if periodic:
         v = np.mod(v, net.box)
-    mangled = rebuilt(net, v)
     try:
+        mangled = rebuilt(net, v)  # an edge thrown past half the box no longer closes its cell: NetworkError
         obs = measure(mangled)
     except InputError as exc:
         assert str(exc)  # a clear message, e.g. no usable cell left
