@@ -70,6 +70,20 @@ def main(argv=None) -> int:
             if len(diff) > 2:
                 summary.append({"claim": "Spearman(e, P6 residual) at equal <p>",
                                 "value": float(spearmanr(e_all[m], diff).statistic), "n": int(m.sum())})
+    # the same comparison for static stretch (cached sweep, if it was run)
+    static = [r for r in ok(run_sweep(sweeps.csv_path("static", args.quick), sweeps.static_points(args.quick),
+                                      plot_only=True)) if r["e"] > 0]
+    if static:
+        for value in ("var_p", "p6"):
+            mp_s, v_s, ref_s, m_s = equal_p_comparison(static, none, value)
+            summary.append({"claim": f"static stretch: {value} above unstretched at equal <p> (<p> <= 3.9)",
+                            "value": int(np.sum(v_s > ref_s)), "n": int(m_s.sum())})
+            if value == "var_p" and len(v_s):
+                summary.append({"claim": "static stretch: var_p ratio stretched/unstretched, median",
+                                "value": float(np.median(v_s / np.maximum(ref_s, 1e-12))), "n": int(m_s.sum())})
+            elif len(v_s):
+                summary.append({"claim": "static stretch: P6 stretched - unstretched at equal <p>, median",
+                                "value": float(np.median(v_s - ref_s)), "n": int(m_s.sum())})
     # uniqueness of (p0, e) given (<p>, P6): nearest tissue of another seed (LOO if one seed)
     from _collapse import nearest_neighbour_e
     p0, e = column(cyc, "p0"), column(cyc, "e")
