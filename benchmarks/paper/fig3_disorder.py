@@ -41,6 +41,43 @@ def equal_p_comparison(stretched: list[dict], unstretched: list[dict], value: st
     return mp[m], v[m], np.interp(mp[m], ref_p, ref_v), m
 
 
+def library_views_check() -> list[dict]:
+    """Does the var(p) / P(6) signal survive imaging? Same comparison in the shipped library.
+
+    The shipped ``static`` library measures every tissue as its exact network and as rendered,
+    segmented images (views ``img16``, ``img24``, ``img36``). For each view, stretched tissues
+    with ⟨p⟩ <= 3.9 are compared with that view's own unstretched curve at equal ⟨p⟩. Empty when
+    no static library is shipped.
+    """
+    try:
+        from cvtinfer.library import Library
+        table = Library.load("static").table
+    except Exception as exc:  # noqa: BLE001 - no library shipped (yet): nothing to compare
+        print(f"  (no shipped static library: {exc})")
+        return []
+    out = []
+    for view in sorted(table["view"].unique()) if "view" in table else ["all"]:
+        v = table if view == "all" else table[table["view"] == view]
+        u = v[v["e"] == 0].groupby("p0")[["mean_p", "var_p", "p6"]].mean().sort_values("mean_p")
+        st = v[(v["e"] > 0) & (v["mean_p"] <= 3.9) & (v["mean_p"] >= u["mean_p"].min())]
+        if len(u) < 2 or st.empty:
+            continue
+        ref_v = np.interp(st["mean_p"], u["mean_p"], u["var_p"])
+        ref_6 = np.interp(st["mean_p"], u["mean_p"], u["p6"])
+        n = len(st)
+        out += [
+            {"claim": f"library view {view}: var_p above unstretched at equal <p> (<p> <= 3.9)",
+             "value": int(np.sum(st["var_p"].to_numpy() > ref_v)), "n": n},
+            {"claim": f"library view {view}: var_p ratio stretched/unstretched, median",
+             "value": float(np.median(st["var_p"].to_numpy() / np.maximum(ref_v, 1e-12))), "n": n},
+            {"claim": f"library view {view}: P6 below unstretched at equal <p>",
+             "value": int(np.sum(st["p6"].to_numpy() < ref_6)), "n": n},
+            {"claim": f"library view {view}: P6 stretched - unstretched, median",
+             "value": float(np.median(st["p6"].to_numpy() - ref_6)), "n": n},
+        ]
+    return out
+
+
 def main(argv=None) -> int:
     args = parser(__doc__.splitlines()[0]).parse_args(argv)
     cyc = ok(run_sweep(sweeps.csv_path("cyclic", args.quick), sweeps.cyclic_points(args.quick),
@@ -84,6 +121,7 @@ def main(argv=None) -> int:
             elif len(v_s):
                 summary.append({"claim": "static stretch: P6 stretched - unstretched at equal <p>, median",
                                 "value": float(np.median(v_s - ref_s)), "n": int(m_s.sum())})
+    summary += library_views_check()
     # uniqueness of (p0, e) given (<p>, P6): nearest tissue of another seed (LOO if one seed)
     from _collapse import nearest_neighbour_e
     p0, e = column(cyc, "p0"), column(cyc, "e")
