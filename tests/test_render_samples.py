@@ -72,5 +72,10 @@ def test_sample_data_regenerates_byte_for_byte(tissue, tmp_path):
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     mod.make(tissue, tmp_path)
-    for f in tmp_path.iterdir():
-        assert f.read_bytes() == samples.path(f.name).read_bytes(), f.name
+    for suffix in ("_raw.tif", "_labels.tif", "_skeleton.png"):  # the images: byte for byte
+        name = f"{tissue}{suffix}"
+        assert (tmp_path / name).read_bytes() == samples.path(name).read_bytes(), name
+    # The truth network: the same arrays (its meta carries the simulator's own counters).
+    new, old = load_network(tmp_path / f"{tissue}_truth.npz"), load_network(samples.path(f"{tissue}_truth.npz"))
+    for name in ("vertices", "cell_vertices", "cell_offsets", "border"):
+        np.testing.assert_array_equal(getattr(new, name), getattr(old, name))
