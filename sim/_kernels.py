@@ -873,7 +873,8 @@ def _rotate(cx, cy, a):
         c = np.cos(a)
     nx = c * cx - s * cy
     ny = s * cx + c * cy
-    inv = 1.0 / np.sqrt(nx * nx + ny * ny)
+    # renormalise: one Newton step for 1/sqrt(q) about q = 1 (|q - 1| ~ 1e-10 here)
+    inv = 1.5 - 0.5 * (nx * nx + ny * ny)
     return nx * inv, ny * inv
 
 

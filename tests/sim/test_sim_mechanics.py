@@ -240,3 +240,17 @@ def test_crossing_kernel_matches_numpy_reference(seed):
     assert n > 0
     assert len(sim.mechanics.self_intersecting(fixed)) == 0
     assert np.all(fixed.cell_areas() > 0)
+
+
+def test_polarity_rotation_matches_exact():
+    from sim._kernels import _rotate
+
+    rng = np.random.default_rng(0)
+    x, y, total = 1.0, 0.0, 0.0
+    for a in rng.normal(0.0, np.sqrt(2 * 1.0 * 0.01), 20000):
+        x, y = _rotate(x, y, a)
+        total += a
+    assert abs(np.hypot(x, y) - 1.0) < 1e-12
+    assert abs(np.angle(np.exp(1j * (np.arctan2(y, x) - total)))) < 1e-8
+    for a in (0.29, 0.31, -1.2, 2.5):
+        np.testing.assert_allclose(_rotate(1.0, 0.0, a), (np.cos(a), np.sin(a)), atol=1e-10)
