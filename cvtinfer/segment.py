@@ -345,7 +345,7 @@ def _ridge(img: np.ndarray, sigma: float) -> np.ndarray:
     return np.maximum(0.0, -lam_min) * np.float32(sigma * sigma)
 
 
-def segment_raw(image: np.ndarray, *, cell_diameter: float | None = None, seed_spacing: float = 1.0 / 3.0,
+def segment_raw(image: np.ndarray, *, cell_diameter: float | None = None, seed_spacing: float = 0.25,
                 seed_smoothing: float = 1.0 / 6.0, weak_boundary: float = 0.0, ridge_sigma: float | None = None
                 ) -> tuple[np.ndarray, dict]:
     """Segment a raw junction micrograph by a seeded watershed on its ridge image.
@@ -353,9 +353,10 @@ def segment_raw(image: np.ndarray, *, cell_diameter: float | None = None, seed_s
     Steps: robust normalisation; illumination correction (subtract a Gaussian background of
     width ``cell_diameter`` and divide by the local contrast); ridge enhancement (Hessian at
     the junction scale, measured by :func:`junction_sigma`); seeds at the minima of the ridge image
-    smoothed at ``d / 6``, at least ``d / 3`` apart; a 4-connected watershed on the ridge
-    image; regions smaller than 15 % of a typical cell are merged away (their seeds dropped,
-    flooded again) and regions larger than 8 typical cells set to 0 (background or failure).
+    smoothed at ``d / 6``, at least ``d / 4`` apart; a 4-connected watershed on the ridge
+    image; optionally, regions split by a boundary without ridge signal are merged; regions
+    smaller than 15 % of a typical cell are merged into the neighbour they share most boundary
+    with, and regions larger than 8 typical cells set to 0 (background or failure).
 
     Parameters
     ----------
@@ -366,16 +367,16 @@ def segment_raw(image: np.ndarray, *, cell_diameter: float | None = None, seed_s
     ridge_sigma : float, optional
         Scale (px) of the Hessian ridge filter; default: the junction width measured by
         :func:`junction_sigma`.
-    seed_spacing, seed_smoothing : float, default 1/3 and 1/6
+    seed_spacing, seed_smoothing : float, default 1/4 and 1/6
         Minimum seed distance and smoothing of the ridge image before seeding, in units of
-        the cell diameter.
+        the cell diameter (1/3 lost 11 % of the cells of a rendered Lloyd-1 Voronoi tiling,
+        1/4 loses 5 %, with the same vertex-model and MDCK results).
     weak_boundary : float, default 0 (off)
         Merge neighbouring regions whose shared boundary has less than this fraction of the
         median boundary ridge strength (false splits). For tissues with very unequal cell
-        sizes, denser seeds plus merging (``seed_spacing=0.25, seed_smoothing=0.125,
-        weak_boundary=0.35``) keep small cells: on a rendered Lloyd-1 Voronoi tiling 3 % of
-        the cells are lost instead of 10 %; on the MDCK images the defaults match the
-        published polygons better (76 % vs 70 % of cells with the same side count).
+        sizes, denser seeds plus merging (``seed_spacing=0.2, seed_smoothing=0.125,
+        weak_boundary=0.35``) keep more small cells; on the MDCK images the defaults match
+        the published polygons better (74-80 % vs 70 % of cells with the same side count).
 
     Returns
     -------

@@ -219,7 +219,7 @@ def test_dense_seeds_with_merging_segment_unequal_cells():
     img = simple_render(labels, snr=10, blur=1.0, seed=2)
     from cvtinfer.segment import segment_raw
 
-    dense, info = segment_raw(img, seed_spacing=0.25, seed_smoothing=0.125, weak_boundary=0.35)
+    dense, info = segment_raw(img, seed_spacing=0.2, seed_smoothing=0.125, weak_boundary=0.35)
     assert info["weak_merged"] >= 0
     ref = network_from_labels(labels)
     net = network_from_labels(dense, vertex_exclusion=info["vertex_exclusion"])
