@@ -115,11 +115,13 @@ class Phase:
         return (mot is not None and mot.v0 > 0) or (noi is not None and noi.temperature > 0)
 
     def to_dict(self) -> dict:
+        """Plain, JSON-able dict of the phase (effects as ``{"kind": ..., ...}`` dicts)."""
         return {"name": self.name, "steps": self.steps, "zeta": self.zeta,
                 "effects": [effect_to_dict(e) for e in self.effects]}
 
     @classmethod
     def from_dict(cls, d: dict) -> "Phase":
+        """Inverse of :meth:`to_dict`; unknown keys raise :class:`SceneError`."""
         d = dict(d)
         known = {"name", "steps", "zeta", "effects"}
         extra = set(d) - known
@@ -216,7 +218,7 @@ class Scene:
         return sum(p.steps for p in self.phases)
 
     @property
-    def has_motility(self) -> bool:
+    def has_motility(self) -> bool:  # noqa: D401
         """True when some phase with steps draws random numbers (motility or noise)."""
         return any(p.is_active and p.steps > 0 for p in self.phases)
 
