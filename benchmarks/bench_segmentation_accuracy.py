@@ -10,6 +10,8 @@ would be (:func:`cvtinfer.analyze`: ``segment`` + ``network_from_labels`` + ``me
 * ``labels``   -- the exact label image (junction band 1.5 px),
 * ``labels_min_edge0`` -- the same, with ``network_from_labels(min_edge=0)`` (no short-edge
   collapse), to show what the default threshold costs,
+* ``labels_touching`` -- the labels grown over the junction band (EpiTools-style, every
+  pixel in a cell),
 * ``skeleton`` -- the one-pixel skeleton,
 * ``raw``      -- the rendered micrograph (``--cell-diameter`` given, as a user would).
 
@@ -76,7 +78,12 @@ def run_one(net, kind: str, *, diameter: float, snr: float, blur: float, seed: i
     r = render_network(net, cell_diameter_px=diameter, snr=snr, blur_px=blur, seed=seed)
     render_s = time.perf_counter() - t0
     truth = measure(r.network, extended=False)
-    data = {"raw": r.image, "labels": r.labels, "labels_min_edge0": r.labels, "skeleton": r.skeleton}[kind]
+    if kind == "labels_touching":  # EpiTools-style: every pixel belongs to a cell, no 0 band
+        from skimage.segmentation import expand_labels
+
+        data = expand_labels(r.labels, distance=3)
+    else:
+        data = {"raw": r.image, "labels": r.labels, "labels_min_edge0": r.labels, "skeleton": r.skeleton}[kind]
     row = {"kind": kind, "diameter_px": diameter, "snr": snr, "blur_px": blur, "image_h": r.image.shape[0],
            "image_w": r.image.shape[1], "render_seconds": render_s}
     row.update({f"true_{k}": truth[k] for k in KEYS})
@@ -87,7 +94,8 @@ def run_one(net, kind: str, *, diameter: float, snr: float, blur: float, seed: i
 
             obs = measure(network_from_labels(r.labels, min_edge=0.0), extended=False)
         else:
-            res = analyze(data, kind=kind, infer=False, cell_diameter=diameter if kind == "raw" else None)
+            as_kind = "labels" if kind == "labels_touching" else kind
+            res = analyze(data, kind=as_kind, infer=False, cell_diameter=diameter if kind == "raw" else None)
             obs = res.observables
         row.update({f"meas_{k}": obs[k] for k in KEYS})
         row["frac_4fold"] = obs.get("frac_4fold", np.nan)
@@ -111,7 +119,7 @@ def collect(quick: bool, resimulate: bool = False) -> pd.DataFrame:
     rows = []
     for ti, (name, net) in enumerate(tissues(quick, resimulate=resimulate).items()):
         for d in diam:
-            for kind in ("labels", "labels_min_edge0", "skeleton"):  # noise and blur do not touch these
+            for kind in ("labels", "labels_min_edge0", "labels_touching", "skeleton"):  # no noise or blur here
                 rows.append({"tissue": name, **run_one(net, kind, diameter=d, snr=10.0, blur=1.0, seed=ti)})
             for s in snrs:
                 for b in blurs:
@@ -136,6 +144,8 @@ def target_table(df: pd.DataFrame) -> pd.DataFrame:
         ("labels", (df.kind == "labels"), {"d_mean_p": 0.01, "d_p6": 0.02}),
         ("labels, VM tissues", (df.kind == "labels") & vm, {"d_mean_p": 0.01, "d_p6": 0.02}),
         ("labels, min_edge=0", (df.kind == "labels_min_edge0"), {"d_mean_p": 0.01, "d_p6": 0.02}),
+        ("labels touching (no 0 band), VM tissues", (df.kind == "labels_touching") & vm,
+         {"d_mean_p": 0.01, "d_p6": 0.02}),
         ("skeleton", (df.kind == "skeleton"), {"d_mean_p": 0.01, "d_p6": 0.02}),
         ("skeleton, VM tissues", (df.kind == "skeleton") & vm, {"d_mean_p": 0.01, "d_p6": 0.02}),
         ("raw, d >= 20 px, SNR >= 5", raw_dom, {"d_mean_p": 0.02, "d_p6": 0.04, "rel_dcvt": 0.15}),
@@ -205,7 +215,8 @@ def plots(df: pd.DataFrame, out: Path) -> None:
         for i, s in enumerate(snrs):
             m = raw[raw.snr == s].groupby("diameter_px")[col].apply(lambda v: v.abs().median())
             ax.plot(m.index, m.values, "o-", color=cmap(i / max(len(snrs) - 1, 1)), label=f"raw, SNR {s:g}")
-        for kind, style in (("labels", "k--"), ("labels_min_edge0", "C1--"), ("skeleton", "k:")):
+        for kind, style in (("labels", "k--"), ("labels_min_edge0", "C1--"), ("labels_touching", "C2--"),
+                            ("skeleton", "k:")):
             m = df[df.kind == kind].groupby("diameter_px")[col].apply(lambda v: v.abs().median())
             ax.plot(m.index, m.values, style, marker="s", label=kind)
         if target is not None:
