@@ -25,7 +25,8 @@ Method
    Δ_CVT (about 0.5 px / √A).
 5. **Short edges.** Edges shorter than ``min_edge * sqrt(<A>)`` (default 0.05) are collapsed (their
    vertices merged, positions refitted); 4-fold vertices are kept and counted, or split.
-6. **Border.** Cells touching the image edge or the background are flagged ``border``.
+6. **Border.** Cells touching the image edge or the background are flagged ``border``, as
+   are cells whose polygon area is off their pixel area by more than a factor of two.
 
 Examples
 --------
@@ -101,7 +102,9 @@ def network_from_labels(
     -------
     Network
         Open network (x = column, y = row, pixels). ``border`` flags cells touching the
-        image edge or background. ``meta`` holds ``n_4fold``, ``merged_short_edges``,
+        image edge or background, and cells whose polygon area is under half or over twice
+        their pixel area (``meta["area_mismatch"]``: thin or tangled regions whose outline
+        meets few junctions). ``meta`` also holds ``n_4fold``, ``merged_short_edges``,
         ``typical_area_px`` (the area behind the ``min_edge`` threshold),
         ``split_4fold``, ``dropped_cells``, ``junction_radius``, ``n_labels``, ``label``
         (the input label of every cell) and ``image_shape``.
@@ -354,6 +357,17 @@ def _build(filled: np.ndarray, src: np.ndarray | None, k: int, *, min_edge: floa
         meta["split_4fold"] = n_split
     else:
         meta["split_4fold"] = 0
+    # a polygon whose area is far from the cell's pixel area has lost vertices (a thin or
+    # tangled region whose outline visits few junctions): keep it, but out of the statistics
+    poly = vertices[cell_vertices]
+    nxt = np.arange(1, cell_vertices.size + 1)
+    nxt[offsets[1:] - 1] = offsets[:-1]
+    cross = poly[:, 0] * poly[nxt, 1] - poly[nxt, 0] * poly[:, 1]
+    poly_area = np.abs(0.5 * np.add.reduceat(cross, offsets[:-1])) if cells.size else np.zeros(0)
+    ratio = poly_area / np.maximum(cells_area[cells], 1.0)
+    mismatch = (ratio < 0.5) | (ratio > 2.0)
+    meta["area_mismatch"] = int((mismatch & ~border).sum())
+    border = border | mismatch
     return cells, vertices, cell_vertices, offsets, border, meta
 
 

@@ -238,3 +238,22 @@ def test_two_cells_have_no_closed_polygons_error_names_file():
     lab[20:30, 20:30] = 2  # an island in a cell that floats on background: nowhere do three labels meet
     with pytest.raises(InputError, match="x.tif: no closed cells"):
         network_from_labels(lab, path="x.tif")
+
+
+def test_polygon_far_from_pixel_area_is_flagged():
+    # a C-shaped cell standing on the boundary between cells 1 and 2 meets junctions only at
+    # its two feet: its polygon is a sliver along that boundary, far from its pixel area
+    lab = np.ones((60, 80), int)
+    lab[40:, :] = 2
+    lab[:, 70:] = 3
+    lab[10:13, 20:60] = 4
+    lab[10:40, 20:23] = 4
+    lab[10:40, 57:60] = 4
+    net = network_from_labels(lab, min_edge=0)
+    c = net.meta["label"].index(4)
+    assert net.cell_area()[c] < 0.5 * np.sum(lab == 4)
+    assert net.border[c]
+    assert net.meta["area_mismatch"] == 1
+    # the ordinary cells are not affected
+    ok = network_from_labels(np.kron(np.arange(1, 10).reshape(3, 3), np.ones((12, 12), int)))
+    assert ok.meta["area_mismatch"] == 0
