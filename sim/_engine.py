@@ -81,8 +81,12 @@ def _message(code, info, scene, phase):
 
 
 def run(scene: Scene, progress: Callable[[int, int, str], None] | None = None,
-        *, state: State | None = None) -> tuple[State, dict]:
-    """Run every phase of ``scene``; returns the final state and summary numbers."""
+        *, state: State | None = None, repair: bool = True) -> tuple[State, dict]:
+    """Run every phase of ``scene``; returns the final state and summary numbers.
+
+    ``repair=False`` (diagnostics only, e.g. to count the crossings an unrepaired run
+    accumulates) switches off crossing detection, repair and the inverted-cell check; such
+    a state must not be written as a tissue."""
     rng = np.random.default_rng(scene.seed)
     fresh = state is None
     if fresh:
@@ -94,7 +98,7 @@ def run(scene: Scene, progress: Callable[[int, int, str], None] | None = None,
     else:
         pol = np.zeros((C, 2))
     e_limit = 1e4 * C * (scene.ka * scene.a0 ** 2 + scene.kp * scene.p0 ** 2 * scene.a0)
-    max_repairs = max(16, C // 8)
+    max_repairs = max(16, C // 8) if repair else -1
     max_disp = MAX_DISP * math.sqrt(scene.a0)
     total = scene.total_steps
     start_relax = 0

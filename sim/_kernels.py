@@ -599,7 +599,10 @@ def repair_inverted(c, pos, cv, cn, vc, box, new_len, X, Y, counters):
 def check_and_repair(pos, cv, cn, vc, box, area, flags, new_len, counters, info, max_repairs):
     """Find self-intersecting or inverted cells among the flagged ones and repair them.
 
-    Returns the number of repairs made (>= 0) or -1 on failure (``info`` set)."""
+    Returns the number of repairs made (>= 0) or -1 on failure (``info`` set). With
+    ``max_repairs < 0`` nothing is checked or repaired (diagnostic runs only)."""
+    if max_repairs < 0:
+        return 0
     C = cn.shape[0]
     maxn = cv.shape[1]
     X = np.empty(maxn + 1)
@@ -807,6 +810,8 @@ def prepare_step(t, pos, cv, cn, vc, box, box_ref, force, area, perim, flags,
         info[0] = ENERGY_BLOWUP
         info[1] = t
         return energy
+    if max_repairs < 0:
+        return energy
     for c in range(cn.shape[0]):
         if area[c] <= 0.0:
             info[0] = INVERTED
@@ -948,6 +953,8 @@ def finalize(pos, cv, cn, vc, box, ka, kp, a0, P0, t1_thr, t1_len, counters, inf
     if info[0] == 0:
         if not np.isfinite(energy):
             info[0] = NONFINITE
+        if max_repairs < 0:
+            return energy
         for c in range(C):
             if area[c] <= 0.0:
                 info[0] = INVERTED
