@@ -56,13 +56,13 @@ def _kill_group(proc: subprocess.Popen) -> None:
     proc.wait()
 
 
-def _journal_lines_ok(journal: Path) -> int:
+def _journal_jobs(journal: Path) -> int:
+    """Finished jobs in a journal; every complete line must be valid JSON (only the last may be torn)."""
     if not journal.exists():
         return 0
     lines = journal.read_bytes().split(b"\n")
-    for raw in lines[:-1]:  # every complete line is valid JSON; only the last may be torn
-        json.loads(raw)
-    return len(lines) - 1
+    recs = [json.loads(raw) for raw in lines[:-1]]
+    return sum("key" in r for r in recs)
 
 
 @pytest.fixture(scope="module")
@@ -83,35 +83,50 @@ def reference_library(tiny_scene, tmp_path_factory):
 
 
 def _kill_and_resume(reference_library, tiny_scene, tmp_path, n_kills, seed):
+    """Kill the CLI (and its workers) at random moments, resume, repeat; compare with the reference.
+
+    A moment is drawn as a number of finished jobs j in 0..6 (0: during start-up, 6: while the
+    table and card are written and the journal removed) plus 0-0.4 s more.
+    """
+    from cvtinfer.calibrate import journal_path
+
     ref = reference_library
     out = tmp_path / "lib.csv"
+    journal = journal_path(out)
+    n_jobs = 6
     rng = np.random.default_rng(seed)
     kills = []
     for k in range(n_kills):
         proc = subprocess.Popen(_cli(out, tiny_scene, *(["--resume"] if k else [])), start_new_session=True,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        delay = float(rng.uniform(0.5, 6.0))  # a whole run takes ~5 s: start-up, jobs, final write
-        try:
-            proc.wait(timeout=delay)
-        except subprocess.TimeoutExpired:
+        # the first kill lands among the jobs, later ones anywhere (start-up to final write)
+        target = int(rng.integers(1, n_jobs)) if k == 0 else int(rng.integers(0, n_jobs + 1))
+        extra = float(rng.uniform(0, 0.4))
+        deadline = time.time() + 120
+        while proc.poll() is None and _journal_jobs(journal) < target and time.time() < deadline:
+            time.sleep(0.01)
+        time.sleep(extra)
+        if proc.poll() is None:
             _kill_group(proc)
-        kills.append((round(delay, 2), proc.returncode, _journal_lines_ok(out.with_name(out.name + ".journal"))
-                      if out.with_name(out.name + ".journal").exists() else None))
+        kills.append((target, round(extra, 2), _journal_jobs(journal), proc.returncode, out.exists()))
         # after a kill the library is absent or complete, never partial
         if out.exists():
             assert out.read_bytes() == ref.read_bytes(), kills
+        if proc.returncode == 0:
+            break  # finished before the kill: nothing left to interrupt
     done = subprocess.run(_cli(out, tiny_scene, "--resume"), capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert out.read_bytes() == ref.read_bytes(), kills
+    assert not journal.exists()
     card, ref_card = json.loads(out.with_suffix(".json").read_text()), json.loads(ref.with_suffix(".json").read_text())
-    print("kills (delay s, return code, journal lines):", kills)  # shown with -s; quoted in docs/robustness.md
-    assert card["csv_sha256"] == ref_card["csv_sha256"] and card["n_tissues"] == ref_card["n_tissues"] == 6
+    print("kills (target jobs, extra s, jobs in journal, return code, library written):", kills)  # -s; quoted in docs/robustness.md
+    assert card["csv_sha256"] == ref_card["csv_sha256"] and card["n_tissues"] == ref_card["n_tissues"] == n_jobs
     return kills
 
 
 def test_calibrate_sigkilled_at_random_moments_resumes_to_the_same_library(reference_library, tiny_scene, tmp_path):
     kills = _kill_and_resume(reference_library, tiny_scene, tmp_path, n_kills=2, seed=11)
-    assert kills[0][1] == -signal.SIGKILL, kills
+    assert any(rc == -signal.SIGKILL and 0 < jobs < 6 for _, _, jobs, rc, _ in kills), kills
 
 
 @pytest.mark.slow
