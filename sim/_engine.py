@@ -69,7 +69,9 @@ def _message(code, info, scene, phase):
         return f"cell {c} inverted (area <= 0)"
     if code == K.STEP_TOO_LARGE:
         return (f"a vertex moved more than {MAX_DISP} cell lengths in one step: dt={dt} is too "
-                f"large for these forces (zeta={phase.zeta}); try dt <= 0.01")
+                f"large for these forces (zeta={phase.zeta}); try dt <= {min(0.01, dt / 10):g}"
+                + (" or weaker motility/noise, or p0 and stretch within the model's range"
+                   if dt <= 0.01 else ""))
     if code == K.UNREPAIRABLE:
         return f"cell {c} self-intersects and could not be untangled by T1 transitions"
     if code == K.TOO_MANY_REPAIRS:

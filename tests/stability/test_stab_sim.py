@@ -12,6 +12,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -154,6 +155,9 @@ def test_violent_parameters_error_or_valid(kw):
         t = _run("static", p0, e, **kw)
     except sim.SimulationError as exc:
         assert exc.step is not None and "scene 'static'" in str(exc)
+        advice = re.search(r"try dt <= ([0-9.e-]+)", str(exc))
+        if advice:  # the advice must not repeat the step that just failed (it said 0.01 at dt=0.01)
+            assert float(advice.group(1)) < 0.01, str(exc)
         return
     _valid_and_measured(t)
 
