@@ -169,3 +169,19 @@ def test_interrupt_stops_cleanly(inputs, tmp_path, monkeypatch):
     res = invoke(inputs, "--no-infer", "--out", tmp_path / "o")
     assert res.exit_code == 130 and "interrupted after 0 of 3" in res.stderr
     assert files_in(tmp_path / "o") == []
+
+
+def test_readme_quick_start_on_the_shipped_library(tmp_path):
+    from cvtinfer.library import Library
+    import cvtinfer.sample_data as samples
+
+    if "static" not in Library.available():
+        pytest.skip("no shipped static library")
+    res = invoke(samples.path("synthetic_raw.tif"), "--out", tmp_path)
+    assert res.exit_code == 0, res.output
+    doc = json.loads((tmp_path / "synthetic_raw.json").read_text())
+    truth = json.loads(samples.path("synthetic_truth.json").read_text())
+    inf = doc["inference"]
+    assert inf["scene"] == "static" and inf["phase"] == "solid"  # p0_eff = 3.85 / 1.15
+    assert inf["e"]["low"] - 0.05 <= truth["e"] <= inf["e"]["high"] + 0.05
+    assert (tmp_path / "synthetic_raw_overlay.png").is_file()
