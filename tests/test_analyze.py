@@ -1,7 +1,6 @@
 """cvtinfer.analyze on rendered images with known ground truth, and its output files."""
 
 import json
-import os
 
 import numpy as np
 import pandas as pd
