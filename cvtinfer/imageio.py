@@ -52,7 +52,7 @@ _PIL_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".gif", ".webp"}
 _TA_NAMES = ("handCorrection.tif", "handCorrection.tiff", "handCorrection.png")
 
 #: Largest image plane accepted, in pixels (8192 x 8192). Analysing a raw image takes about
-#: 110 bytes per pixel at its peak (measured at 2048 x 2048, see docs/robustness.md), so this
+#: 110 bytes per pixel at its peak (measured on 3.3 M pixels, see docs/robustness.md), so this
 #: keeps one image under ~7 GiB. Override with the environment variable CVTINFER_MAX_PIXELS.
 MAX_PIXELS = 8192 * 8192
 #: Largest decoded file content (all planes and channels) read into memory, in bytes.
