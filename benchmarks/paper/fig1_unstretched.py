@@ -63,6 +63,10 @@ def main(argv=None) -> int:
     p6_se = np.array([v[1] for v in stats["p6"].values()])
     mp = np.array([v[0] for v in stats["mean_p"].values()])
 
+    vor = ok(run_sweep(sweeps.csv_path("none_voronoi", args.quick), sweeps.none_voronoi_points(args.quick),
+                       workers=args.workers, fresh=args.fresh, plot_only=args.plot_only))
+    vstats = {v: grouped(vor, ("p0",), v) for v in ("delta_cvt", "p6", "mean_p")} if vor else {}
+
     # ---- claims
     steps = np.diff(dcvt)
     n_dec = int(np.sum(steps < 0))
@@ -88,6 +92,16 @@ def main(argv=None) -> int:
         {"claim": "<p> at lowest p0", "p0": p0[0], "value": mp[0], "sem": ""},
         {"claim": "<p> at highest p0", "p0": p0[-1], "value": mp[-1], "sem": ""},
     ]
+    if vstats:
+        vp0 = [k[0] for k in vstats["delta_cvt"]]
+        for i in (0, len(vp0) - 1):
+            k = (vp0[i],)
+            summary.append({"claim": "Voronoi start: Delta_CVT", "p0": vp0[i], "value": vstats["delta_cvt"][k][0],
+                            "sem": vstats["delta_cvt"][k][1]})
+            summary.append({"claim": "Voronoi start: P(6)", "p0": vp0[i], "value": vstats["p6"][k][0],
+                            "sem": vstats["p6"][k][1]})
+            summary.append({"claim": "Voronoi start: <p>", "p0": vp0[i], "value": vstats["mean_p"][k][0],
+                            "sem": vstats["mean_p"][k][1]})
     name = "fig1_summary" + ("_quick" if args.quick else "")
     write_rows(RESULTS / f"{name}.csv", [dict(scene="none", p0=r["p0"] if r["p0"] != "" else float("nan"),
                                               e=0.0, seed=0, **{k: v for k, v in r.items() if k != "p0"})
@@ -123,6 +137,11 @@ def main(argv=None) -> int:
     ax = fig.add_subplot(gs[1, :])
     ax.errorbar(p0, dcvt, yerr=dcvt_se, fmt="o-", color="k", ms=4, capsize=2,
                 label=f"VM, N = {int(rows[0]['n_cells'])}, {len({r['seed'] for r in rows})} seeds (mean ± s.e.)")
+    if vstats:
+        vp0 = np.array([k[0] for k in vstats["delta_cvt"]])
+        ax.errorbar(vp0, [v[0] for v in vstats["delta_cvt"].values()],
+                    yerr=[v[1] for v in vstats["delta_cvt"].values()], fmt="s--", color="tab:orange",
+                    ms=3, capsize=2, label="random Voronoi start instead of honeycomb (not in the paper)")
     ax.axvline(P_C, color="b", ls="--", label="p0 = 3.81")
     ax.axvline(P_HONEYCOMB, color="gray", ls=":", label="honeycomb 3.722")
     ax.set_xlabel("p0")
@@ -133,7 +152,13 @@ def main(argv=None) -> int:
 
     # ---- Fig. S1
     fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
-    axes[0].errorbar(p0, p6, yerr=p6_se, fmt="o-", color="k", ms=4, capsize=2)
+    axes[0].errorbar(p0, p6, yerr=p6_se, fmt="o-", color="k", ms=4, capsize=2, label="honeycomb start")
+    if vstats:
+        axes[0].plot(vp0, [v[0] for v in vstats["p6"].values()], "s--", color="tab:orange", ms=3,
+                     label="Voronoi start")
+        axes[1].plot(vp0, [v[0] for v in vstats["mean_p"].values()], "s--", color="tab:orange", ms=3,
+                     label="⟨p⟩, Voronoi start")
+    axes[0].legend(fontsize=8)
     axes[0].axvline(P_C, color="b", ls="--")
     axes[0].set_xlabel("p0")
     axes[0].set_ylabel("P(6)")

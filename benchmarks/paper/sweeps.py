@@ -8,6 +8,7 @@ protocols); ``--quick`` sweeps use N = 64, a coarser grid, one seed and shorter 
 sweep          points (full)                                               used by
 =============  ==========================================================  ===============
 none           preparation only, p0 3.70:4.50:0.05, seeds 1-3              Fig 1, S1, 2b, 3
+none_voronoi   the same from a random Voronoi start, seeds 1-2            Fig 1, S1 (extra)
 cyclic         cyclic stretch, p0 3.7:4.5:0.1 x e 0:0.5:0.1, seeds 1-2     Fig 2, 3, S2, eq.
 static         static stretch, p0 3.7:4.5:0.1 x e 0:0.5:0.1, seeds 1-2     S3, 3d (static)
 quench         p0 quench, p0 3.7:4.5:0.1 x e 0:0.5:0.1, seed 1             S4
@@ -48,6 +49,17 @@ def none_points(quick: bool) -> list[dict]:
     seeds = [1] if quick else [1, 2, 3]
     return _points("none", p0_values(quick, fine=True), [0.0], seeds,
                    QUICK if quick else {}, keep=True)
+
+
+def none_voronoi_points(quick: bool) -> list[dict]:
+    """Unstretched tissues prepared from a random Voronoi start instead of the honeycomb.
+
+    Not in the paper (which starts from a honeycomb); shows how much of Fig. 1's low-p0 end
+    is the memory of the start. Stored as scene ``none`` in ``sweep_none_voronoi.csv``.
+    """
+    seeds = [1] if quick else [1, 2]
+    o = dict(QUICK if quick else {}, start="voronoi")
+    return _points("none", p0_values(quick, fine=True), [0.0], seeds, o)
 
 
 def cyclic_points(quick: bool) -> list[dict]:
