@@ -311,9 +311,18 @@ class Network:
             raise InputError(
                 f"missing array(s) {', '.join(missing)}; a network file needs {', '.join(_REQUIRED)}", path=path
             )
+        # wrong dtypes are refused here, not converted (strings, complex numbers: found by
+        # tests/test_fuzz_readers.py::test_semantically_broken_network_files)
+        for name, kinds in (("vertices", "iuf"), ("box", "iuf"), ("border", "biu"), ("meta", "USb")):
+            if name in arrays and arrays[name].dtype.kind not in kinds:
+                raise NetworkError(f"{name} has dtype {arrays[name].dtype}; expected "
+                                   f"{'a JSON string' if name == 'meta' else 'numbers'}", path=path)
         meta = arrays.get("meta")
         if meta is not None:
-            meta = str(meta.item() if meta.ndim == 0 else meta.reshape(-1)[0])
+            if meta.size != 1:
+                raise NetworkError(f"meta must be one JSON string, got an array of shape {meta.shape}", path=path)
+            meta = meta.reshape(-1)[0]
+            meta = meta.decode("utf-8", "replace") if isinstance(meta, bytes) else str(meta)
         try:
             return cls(
                 arrays["vertices"],
@@ -325,6 +334,8 @@ class Network:
             )
         except NetworkError as exc:
             raise NetworkError(exc.message, path=path) from None
+        except (TypeError, ValueError) as exc:  # e.g. meta JSON that is not an object
+            raise NetworkError(f"malformed network arrays ({type(exc).__name__}: {exc})", path=path) from None
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the network file atomically (temporary name, then rename).

@@ -255,3 +255,38 @@ def test_huge_declared_network_array_is_refused(tmp_path):
             z.writestr(n, v)
     with pytest.raises(InputError):
         load_network(p)
+
+
+# ---------------------------------------------------------------------------- well-formed zips, wrong content
+_V = np.array([[0, 0], [1, 0], [1, 1], [0, 1.0]])
+_CV, _CO = np.arange(4), np.array([0, 4])
+BROKEN_NETWORKS = {
+    "vertices as strings": dict(vertices=np.array([["a", "b"]] * 4), cell_vertices=_CV, cell_offsets=_CO),
+    "complex vertices": dict(vertices=_V + 1j, cell_vertices=_CV, cell_offsets=_CO),
+    "3-D vertices": dict(vertices=_V[None], cell_vertices=_CV, cell_offsets=_CO),
+    "decreasing offsets": dict(vertices=_V, cell_vertices=_CV, cell_offsets=np.array([0, 4, 2, 4])),
+    "NaN index": dict(vertices=_V, cell_vertices=np.array([0, 1, np.nan, 3]), cell_offsets=_CO),
+    "index 2**62": dict(vertices=_V, cell_vertices=np.array([0, 1, 2**62, 3]), cell_offsets=_CO),
+    "boolean indices": dict(vertices=_V, cell_vertices=np.array([True, False, True, False]), cell_offsets=_CO),
+    "uint64 offsets": dict(vertices=_V, cell_vertices=_CV, cell_offsets=np.array([0, 2**64 - 1], dtype=np.uint64)),
+    "box of 3": dict(vertices=_V, cell_vertices=_CV, cell_offsets=_CO, box=np.array([1.0, 2, 3])),
+    "box as strings": dict(vertices=_V, cell_vertices=_CV, cell_offsets=_CO, box=np.array(["a", "b"])),
+    "NaN box": dict(vertices=_V, cell_vertices=_CV, cell_offsets=_CO, box=np.array([np.nan, 1])),
+    "border of 2": dict(vertices=_V, cell_vertices=_CV, cell_offsets=_CO, border=np.array([True, False])),
+    "border as strings": dict(vertices=_V, cell_vertices=_CV, cell_offsets=_CO, border=np.array(["x"])),
+    "meta a JSON list": dict(vertices=_V, cell_vertices=_CV, cell_offsets=_CO, meta=np.array("[1, 2]")),
+    "meta a number": dict(vertices=_V, cell_vertices=_CV, cell_offsets=_CO, meta=np.array(3.5)),
+    "meta bad JSON": dict(vertices=_V, cell_vertices=_CV, cell_offsets=_CO, meta=np.array("{oops")),
+    "meta empty array": dict(vertices=_V, cell_vertices=_CV, cell_offsets=_CO, meta=np.array([], dtype="<U1")),
+}
+
+
+@pytest.mark.parametrize("case", list(BROKEN_NETWORKS))
+def test_semantically_broken_network_files(tmp_path, case):
+    """Valid zips of valid arrays that make no network: refused in one line (4 types escaped before)."""
+    p = tmp_path / "net.npz"
+    np.savez(p, **BROKEN_NETWORKS[case])
+    with pytest.raises(InputError) as info:
+        load_network(p)
+    msg = str(info.value)
+    assert msg.startswith(str(p)) and "\n" not in msg
