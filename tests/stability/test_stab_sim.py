@@ -197,3 +197,22 @@ def test_hundred_thousand_steps_at_the_corners(scene_name, p0, e):
     areas, obs = _valid_and_measured(t)
     if p0 == 4.6 and e == 0.0:
         assert obs["mean_p"] == pytest.approx(4.6, abs=0.01)
+
+
+@pytest.mark.parametrize("dt", [5.0, float("nan")])
+def test_cli_simulate_with_a_bad_step_exits_2_and_writes_nothing(tmp_path, dt):
+    """`cvtinfer simulate --scene` with dt too large (or NaN): one error line, exit 2, no file."""
+    from typer.testing import CliRunner
+
+    from cvtinfer.cli import app
+
+    scene = tmp_path / "s.toml"
+    sim.scenes.static(p0=4.6, e=0.6, seed=1, **PREP, **MAIN["static"]).to_toml(scene)
+    scene.write_text(scene.read_text().replace("dt = 0.01", f"dt = {dt}"))
+    out = tmp_path / "t.npz"
+    res = CliRunner().invoke(app, ["simulate", "--scene", str(scene), "--out", str(out), "--quiet"])
+    assert res.exit_code == 2, res.output
+    lines = [ln for ln in res.output.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error:") and "Traceback" not in res.output, res.output
+    assert ("step" in lines[0] and "dt" in lines[0]) or "dt" in lines[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
