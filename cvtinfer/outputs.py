@@ -116,5 +116,5 @@ def save_analysis(result: Any, out_dir: str | os.PathLike, *, stem: str | None =
         net.save(tmp["network"])
         if plot:
             fig = result.plot()
-            fig.savefig(tmp["overlay"], dpi=dpi, format="png")
+            fig.savefig(tmp["overlay"], dpi=dpi, format="png", bbox_inches="tight", pad_inches=0.08)
     return paths
