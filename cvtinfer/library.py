@@ -144,8 +144,10 @@ class Library:
         if cpath.exists():
             try:
                 card = json.loads(cpath.read_text())
-            except json.JSONDecodeError as exc:
+            except (json.JSONDecodeError, UnicodeDecodeError) as exc:  # a flipped bit: not UTF-8 (fuzz)
                 raise LibraryError(f"model card is not valid JSON: {exc}", path=cpath) from None
+            if not isinstance(card, dict):
+                raise LibraryError(f"model card must be a JSON object, got {type(card).__name__}", path=cpath)
             want = card.get("csv_sha256")
             if verify and want and file_sha256(path) != want:
                 raise LibraryError(

@@ -14,6 +14,7 @@ MemoryError is a failure. The case count is fixed (seeded), so the run is bounde
 from __future__ import annotations
 
 import io
+import json
 import os
 import struct
 import zipfile
@@ -290,3 +291,69 @@ def test_semantically_broken_network_files(tmp_path, case):
         load_network(p)
     msg = str(info.value)
     assert msg.startswith(str(p)) and "\n" not in msg
+
+
+# ---------------------------------------------------------------------------- libraries and scenes
+@pytest.fixture(scope="module")
+def small_library(tmp_path_factory):
+    """The first 300 rows of the shipped static library, with a card whose checksum matches."""
+    import pandas as pd
+
+    from cvtinfer.calibrate import file_sha256
+
+    folder = tmp_path_factory.mktemp("lib")
+    src = Path(__file__).resolve().parents[1] / "models" / "static.csv"
+    if not src.exists():
+        pytest.skip("shipped library not found")
+    p = folder / "lib.csv"
+    pd.read_csv(src).head(300).to_csv(p, index=False)
+    card = json.loads(src.with_suffix(".json").read_text())
+    card["csv_sha256"] = file_sha256(p)
+    p.with_suffix(".json").write_text(json.dumps(card))
+    return p
+
+
+def test_corrupted_library_tables_and_cards_are_refused_or_read(small_library, tmp_path):
+    from cvtinfer.errors import LibraryError
+    from cvtinfer.library import Library
+
+    assert len(Library.read(small_library).table) == 300
+    csv, card = small_library.read_bytes(), small_library.with_suffix(".json").read_bytes()
+    rng = np.random.default_rng(3)
+    outcomes = {"read": 0, "refused": 0}
+    for target in ("card", "table", "table without card"):
+        for mname, mutate in MUTATIONS.items():
+            for _ in range(max(3, N_CASES // 4)):
+                p = tmp_path / "lib.csv"
+                p.with_suffix(".json").unlink(missing_ok=True)
+                p.write_bytes(csv if target == "card" else mutate(csv, rng))
+                if target != "table without card":
+                    p.with_suffix(".json").write_bytes(mutate(card, rng) if target == "card" else card)
+                try:
+                    Library.read(p)
+                    outcomes["read"] += 1
+                except LibraryError as exc:
+                    assert "\n" not in str(exc)
+                    outcomes["refused"] += 1
+                if target == "table":  # the card's checksum catches every change to the table
+                    assert outcomes["refused"] > 0
+    assert outcomes["refused"] > 0
+
+
+def test_corrupted_scene_files_are_refused_or_read(tmp_path):
+    import sim
+
+    good = tmp_path / "good.toml"
+    sim.scenes.cyclic(p0=4.2, e=0.3, seed=1).to_toml(good)
+    original = good.read_bytes()
+    rng = np.random.default_rng(4)
+    for mname, mutate in MUTATIONS.items():
+        for k in range(N_CASES):
+            p = tmp_path / f"{mname}{k}.toml"
+            p.write_bytes(mutate(original, rng))
+            try:
+                scene = sim.Scene.from_toml(p)
+            except sim.SceneError as exc:
+                assert str(exc).startswith(str(p)) or "phase" in str(exc) or "scene" in str(exc), exc
+                continue
+            assert scene.total_steps >= 0 and np.isfinite(scene.dt) and scene.dt > 0
