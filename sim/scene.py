@@ -280,9 +280,14 @@ class Scene:
         text = "\n".join(lines) + "\n"
         if path is not None:
             tmp = f"{os.fspath(path)}.tmp{os.getpid()}"
-            with open(tmp, "w", encoding="utf-8") as fh:
-                fh.write(text)
-            os.replace(tmp, path)
+            try:
+                with open(tmp, "w", encoding="utf-8") as fh:
+                    fh.write(text)
+                os.replace(tmp, path)
+            except BaseException:  # a failed write leaves neither a partial file nor the temporary
+                if os.path.exists(tmp):
+                    os.unlink(tmp)
+                raise
         return text
 
     @classmethod

@@ -396,3 +396,36 @@ def test_code_like_strings_in_text_data_stay_strings(tmp_path):
     scene.write_text(scene.read_text().replace('name = "static"', f"name = {json.dumps(payload)}"))
     assert sim.Scene.from_toml(scene).name == payload
     assert not (tmp_path / "BOOM").exists()
+
+
+def test_failed_scene_write_leaves_no_temporary(tmp_path, monkeypatch):
+    p = tmp_path / "s.toml"
+    sim.scenes.static(p0=3.9).to_toml(p)
+    before = p.read_bytes()
+
+    def boom(src, dst):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", boom)
+    with pytest.raises(OSError):
+        sim.scenes.static(p0=4.2).to_toml(p)
+    monkeypatch.undo()
+    assert p.read_bytes() == before and sorted(x.name for x in tmp_path.iterdir()) == ["s.toml"]
+
+
+@pytest.mark.xfail(reason="the calibration journal has no per-line checksum: a corrupted line that still "
+                          "parses is trusted on --resume (docs/robustness.md, known gaps)", strict=True)
+def test_resume_detects_a_corrupted_journal_line(tiny_scene, reference_library, tmp_path):
+    from cvtinfer.calibrate import calibrate, journal_path
+
+    out = tmp_path / "lib.csv"
+    with pytest.raises(KeyboardInterrupt):
+        calibrate(tiny_scene, out, workers=1, progress=False, _stop_after=3, **GRID)
+    j = journal_path(out)
+    lines = j.read_bytes().split(b"\n")
+    rec = json.loads(lines[1])
+    rec["rows"][0]["mean_p"] += 1e-3  # one flipped digit's worth
+    lines[1] = json.dumps(rec).encode()
+    j.write_bytes(b"\n".join(lines))
+    calibrate(tiny_scene, out, workers=1, progress=False, resume=True, **GRID)
+    assert out.read_bytes() == reference_library.read_bytes()
