@@ -216,3 +216,18 @@ def test_cli_simulate_with_a_bad_step_exits_2_and_writes_nothing(tmp_path, dt):
     assert len(lines) == 1 and lines[0].startswith("error:") and "Traceback" not in res.output, res.output
     assert ("step" in lines[0] and "dt" in lines[0]) or "dt" in lines[0]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+
+
+@pytest.mark.parametrize("p0", [3.5, 4.6])
+@pytest.mark.parametrize("e", [0.6, 2.0])
+@pytest.mark.parametrize("noise", [0.0, 0.05])
+def test_quench_and_noise_corners(p0, e, noise):
+    """Quench to p0 / (1 + e) (down to 1.17), with and without thermal noise: valid, box unchanged."""
+    t = _run("quench", p0, e, noise=noise, steps=1500, ramp_steps=500)
+    _valid_and_measured(t)
+    np.testing.assert_allclose(np.prod(t.box), N, rtol=1e-12)
+    assert t.meta["p0_final"] == pytest.approx(p0 / (1 + e), rel=1e-12)
+    # no cell can be rounder than a disk; a quenched solid sits at or above the honeycomb
+    assert t.shape_indices().min() > 2 * np.sqrt(np.pi)
+    if noise == 0.0:
+        assert t.shape_indices().mean() >= HONEYCOMB_P - 0.01
