@@ -655,7 +655,8 @@ def _skeleton_evidence(plane: np.ndarray, values: np.ndarray) -> str | None:
 
 def _convert(plane: np.ndarray, kind: str, where: Any) -> tuple[np.ndarray, str | None]:
     if kind == "raw":
-        out = np.ascontiguousarray(plane, dtype=np.float32)
+        with np.errstate(over="ignore"):  # out-of-range values are handled just below
+            out = np.ascontiguousarray(plane, dtype=np.float32)
         if out.min() == out.max() or not np.all(np.isfinite(out)):
             # values beyond float32 (1e-300 underflows to a uniform 0, 1e300 overflows to inf):
             # rescale to [0, 1] in float64 first

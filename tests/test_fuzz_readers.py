@@ -357,3 +357,35 @@ def test_corrupted_scene_files_are_refused_or_read(tmp_path):
                 assert str(exc).startswith(str(p)) or "phase" in str(exc) or "scene" in str(exc), exc
                 continue
             assert scene.total_steps >= 0 and np.isfinite(scene.dt) and scene.dt > 0
+
+
+def _real_data() -> Path | None:
+    env = os.environ.get("CVTINFER_REAL_DATA")
+    cand = [Path(env)] if env else []
+    cand.append(Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "real")
+    return next((c for c in cand if c.is_dir()), None)
+
+
+@pytest.mark.realdata
+def test_corrupted_real_files_are_read_or_refused(tmp_path):
+    """Real TIFFs (odd ImageJ/OME headers, short stacks) corrupted in a temporary copy only."""
+    root = _real_data()
+    if root is None:
+        pytest.skip("real data not found (../shared/data/real or CVTINFER_REAL_DATA)")
+    files = sorted((p for p in root.rglob("*") if p.suffix.lower() in (".tif", ".tiff", ".png")),
+                   key=lambda p: p.stat().st_size)[:6]
+    assert files
+    rng = np.random.default_rng(17)
+    for src in files:
+        original = src.read_bytes()
+        for mname in ("truncate", "bitflip", "overwrite"):
+            for k in range(max(4, N_CASES // 5)):
+                p = tmp_path / f"{mname}{k}{src.suffix}"
+                p.write_bytes(MUTATIONS[mname](original, rng))
+                try:
+                    _check_image_outcome(p)
+                except AssertionError:
+                    raise
+                except Exception as exc:  # noqa: BLE001
+                    pytest.fail(f"{mname} #{k} of {src.name}: {type(exc).__name__}: {exc}")
+                p.unlink()

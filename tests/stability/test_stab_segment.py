@@ -91,6 +91,7 @@ CASES = {
     "huge label values": (np.arange(64, dtype=np.uint64).reshape(8, 8).repeat(12, 0).repeat(12, 1) + 2**40),
     "spike 1e30": np.where(np.arange(H * H).reshape(H, H) == 777, 1e30, 0.0),
     "tiny floats": RNG.random((H, H)) * 1e-300,
+    "rendered x 1e300 (float64)": _rendered().image.astype(np.float64) * 1e300,
     "negative floats": -RNG.random((H, H)) * 1e6,
     "int64 extremes": np.where(RNG.random((H, H)) < 0.5, np.iinfo(np.int64).min, np.iinfo(np.int64).max),
     "half NaN raw": _HALF_NAN,
