@@ -29,6 +29,24 @@ SPECS = {
     "static": {
         "scene": "static", "p0": "3.7:5.8:0.1", "e": "0:0.5:0.05", "seeds": 2, "method": "gbr", "k": 10,
         "area_pins_e": True,
+        "defaults_rationale": "From benchmarks/results/library/accuracy_vs_cost.csv (end-to-end error on the same 100 held-out "
+                              "raw images): 2 seeds, not 1 -- solid MAE(e) 0.047 vs 0.054 (1 seed misses the 0.05 target) for "
+                              "twice the cost (3-8 seeds were not measured: out of this session's CPU budget); p0 step 0.1, "
+                              "not 0.2 -- fluid MAE(p0_eff) 0.021 vs 0.041, the fluid's <p> tracks p0_eff and needs the finer "
+                              "grid; e step 0.05, not 0.1 -- fluid MAE(e) 0.061 vs 0.067 at 1.8x the cost (0.1 is on the Pareto "
+                              "front; 0.05 kept because the whole build stays at 5.7 CPU-minutes, under 3 minutes on two idle "
+                              "cores); 256 cells and the paper's step counts -- on the coarse sweep grid (66 tissues, one view) "
+                              "64/256/1024 cells gave MAE(e) 0.074/0.080/0.081, not resolved by so small a library, so the "
+                              "paper's N stays (images hold ~200 interior cells, as a rendered 256-cell tissue does); a quarter "
+                              "of the steps clearly hurts (MAE(e) 0.092, fluid MAE(p0_eff) 0.18) while x1/2 and x2 are within "
+                              "the sweep's noise of x1, and the library must follow the experiment's protocol, so x1 stays.",
+        "limitations": "End to end on 100 held-out raw images: fluid MAE(e) 0.061 misses the 0.03 target -- in the fluid "
+                       "e is identified only through the imprint of the preparation on the topology, and p0 = p0_eff (1 + e) "
+                       "inherits that error (fluid MAE(p0) 0.25). Fluid p0_eff coverage is 0.82, below the 85 % target: "
+                       "the held-out images vary resolution, blur and noise more finely than the three views sample. "
+                       "The CV coverage (0.90) is 0.90 by construction (the conformal quantile is fitted on those out-of-fold "
+                       "predictions); the end-to-end coverage is the independent check. A reference area (--reference-area "
+                       "with --pixel-size) pins e for this scene.",
         "protocol": "Paper's static scene: 256 cells, honeycomb start; 3000 steps with self-propelled cells "
                     "(v0 = 1, Dr = 1) and 3000 of relaxation (zeta = 1); isotropic stretch of coordinates and box "
                     "to 1 + e over 1000 steps, held to 5000 steps; dt = 0.01, KA = KP = 1, A0 = 1.",
@@ -36,6 +54,15 @@ SPECS = {
     "cyclic": {
         "scene": "static_surrogate", "card_scene": "cyclic", "p0": "3.7:5.8:0.1", "e": "0:0.5:0.1", "seeds": 2,
         "method": "gbr", "k": 10, "area_pins_e": False,
+        "surrogate": "Built from sim's static_surrogate scene (static stretch to e_h = sqrt(1 + e) - 1), not from the "
+                     "150 000-step cyclic scene, to keep regeneration to minutes. Checked end to end on 24 raw images of "
+                     "tissues run through the real cyclic scene (unseen seeds, random p0 in 3.7-5.8 and e in 0-0.5): phase "
+                     "24/24, MAE(p0_eff) 0.038 with a bias of +0.033 (the real cyclic tissues look slightly less stretched "
+                     "than the surrogate at the same e), MAE(e) 0.085; the exact-network control reads them with MAE(p0_eff) "
+                     "0.21. Build from the cyclic scene itself (cvtinfer calibrate --scene cyclic ...) for a "
+                     "surrogate-free library (several times the CPU time: 150 000 instead of 11 000 steps per tissue).",
+        "limitations": "e is coarser here (step 0.1) and weakly identified: CV MAE(e) 0.10. A reference area does not pin e: "
+                       "cyclic-stretch images are taken at some phase of the cycle and the simulation ends unstretched.",
         "protocol": "Cyclic stretch (paper: sinusoid between 1 and 1 + e, period 50 steps, zeta = 100, ends "
                     "unstretched) represented by the simulator's static surrogate: the static scene at "
                     "e_h = sqrt(1 + e) - 1 (the fast-cycle average of the stretch felt by the perimeter term). "
