@@ -48,7 +48,7 @@ SPECS = {
                        "predictions); the end-to-end coverage is the independent check. A reference area (--reference-area "
                        "with --pixel-size) pins e for this scene.",
         "protocol": "Paper's static scene: 256 cells, honeycomb start; 3000 steps with self-propelled cells "
-                    "(v0 = 1, Dr = 1) and 3000 of relaxation (zeta = 1); isotropic stretch of coordinates and box "
+                    "(v0 = 0.5, Dr = 1, the simulator default, see scene_template) and 3000 of relaxation (zeta = 1); isotropic stretch of coordinates and box "
                     "to 1 + e over 1000 steps, held to 5000 steps; dt = 0.01, KA = KP = 1, A0 = 1.",
     },
     "cyclic": {
