@@ -40,13 +40,13 @@ SPECS = {
                               "paper's N stays (images hold ~200 interior cells, as a rendered 256-cell tissue does); a quarter "
                               "of the steps clearly hurts (MAE(e) 0.092, fluid MAE(p0_eff) 0.18) while x1/2 and x2 are within "
                               "the sweep's noise of x1, and the library must follow the experiment's protocol, so x1 stays.",
-        "limitations": "End to end on 100 held-out raw images: fluid MAE(e) 0.061 misses the 0.03 target -- in the fluid "
+        "limitations": "End to end on 100 held-out raw images: fluid MAE(e) 0.064 misses the 0.03 target -- in the fluid "
                        "e is identified only through the imprint of the preparation on the topology, and p0 = p0_eff (1 + e) "
-                       "inherits that error (fluid MAE(p0) 0.25). Fluid p0_eff coverage is 0.82, below the 85 % target: "
-                       "the held-out images vary resolution, blur and noise more finely than the three views sample. "
-                       "The CV coverage (0.90) is 0.90 by construction (the conformal quantile is fitted on those out-of-fold "
-                       "predictions); the end-to-end coverage is the independent check. A reference area (--reference-area "
-                       "with --pixel-size) pins e for this scene.",
+                       "inherits that error (fluid MAE(p0) 0.25); the intervals say so (e intervals 0.27 wide on average, "
+                       "identifiable: false). The e intervals over-cover (0.98; 1.00 in the solid, above the 85-95 % band): "
+                       "conservative where e is weakly identified. The CV coverage (0.90) is 0.90 by construction (the "
+                       "conformal quantile is fitted on those out-of-fold predictions); the end-to-end coverage is the "
+                       "independent check. A reference area (--reference-area with --pixel-size) pins e for this scene.",
         "protocol": "Paper's static scene: 256 cells, honeycomb start; 3000 steps with self-propelled cells "
                     "(v0 = 0.5, Dr = 1, the simulator default, see scene_template) and 3000 of relaxation (zeta = 1); isotropic stretch of coordinates and box "
                     "to 1 + e over 1000 steps, held to 5000 steps; dt = 0.01, KA = KP = 1, A0 = 1.",
@@ -72,12 +72,12 @@ SPECS = {
 }
 
 
-def build(name: str, workers: int = 2, card_only: bool = False) -> dict:
+def build(name: str, workers: int = 2, card_only: bool = False, models: Path = MODELS) -> dict:
     from cvtinfer.calibrate import calibrate
     from cvtinfer.library import Library
 
     spec = SPECS[name]
-    out = MODELS / f"{name}.csv"
+    out = Path(models) / f"{name}.csv"
     if card_only:
         lib = Library.read(out)
     else:
@@ -108,7 +108,7 @@ def build(name: str, workers: int = 2, card_only: bool = False) -> dict:
     if notes.exists():
         lib.card.update(json.loads(notes.read_text()))
     lib.save(out)
-    write_markdown(lib.card, MODELS / f"{name}.md")
+    write_markdown(lib.card, Path(models) / f"{name}.md")
     return lib.card
 
 
@@ -161,10 +161,11 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("names", nargs="*", default=list(SPECS))
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--card-only", action="store_true", help="refit and rewrite cards of existing libraries")
+    ap.add_argument("--card-only", action="store_true", help="merge results into the cards of existing libraries")
+    ap.add_argument("--models", type=Path, default=MODELS, help="folder to build in (default: models/)")
     a = ap.parse_args(argv)
     for name in a.names:
-        card = build(name, a.workers, a.card_only)
+        card = build(name, a.workers, a.card_only, a.models)
         cv = card["inference"]["cv"]["all"]
         print(f"{name}: {card['n_tissues']} tissues, {card['cpu_s'] / 60:.1f} CPU-min; CV MAE e {cv['mae_e']:.3f}, "
               f"p0_eff {cv['mae_p0_eff']:.3f}, phase {cv['phase_acc']:.3f}")
