@@ -30,16 +30,17 @@ SPECS = {
         "scene": "static", "p0": "3.7:5.8:0.1", "e": "0:0.5:0.05", "seeds": 2, "method": "gbr", "k": 10,
         "area_pins_e": True,
         "defaults_rationale": "From benchmarks/results/library/accuracy_vs_cost.csv (end-to-end error on the same 100 held-out "
-                              "raw images): 2 seeds, not 1 -- solid MAE(e) 0.047 vs 0.054 (1 seed misses the 0.05 target) for "
-                              "twice the cost (3-8 seeds were not measured: out of this session's CPU budget); p0 step 0.1, "
-                              "not 0.2 -- fluid MAE(p0_eff) 0.021 vs 0.041, the fluid's <p> tracks p0_eff and needs the finer "
-                              "grid; e step 0.05, not 0.1 -- fluid MAE(e) 0.061 vs 0.067 at 1.8x the cost (0.1 is on the Pareto "
-                              "front; 0.05 kept because the whole build stays at 5.7 CPU-minutes, under 3 minutes on two idle "
-                              "cores); 256 cells and the paper's step counts -- on the coarse sweep grid (66 tissues, one view) "
-                              "64/256/1024 cells gave MAE(e) 0.074/0.080/0.081, not resolved by so small a library, so the "
-                              "paper's N stays (images hold ~200 interior cells, as a rendered 256-cell tissue does); a quarter "
-                              "of the steps clearly hurts (MAE(e) 0.092, fluid MAE(p0_eff) 0.18) while x1/2 and x2 are within "
-                              "the sweep's noise of x1, and the library must follow the experiment's protocol, so x1 stays.",
+                              "raw images): 2 seeds, not 1 -- solid MAE(e) 0.043 vs 0.055 (1 seed misses the 0.05 target), "
+                              "fluid MAE(p0_eff) 0.016 vs 0.019, for twice the cost (3-8 seeds were not measured: out of this "
+                              "session's CPU budget); p0 step 0.1, not 0.2 -- fluid MAE(p0_eff) 0.016 vs 0.034, the fluid's <p> "
+                              "tracks p0_eff and needs the finer grid; e step 0.05, not 0.1 -- fluid MAE(e) 0.064 vs 0.075 and "
+                              "MAE(p0_eff) 0.016 vs 0.022 at 1.8x the cost (the whole build stays at 5.6 CPU-minutes, under 3 "
+                              "minutes on two idle cores); 256 cells and the paper's step counts -- on the coarse sweep grid "
+                              "(66 tissues, one view) 64/256/1024 cells gave MAE(e) 0.074/0.080/0.081, not resolved by so small "
+                              "a library, so the paper's N stays (images hold ~200 interior cells, as a rendered 256-cell tissue "
+                              "does); a quarter of the steps clearly hurts (MAE(e) 0.092, fluid MAE(p0_eff) 0.18) while x1/2 and "
+                              "x2 are within the sweep's noise of x1, and the library must follow the experiment's protocol, "
+                              "so x1 stays.",
         "limitations": "End to end on 100 held-out raw images: fluid MAE(e) 0.064 misses the 0.03 target -- in the fluid "
                        "e is identified only through the imprint of the preparation on the topology, and p0 = p0_eff (1 + e) "
                        "inherits that error (fluid MAE(p0) 0.25); the intervals say so (e intervals 0.27 wide on average, "
