@@ -2,7 +2,7 @@
 
 Run (both cores, about 10 + 10 minutes on an idle 2-core machine)::
 
-    python benchmarks/build_libraries.py            # static and cyclic
+    python benchmarks/build_libraries.py            # static, cyclic and quench
     python benchmarks/build_libraries.py static     # one of them
 
 Each library is built with :func:`cvtinfer.calibrate.calibrate` (resumable: rerun after a kill),
@@ -69,6 +69,15 @@ SPECS = {
                     "e_h = sqrt(1 + e) - 1 (the fast-cycle average of the stretch felt by the perimeter term). "
                     "p0_eff = p0 / sqrt(1 + e). Shape observables are scale-free, so the surrogate's stretched "
                     "final state and the cyclic scene's unstretched one measure alike.",
+    },
+    "quench": {
+        "scene": "quench", "p0": "3.7:5.8:0.1", "e": "0:0.5:0.1", "seeds": 2, "method": "gbr", "k": 10,
+        "area_pins_e": False,
+        "protocol": "Paper's quench scene (Fig. S4): preparation as static, then p0 lowered linearly to p0 / (1 + e) "
+                    "over 1000 steps and held to 5000 steps (zeta = 1); no stretch, so cell areas do not change and "
+                    "p0_eff = p0 / (1 + e).",
+        "limitations": "Coarser e grid (0.1) than static. A reference area does not pin e (a quench does not change areas). "
+                       "End-to-end figures from 24 held-out raw quench images only.",
     },
 }
 

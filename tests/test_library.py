@@ -132,7 +132,7 @@ def test_finalize_card_stores_calibration_and_cv(tmp_path):
 
 
 # -- the shipped libraries ----------------------------------------------------------------------
-SHIPPED = ("static", "cyclic")
+SHIPPED = ("static", "cyclic", "quench")
 
 
 @pytest.mark.parametrize("name", SHIPPED)
