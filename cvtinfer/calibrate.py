@@ -530,7 +530,6 @@ def calibrate(
     table = pd.DataFrame(rows)
     with atomic_path(out) as tmp:
         table.to_csv(tmp, index=False)
-        os.chmod(tmp, 0o644)  # a data file others may read (mkstemp creates 0600)
     card = {
         "name": out.stem, "scene": template.name, "protocol_hash": header["protocol_hash"],
         "scene_template": template.to_dict(), "grid": {"p0": p0s.tolist(), "e": es.tolist(), "seeds": int(seeds)},
@@ -564,5 +563,4 @@ def write_card(path: str | os.PathLike, card: Mapping[str, Any]) -> Path:
     """Write a model card atomically (JSON, sorted keys, NaN/inf refused)."""
     with atomic_path(path) as tmp:
         Path(tmp).write_text(json.dumps(card, indent=1, sort_keys=True, allow_nan=False, default=_plain) + "\n")
-        os.chmod(tmp, 0o644)
     return Path(path)

@@ -192,7 +192,6 @@ class Library:
         path = Path(path)
         with atomic_path(path) as tmp:
             self.table.to_csv(tmp, index=False)
-            os.chmod(tmp, 0o644)
         self.card["csv_sha256"] = file_sha256(path)
         self.card.setdefault("name", path.stem)
         write_card(card_path(path), self.card)

@@ -88,3 +88,15 @@ def test_bad_files_name_the_file(tmp_path):
         load_network(partial)
     with pytest.raises(InputError, match="no such file"):
         load_network(tmp_path / "absent.npz")
+
+
+def test_saved_files_get_ordinary_permissions(tmp_path):
+    import os
+    import stat
+
+    old = os.umask(0o022)
+    try:
+        path = square_grid(2, periodic=False).save(tmp_path / "p.npz")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o644  # not mkstemp's 0600
