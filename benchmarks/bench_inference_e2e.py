@@ -37,7 +37,7 @@ def _one_image(args):
     scene, i, p0, e, render, overrides = args
     import sim
 
-    from cvtinfer.analyze import analyze
+    from cvtinfer.pipeline import analyze
     from cvtinfer.network import Network
     from cvtinfer.render import render_network
 

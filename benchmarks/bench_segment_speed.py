@@ -2,7 +2,7 @@
 
 Times, side by side in one run (best of ``--repeat``):
 
-* raw image -> labels (:func:`cvtinfer.segment.segment_raw`)
+* raw image -> labels (:func:`cvtinfer.segmentation.segment_raw`)
 * labels -> network (:func:`cvtinfer.labels.network_from_labels`)
 * raw -> labels -> network -> observables (``measure(extended=False)``)
 * ``skimage.segmentation.watershed`` alone on the same elevation and seeds, and our
@@ -32,7 +32,7 @@ import numpy as np
 from cvtinfer._seg_kernels import watershed_levels
 from cvtinfer._seg_synthetic import simple_render, voronoi_tissue
 from cvtinfer.labels import network_from_labels
-from cvtinfer.segment import _blur, _local_minima, _normalise, _ridge, segment_raw
+from cvtinfer.segmentation import _blur, _local_minima, _normalise, _ridge, segment_raw
 
 OUT = Path(__file__).resolve().parent / "results" / "segment"
 

@@ -70,7 +70,7 @@ def tissues(quick: bool, *, resimulate: bool = False):
 
 
 def run_one(net, kind: str, *, diameter: float, snr: float, blur: float, seed: int) -> dict:
-    from cvtinfer.analyze import analyze
+    from cvtinfer.pipeline import analyze
     from cvtinfer.observables import measure
     from cvtinfer.render import render_network
 

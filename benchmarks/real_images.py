@@ -28,7 +28,7 @@ import numpy as np
 from cvtinfer.imageio import read_image
 from cvtinfer.labels import network_from_labels
 from cvtinfer.network import Network
-from cvtinfer.segment import segment
+from cvtinfer.segmentation import segment
 
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "results" / "real"

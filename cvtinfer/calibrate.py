@@ -275,7 +275,7 @@ def _measure_views(net, views: Sequence[View], measure_seed: int) -> list[dict]:
         if v.exact:
             obs = measure(net)
         else:
-            from cvtinfer.analyze import analyze
+            from cvtinfer.pipeline import analyze
             from cvtinfer.render import render_network
 
             rendered = render_network(net, cell_diameter_px=v.cell_diameter_px, junction_width_px=v.junction_width_px,

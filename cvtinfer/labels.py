@@ -91,7 +91,7 @@ def network_from_labels(
         centres of the pixel-corner clusters.
     vertex_exclusion : float, optional
         Boundary points closer than this (px) to a vertex are left out of the line fits.
-        Default 0.5 (exact rasterised labels). For labels from :func:`cvtinfer.segment.segment`
+        Default 0.5 (exact rasterised labels). For labels from :func:`cvtinfer.segmentation.segment`
         of a raw image pass ``info["vertex_exclusion"]`` (``0.5 + ridge sigma``): the ridge
         filter rounds the corners of the watershed boundaries within about one sigma of a
         vertex, which otherwise shortens perimeters (Δ⟨p⟩ ≈ -0.02 on fluid tissues at 40 px).

@@ -8,7 +8,7 @@ import pytest
 import tifffile
 
 import cvtinfer
-from cvtinfer.analyze import AnalysisResult, analyze
+from cvtinfer.pipeline import AnalysisResult, analyze
 from cvtinfer.errors import InputError
 from cvtinfer.network import load_network
 from cvtinfer.outputs import OUTPUT_SUFFIXES
@@ -85,7 +85,7 @@ def test_network_file_skips_segmentation(files, truth):
 
 
 def test_raw_image_is_segmented(files, truth):
-    pytest.importorskip("cvtinfer.segment")
+    pytest.importorskip("cvtinfer.segmentation")
     res = analyze(files / "cells_raw.tif", kind="raw", infer=False, cell_diameter=20)
     assert res.kind == "raw"
     assert res.observables["mean_p"] == pytest.approx(truth["mean_p"], abs=0.05)

@@ -160,7 +160,7 @@ def test_forced_kind_is_used(inputs, tmp_path):
 
 
 def test_interrupt_stops_cleanly(inputs, tmp_path, monkeypatch):
-    import cvtinfer.analyze as mod
+    import cvtinfer.pipeline as mod
 
     def interrupted(*a, **k):
         raise KeyboardInterrupt

@@ -19,3 +19,25 @@ def test_import_cvtinfer_is_light():
     code = "import sys, cvtinfer; print(','.join(m for m in ('numba', 'skimage', 'cv2', 'sklearn', 'scipy') if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""
+
+
+def test_api_functions_survive_submodule_imports():
+    # Modules are named for what they hold (pipeline, segmentation), so importing them never
+    # shadows the package-level functions of the same name.
+    code = (
+        "import cvtinfer.pipeline, cvtinfer.segmentation, cvtinfer.observables, cvtinfer.cli; import cvtinfer; "
+        "print(all(callable(getattr(cvtinfer, n)) and not isinstance(getattr(cvtinfer, n), type(cvtinfer)) "
+        "for n in ('analyze', 'segment', 'measure', 'read_image', 'render_network', 'network_from_labels', 'load_network')))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "True"
+
+
+def test_every_command_is_registered():
+    from typer.testing import CliRunner
+
+    from cvtinfer.cli import app
+
+    out = CliRunner().invoke(app, ["--help"]).output
+    for command in ("analyze", "measure", "simulate", "calibrate"):
+        assert command in out

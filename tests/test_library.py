@@ -155,7 +155,7 @@ def test_shipped_library_loads_with_a_consistent_card(name):
 
 def test_shipped_static_library_reads_rendered_raw_images_of_unseen_tissues():
     """End to end on two fresh tissues: a relaxed fluid and a stretched solid."""
-    from cvtinfer.analyze import analyze
+    from cvtinfer.pipeline import analyze
     from cvtinfer.network import Network
     from cvtinfer.render import render_network
 

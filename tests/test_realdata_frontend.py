@@ -10,7 +10,7 @@ import pytest
 
 from cvtinfer.imageio import read_image
 from cvtinfer.labels import network_from_labels
-from cvtinfer.segment import segment
+from cvtinfer.segmentation import segment
 
 pytestmark = pytest.mark.realdata
 

@@ -10,7 +10,7 @@ from cvtinfer._seg_synthetic import simple_render, voronoi_tissue
 from cvtinfer.errors import InputError
 from cvtinfer.imageio import ImageInput
 from cvtinfer.labels import network_from_labels
-from cvtinfer.segment import clean_labels, estimate_cell_diameter, labels_from_skeleton, segment
+from cvtinfer.segmentation import clean_labels, estimate_cell_diameter, labels_from_skeleton, segment
 
 
 def _interior_stats(net):
@@ -198,7 +198,7 @@ def test_vertex_exclusion_validated(tissue):
 
 
 def test_weak_boundaries_are_merged(tissue):
-    from cvtinfer.segment import _merge_weak
+    from cvtinfer.segmentation import _merge_weak
 
     _, labels = tissue
     ridge = np.zeros(labels.shape, np.float32)
@@ -217,7 +217,7 @@ def test_weak_boundaries_are_merged(tissue):
 def test_dense_seeds_with_merging_segment_unequal_cells():
     seeds, labels = voronoi_tissue(140, (260, 280), seed=11, lloyd=1)
     img = simple_render(labels, snr=10, blur=1.0, seed=2)
-    from cvtinfer.segment import segment_raw
+    from cvtinfer.segmentation import segment_raw
 
     dense, info = segment_raw(img, seed_spacing=0.2, seed_smoothing=0.125, weak_boundary=0.35)
     assert info["weak_merged"] >= 0
@@ -231,7 +231,7 @@ def test_dense_seeds_with_merging_segment_unequal_cells():
 
 @pytest.mark.parametrize("blur", [1.0, 2.5])
 def test_junction_sigma_follows_line_width(tissue, blur):
-    from cvtinfer.segment import junction_sigma
+    from cvtinfer.segmentation import junction_sigma
 
     _, labels = tissue
     line = np.zeros(labels.shape, np.float32)

@@ -18,18 +18,10 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
-# Command modules; each defines ``register(app)``. A module that does not exist yet is skipped
-# so that partially built trees still offer the commands they have.
-_COMMANDS = ("analyze", "measure", "simulate", "calibrate")
-
-for _name in _COMMANDS:
-    try:
-        _mod = importlib.import_module(f"cvtinfer.cli.{_name}")
-    except ModuleNotFoundError as _exc:  # pragma: no cover - only while building the tree
-        if _exc.name != f"cvtinfer.cli.{_name}":
-            raise
-        continue
-    _mod.register(app)
+# Each command module defines ``register(app)``; importing them is cheap (their heavy imports
+# happen inside the commands).
+for _name in ("analyze", "measure", "simulate", "calibrate"):
+    importlib.import_module(f"cvtinfer.cli.{_name}").register(app)
 
 
 def main() -> None:

@@ -125,7 +125,7 @@ def register(app: typer.Typer) -> None:
             except (FileNotFoundError, PermissionError) as exc:
                 fail(f"{exc.filename}: {exc.strerror}")
 
-        from cvtinfer.analyze import analyze
+        from cvtinfer.pipeline import analyze
 
         stems = _stems(files)
         rows, failures, results = [], 0, []

@@ -3,7 +3,7 @@
 :func:`analyze` is what ``cvtinfer analyze`` runs for each file::
 
     file ──read_image──► raw stain | label image | skeleton   (cvtinfer.imageio)
-         ──segment────► label image, 0 = junction/background     (cvtinfer.segment)
+         ──segment────► label image, 0 = junction/background     (cvtinfer.segmentation)
          ──network_from_labels──► open Network in pixels, border cells flagged
          ──measure / cell_table──► observables, per-cell table
          ──Library.infer──► e, p0, p0_eff, phase (optional)
@@ -15,8 +15,6 @@ A network ``.npz`` (the format of ``DESIGN.md``) skips the image steps; its kind
 from __future__ import annotations
 
 import os
-import sys
-import types
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -318,7 +316,7 @@ def analyze(
 def _network_from_image(img: Any, where: str, cell_diameter: float | None, info: dict):
     """Labels and network of one image (an :class:`~cvtinfer.imageio.ImageInput`)."""
     from cvtinfer.labels import network_from_labels
-    from cvtinfer.segment import segment
+    from cvtinfer.segmentation import segment
 
     try:
         labels, seg_info = segment(img, cell_diameter=cell_diameter, return_info=True)
@@ -329,15 +327,3 @@ def _network_from_image(img: Any, where: str, cell_diameter: float | None, info:
     except CvtinferError as exc:
         raise _with_path(exc, where) from None
     return net, labels
-
-
-class _CallableModule(types.ModuleType):
-    """Importing ``cvtinfer.analyze`` (the module) rebinds the package attribute
-    ``cvtinfer.analyze`` from the function to this module; making the module callable
-    keeps ``cvtinfer.analyze("cells.tif")`` working either way."""
-
-    def __call__(self, *args: Any, **kwargs: Any) -> AnalysisResult:
-        return analyze(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule

@@ -16,7 +16,7 @@ Examples
 --------
 >>> import numpy as np
 >>> from cvtinfer.imageio import ImageInput
->>> from cvtinfer.segment import segment
+>>> from cvtinfer.segmentation import segment
 >>> sk = np.zeros((30, 30), bool); sk[10, :] = sk[:, 15] = True
 >>> lab = segment(ImageInput.from_array(sk.astype(np.uint8) * 255, kind="skeleton"))
 >>> int(lab.max())
