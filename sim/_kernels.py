@@ -182,7 +182,8 @@ def geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags,
 
 @njit(cache=True)
 def t1_flagged(pos, cv, cn, vc, box, thr, new_len, counters, flags):
-    """As :func:`t1_pass`, visiting only cells whose flag bit 1 (short edge) is set."""
+    """T1 on every edge shorter than ``thr`` in the cells whose flag bit 1 (short edge) is set;
+    each edge is visited once (in the cell where the smaller vertex index comes first)."""
     C = cn.shape[0]
     thr2 = thr * thr
     Lx = box[0]
@@ -201,7 +202,7 @@ def t1_flagged(pos, cv, cn, vc, box, thr, new_len, counters, flags):
                 if ex * ex + ey * ey < thr2:
                     if t1(a, b, c, pos, cv, cn, vc, box, new_len):
                         counters[C_T1] += 1
-                        continue
+                        continue  # the edge leaving a has changed: look at it again
                     counters[C_T1_REFUSED] += 1
             k += 1
 
@@ -354,26 +355,8 @@ def t1(i, j, A, pos, cv, cn, vc, box, new_len):
 @njit(cache=True)
 def t1_pass(pos, cv, cn, vc, box, thr, new_len, counters):
     """T1 on every edge shorter than ``thr``; each edge is visited once (in the cell where the
-    smaller vertex index comes first)."""
-    C = cn.shape[0]
-    thr2 = thr * thr
-    Lx = box[0]
-    Ly = box[1]
-    for c in range(C):
-        k = 0
-        while k < cn[c]:
-            n = cn[c]
-            a = cv[c, k]
-            b = cv[c, k + 1] if k + 1 < n else cv[c, 0]
-            if a < b:
-                ex = _mi(pos[b, 0] - pos[a, 0], Lx)
-                ey = _mi(pos[b, 1] - pos[a, 1], Ly)
-                if ex * ex + ey * ey < thr2:
-                    if t1(a, b, c, pos, cv, cn, vc, box, new_len):
-                        counters[C_T1] += 1
-                        continue  # the edge leaving a has changed: look at it again
-                    counters[C_T1_REFUSED] += 1
-            k += 1
+    smaller vertex index comes first). :func:`t1_flagged` with every cell flagged."""
+    t1_flagged(pos, cv, cn, vc, box, thr, new_len, counters, np.full(cn.shape[0], 2, dtype=np.uint8))
 
 
 @njit(cache=True)
