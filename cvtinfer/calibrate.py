@@ -335,7 +335,13 @@ def journal_path(out: str | os.PathLike) -> Path:
     return out.with_name(out.name + JOURNAL_SUFFIX)
 
 
+def _line_check(record: Mapping[str, Any]) -> str:
+    """Checksum of a journal record, over the exact JSON text it is written as."""
+    return hashlib.sha256(json.dumps(record, allow_nan=True).encode()).hexdigest()[:16]
+
+
 def _append_line(path: Path, record: Mapping[str, Any]) -> None:
+    record = {**record, "check": _line_check(record)}  # a bit flip that still parses is caught
     line = (json.dumps(record, allow_nan=True) + "\n").encode()  # key order = column order
     fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
     try:
@@ -346,7 +352,11 @@ def _append_line(path: Path, record: Mapping[str, Any]) -> None:
 
 
 def read_journal(path: str | os.PathLike) -> tuple[dict | None, dict[tuple, dict]]:
-    """Header and finished jobs (by key) of a journal; a torn last line is ignored."""
+    """Header and finished jobs (by key) of a journal.
+
+    A torn last line is ignored, and so is a line whose checksum does not match its content
+    (its job is simply run again on resume). Lines without a checksum are accepted.
+    """
     path = Path(path)
     header, done = None, {}
     if not path.exists():
@@ -359,6 +369,11 @@ def read_journal(path: str | os.PathLike) -> tuple[dict | None, dict[tuple, dict
                 rec = json.loads(raw)
             except json.JSONDecodeError:
                 continue
+            if not isinstance(rec, dict):
+                continue
+            check = rec.pop("check", None)
+            if check is not None and check != _line_check(rec):
+                continue  # corrupted on disk: redo that job rather than trust it
             if "header" in rec:
                 header = rec["header"]
             elif "key" in rec:

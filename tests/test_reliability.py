@@ -413,8 +413,6 @@ def test_failed_scene_write_leaves_no_temporary(tmp_path, monkeypatch):
     assert p.read_bytes() == before and sorted(x.name for x in tmp_path.iterdir()) == ["s.toml"]
 
 
-@pytest.mark.xfail(reason="the calibration journal has no per-line checksum: a corrupted line that still "
-                          "parses is trusted on --resume (docs/robustness.md, known gaps)", strict=True)
 def test_resume_detects_a_corrupted_journal_line(tiny_scene, reference_library, tmp_path):
     from cvtinfer.calibrate import calibrate, journal_path
 
