@@ -401,7 +401,13 @@ def _executor_iter(jobs: list[dict], workers: int, scheduler: str | None,
             from distributed import Client, as_completed
         except ImportError:  # pragma: no cover - dask is a declared extra
             raise LibraryError("--scheduler needs dask[distributed]; install cvtinfer[dask]") from None
-        client = scheduler if hasattr(scheduler, "submit") else Client(scheduler)
+        if hasattr(scheduler, "submit"):
+            client = scheduler
+        else:
+            try:
+                client = Client(scheduler, timeout="20s")
+            except (OSError, ValueError, TimeoutError) as exc:
+                raise LibraryError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler ({exc})") from None
         try:
             futures = [client.submit(fn, j, pure=False, key=f"cvtinfer-job-{i}-{j['protocol']}-{j['measure_seed']}")
                        for i, j in enumerate(jobs)]

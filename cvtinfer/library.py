@@ -105,9 +105,12 @@ class Library:
         text = os.fspath(source)
         if text.endswith(".toml"):
             return cls._for_scene(text, build=build, progress=progress)
-        if text.endswith(".csv") or os.sep in text or os.path.exists(text):
-            return cls.read(text)
         names = cls.available()
+        # A shipped name wins over a file or folder that happens to carry it in the working dir.
+        if text not in names and (text.endswith(".csv") or os.sep in text or os.path.exists(text)):
+            if os.path.isdir(text):
+                raise LibraryError("is a folder; expected a library .csv, a scene .toml or a shipped name", path=text)
+            return cls.read(text)
         if text not in names:
             raise LibraryError(
                 f"no shipped library {text!r}; valid names: {', '.join(names) or '(none shipped)'}; "
@@ -355,6 +358,19 @@ class Library:
         out["phase"] = bool(res["p_solid"] <= 0.1 or res["p_solid"] >= 0.9)
         if not out["phase"]:
             notes.append(f"phase: p_solid = {res['p_solid']:.2f}, near the transition")
+        # The classifier and the p0_eff regression are fitted separately; where they disagree
+        # about which side of 3.81 the tissue lies, or p0_eff's interval straddles it, the phase
+        # is not settled by the image, whatever p_solid says.
+        from cvtinfer.inference import P_RIGIDITY
+
+        pe = res["p0_eff"]
+        straddles = pe["low"] < P_RIGIDITY < pe["high"]
+        disagrees = (pe["value"] < P_RIGIDITY) != (res["phase"] == "solid")
+        if out["phase"] and (straddles or disagrees):
+            out["phase"] = False
+            why = "disagrees with" if disagrees else "straddles"
+            notes.append(f"phase: p0_eff = {pe['value']:.3f} [{pe['low']:.3f}, {pe['high']:.3f}] {why} "
+                         f"the transition at {P_RIGIDITY}")
         out["note"] = "; ".join(notes) if notes else "all quantities identified by the image's geometry"
         return out
 

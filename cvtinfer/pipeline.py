@@ -284,6 +284,14 @@ def analyze(
         cells["area_um2"] = cells["area"] * float(pixel_size) ** 2
         cells["perimeter_um"] = cells["perimeter"] * float(pixel_size)
 
+    if "mean_area" not in observables and "area" in cells:
+        # The mean area (px², or network units) of the cells in the statistics: what
+        # --reference-area compares with, so `lib.infer(result.observables, ...)` can use it too.
+        used = cells["used"].to_numpy(bool) if "used" in cells else ~cells["border"].to_numpy(bool)
+        areas = cells["area"].to_numpy(float)[used]
+        if np.isfinite(areas).any():
+            observables = dict(observables, mean_area=float(np.nanmean(areas)))
+
     inference = None
     if infer:
         if library is not None and hasattr(library, "infer"):
@@ -292,12 +300,7 @@ def analyze(
             from cvtinfer.library import Library
 
             lib = Library.load(library if library is not None else scene)
-        given = observables
-        if reference_area is not None and "mean_area" not in observables and "area" in cells:
-            # --reference-area compares mean areas; the library reads the image's own (in px²).
-            used = cells["used"].to_numpy(bool) if "used" in cells else ~cells["border"].to_numpy(bool)
-            given = dict(observables, mean_area=float(np.nanmean(cells["area"].to_numpy(float)[used])))
-        inference = dict(lib.infer(given, reference_area=reference_area, pixel_size=pixel_size))
+        inference = dict(lib.infer(observables, reference_area=reference_area, pixel_size=pixel_size))
 
     return AnalysisResult(
         input=where,

@@ -104,13 +104,13 @@ def test_inference_gets_the_observables_and_the_scale(files):
     assert res.inference["phase"] == "solid"
     (obs, ref, px), = lib.calls
     assert ref == 30.0 and px == 0.5
-    # The library also gets the mean area (px²) of the cells the statistics use, to pin e.
+    # The observables carry the mean area (px²) of the cells the statistics use, to pin e.
     used = res.cells[res.cells.used]
-    assert obs.pop("mean_area") == pytest.approx(used.area.mean(), rel=1e-12)
+    assert obs["mean_area"] == pytest.approx(used.area.mean(), rel=1e-12)
     assert obs == res.observables
     lib2 = FakeLibrary()
     analyze(files / "cells_labels.tif", library=lib2)
-    assert "mean_area" not in lib2.calls[0][0]  # only with a reference area
+    assert lib2.calls[0][0]["mean_area"] == pytest.approx(used.area.mean(), rel=1e-12)  # always measured
     np.testing.assert_allclose(res.cells["area_um2"], res.cells["area"] * 0.25)
     np.testing.assert_allclose(res.cells["perimeter_um"], res.cells["perimeter"] * 0.5)
     doc = json.loads(res.to_json())

@@ -41,3 +41,40 @@ def test_every_command_is_registered():
     out = CliRunner().invoke(app, ["--help"]).output
     for command in ("analyze", "measure", "simulate", "calibrate"):
         assert command in out
+
+
+def test_shipped_library_name_wins_over_a_folder_of_that_name(tmp_path, monkeypatch):
+    from cvtinfer.errors import LibraryError
+    from cvtinfer.library import Library
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "static").mkdir()
+    assert Library.load("static").card["name"] == "static"
+    import pytest
+
+    with pytest.raises(LibraryError, match="is a folder"):
+        Library.load(str(tmp_path / "static"))
+
+
+def test_batch_output_stems_are_unique():
+    from pathlib import Path
+
+    from cvtinfer.cli.analyze import _stems
+
+    files = [Path("d/a.tif"), Path("d/a.png"), Path("x/sub/b.tif"), Path("y/sub/b.tif"), Path("c.tif")]
+    stems = _stems(files)
+    assert len(set(stems)) == len(stems)
+    assert stems[-1] == "c"
+
+
+def test_calibrate_bad_scene_values_and_scheduler_exit_2_in_one_line(tmp_path):
+    from typer.testing import CliRunner
+
+    from cvtinfer.cli import app
+
+    runner = CliRunner()
+    for extra in (["--p0", "-4"], ["--p0", "4", "--scheduler", "notanaddress"]):
+        out = tmp_path / "lib.csv"
+        r = runner.invoke(app, ["calibrate", *extra, "--e", "0", "--seeds", "2", "--out", str(out)])
+        assert r.exit_code == 2, r.output
+        assert "Traceback" not in r.output and "error:" in r.output

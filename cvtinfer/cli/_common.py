@@ -9,6 +9,7 @@ from typing import Callable, TypeVar
 import typer
 
 from cvtinfer.errors import CvtinferError
+from sim.errors import SceneError, SimulationError
 
 F = TypeVar("F", bound=Callable)
 
@@ -29,6 +30,8 @@ def friendly_errors(func: F) -> F:
         try:
             return func(*args, **kwargs)
         except CvtinferError as exc:
+            fail(str(exc))
+        except (SceneError, SimulationError) as exc:
             fail(str(exc))
         except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
             fail(f"{exc.filename}: {exc.strerror}")

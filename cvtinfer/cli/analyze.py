@@ -54,10 +54,18 @@ def expand_inputs(items: List[str]) -> List[Path]:
 
 
 def _stems(files: List[Path]) -> List[str]:
-    """Output stems, disambiguated by the parent folder where two inputs share one."""
+    """Output stems, unique across the batch: the parent folder is prefixed where two inputs share
+    a stem, and the file suffix appended where that is not enough (``a.tif`` and ``a.png``)."""
     base = [f.name if f.is_dir() else f.stem for f in files]
     dup = {s for s in base if base.count(s) > 1}
-    return [f"{f.parent.name}_{s}" if s in dup and f.parent.name else s for f, s in zip(files, base)]
+    stems = [f"{f.parent.name}_{s}" if s in dup and f.parent.name else s for f, s in zip(files, base)]
+    stems = [f"{s}_{f.suffix.lstrip('.')}" if stems.count(s) > 1 and f.suffix else s for f, s in zip(files, stems)]
+    seen: dict[str, int] = {}
+    unique = []
+    for s in stems:  # anything still equal (x/sub/a.tif, y/sub/a.tif) gets a counter
+        seen[s] = seen.get(s, 0) + 1
+        unique.append(s if seen[s] == 1 else f"{s}_{seen[s]}")
+    return unique
 
 
 def _fmt(v, nd=3) -> str:
