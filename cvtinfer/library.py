@@ -169,6 +169,14 @@ class Library:
 
         template = load_scene(scene_path)
         key = protocol_hash(template)
+        for name in cls.available():  # a shipped library built from this very protocol
+            card = _models_dir() / f"{name}.json"
+            try:
+                shipped_key = json.loads(card.read_text()).get("protocol_hash")
+            except (OSError, ValueError):
+                continue
+            if shipped_key == key:
+                return cls.load(name)
         target = cache_dir() / f"{template.name}-{key}.csv"
         if target.exists():
             return cls.read(target)

@@ -78,3 +78,12 @@ def test_calibrate_bad_scene_values_and_scheduler_exit_2_in_one_line(tmp_path):
         r = runner.invoke(app, ["calibrate", *extra, "--e", "0", "--seeds", "2", "--out", str(out)])
         assert r.exit_code == 2, r.output
         assert "Traceback" not in r.output and "error:" in r.output
+
+
+def test_a_scene_file_of_a_shipped_protocol_uses_the_shipped_library():
+    from pathlib import Path
+
+    from cvtinfer.library import Library
+
+    toml = Path(__file__).resolve().parents[1] / "sim" / "scenes" / "static.toml"
+    assert Library.load(str(toml)).card["name"] == "static"
