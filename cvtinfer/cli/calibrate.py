@@ -8,6 +8,7 @@ from typing import Optional
 import typer
 
 from cvtinfer.cli._common import fail, friendly_errors
+from cvtinfer.errors import LibraryError
 
 
 def register(app: typer.Typer) -> None:
@@ -34,12 +35,20 @@ def register(app: typer.Typer) -> None:
 
         if workers is not None and workers < 1:
             fail(f"--workers must be at least 1, got {workers}")
+        if fit and seeds < 2:
+            # Say so before simulating: the model card's cross-validation is grouped by seed.
+            fail(f"--seeds {seeds}: fitting the model (its cross-validation is grouped by seed) needs at least 2 "
+                 "seeds; pass --seeds 2 or more, or --no-fit to only write the table")
         overrides = {"n_cells": cells} if cells is not None else None
         path = calibrate(scene, out, p0=p0, e=e, seeds=seeds, workers=workers, scheduler=scheduler,
                          resume=resume, progress=progress, overrides=overrides)
         lib = Library.read(path)
         if fit:
-            lib.finalize_card()
+            try:
+                lib.finalize_card()
+            except LibraryError as exc:
+                fail(f"{path}: the table is written, but no model could be fitted: {exc.message} "
+                     "(a larger grid, or --no-fit to keep the table alone)")
             lib.save(path)
         cv = lib.card.get("inference", {}).get("cv", {}).get("all")
         msg = f"wrote {path} ({len(lib.table)} rows, {lib.card.get('n_tissues')} tissues)"
