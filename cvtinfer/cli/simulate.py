@@ -79,11 +79,11 @@ def register(app: typer.Typer) -> None:
                 if start is not None:
                     kw["start"] = start
                 scene = sim.scenes.get(protocol.value, p0=p0, e=e, seed=seed, **kw)
-            if render is not None:
-                try:
-                    from cvtinfer.render import render_network  # noqa: F401
-                except ImportError as exc:
-                    fail(f"--render needs cvtinfer.render, which is not available: {exc}")
+            for target in (out, render):  # refuse before simulating, not after
+                if target is not None and target.is_dir():
+                    fail(f"{target}: is a directory; give a file name")
+            if render is not None and render.suffix.lower() not in (".tif", ".tiff"):
+                fail(f"--render {render}: the rendered image is written as TIFF; give a .tif or .tiff name")
             bar, update = _progress_bar(scene.total_steps, not quiet and scene.total_steps >= 20000)
             if bar is not None:
                 with bar:
