@@ -102,6 +102,8 @@ def _kill_and_resume(reference_library, tiny_scene, tmp_path, n_kills, seed):
         # the first kill lands among the jobs, later ones anywhere (start-up to final write)
         target = int(rng.integers(1, n_jobs)) if k == 0 else int(rng.integers(0, n_jobs + 1))
         extra = float(rng.uniform(0, 0.4))
+        if k == 0:
+            extra = 0.0  # the first kill must land among the jobs, even on a fast, idle machine
         deadline = time.time() + 120
         while proc.poll() is None and _journal_jobs(journal) < target and time.time() < deadline:
             time.sleep(0.01)
