@@ -87,3 +87,25 @@ def test_a_scene_file_of_a_shipped_protocol_uses_the_shipped_library():
 
     toml = Path(__file__).resolve().parents[1] / "sim" / "scenes" / "static.toml"
     assert Library.load(str(toml)).card["name"] == "static"
+
+
+def test_an_unfittable_library_is_one_error_naming_the_library(tmp_path):
+    import json
+    from pathlib import Path
+
+    import pandas as pd
+    from typer.testing import CliRunner
+
+    from cvtinfer.cli import app
+
+    root = Path(__file__).resolve().parents[1]
+    pd.read_csv(root / "models" / "static.csv").head(12).to_csv(tmp_path / "lib.csv", index=False)
+    card = json.loads((root / "models" / "static.json").read_text())
+    for key in ("csv_sha256", "inference"):
+        card.pop(key, None)
+    (tmp_path / "lib.json").write_text(json.dumps(card))
+    images = [str(root / "sample_data" / n) for n in ("synthetic_labels.tif", "synthetic_skeleton.png")]
+    r = CliRunner().invoke(app, ["analyze", *images, "--library", str(tmp_path / "lib.csv"), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2
+    assert r.output.count("error:") == 1 and "lib.csv" in r.output
+    assert not (tmp_path / "o").exists()

@@ -128,8 +128,11 @@ def register(app: typer.Typer) -> None:
                 from cvtinfer.library import Library
 
                 lib = Library.load(library if library is not None else scene)
+                if callable(getattr(lib, "model", None)):
+                    lib.model()  # fit now: a library that cannot be fitted is one error, not one per image
             except CvtinferError as exc:
-                fail(str(exc))
+                where = library if library is not None else scene
+                fail(str(exc) if exc.path else f"library {where}: {exc}")
             except (FileNotFoundError, PermissionError) as exc:
                 fail(f"{exc.filename}: {exc.strerror}")
 
