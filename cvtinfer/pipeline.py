@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from cvtinfer.errors import CvtinferError, InputError
+from cvtinfer.errors import CvtinferError, InputError, NetworkError
 from cvtinfer.network import Network
 
 __all__ = ["AnalysisResult", "analyze", "KINDS"]
@@ -327,6 +327,11 @@ def _network_from_image(img: Any, where: str, cell_diameter: float | None, info:
         # The segmenter says how far from a vertex its boundaries are unreliable (ridge blur).
         excl = seg_info.get("vertex_exclusion")
         net = network_from_labels(labels, path=where, **({} if excl is None else {"vertex_exclusion": excl}))
+        net.edge_cells  # builds (and so checks) the edge topology here, where the cause is known
+    except NetworkError as exc:
+        # The regions did not form a tiling of polygons: most often the wrong --kind was forced.
+        raise InputError(f"its {img.kind} do not form a network of cells ({exc.message}); "
+                         f"check --kind (the image was read as {img.kind})", path=where) from None
     except CvtinferError as exc:
         raise _with_path(exc, where) from None
     return net, labels

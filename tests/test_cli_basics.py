@@ -109,3 +109,15 @@ def test_an_unfittable_library_is_one_error_naming_the_library(tmp_path):
     assert r.exit_code == 2
     assert r.output.count("error:") == 1 and "lib.csv" in r.output
     assert not (tmp_path / "o").exists()
+
+
+def test_wrong_forced_kind_says_to_check_kind(tmp_path):
+    from pathlib import Path
+
+    from typer.testing import CliRunner
+
+    from cvtinfer.cli import app
+
+    raw = Path(__file__).resolve().parents[1] / "sample_data" / "synthetic_raw.tif"
+    r = CliRunner().invoke(app, ["analyze", str(raw), "--kind", "labels", "--no-infer", "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2 and "check --kind" in r.output and "Traceback" not in r.output
