@@ -14,6 +14,7 @@ A network ``.npz`` (the format of ``DESIGN.md``) skips the image steps; its kind
 
 from __future__ import annotations
 
+import functools
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -297,9 +298,7 @@ def analyze(
         if library is not None and hasattr(library, "infer"):
             lib = library
         else:
-            from cvtinfer.library import Library
-
-            lib = Library.load(library if library is not None else scene)
+            lib = _load_library(library if library is not None else scene)
         inference = dict(lib.infer(observables, reference_area=reference_area, pixel_size=pixel_size))
 
     return AnalysisResult(
@@ -314,6 +313,23 @@ def analyze(
         image=image,
         info=info,
     )
+
+
+def _load_library(source: Any) -> Any:
+    """A library by name or path; shipped ones are loaded (and their model fitted) once per
+    process, since they cannot change while it runs and a refit costs about a second per call."""
+    from cvtinfer.library import Library
+
+    if isinstance(source, str) and source in Library.available():
+        return _shipped_library(source)
+    return Library.load(source)
+
+
+@functools.lru_cache(maxsize=None)
+def _shipped_library(name: str) -> Any:
+    from cvtinfer.library import Library
+
+    return Library.load(name)
 
 
 def _network_from_image(img: Any, where: str, cell_diameter: float | None, info: dict):

@@ -129,7 +129,9 @@ def register(app: typer.Typer) -> None:
 
                 lib = Library.load(library if library is not None else scene)
                 if callable(getattr(lib, "model", None)):
-                    lib.model()  # fit now: a library that cannot be fitted is one error, not one per image
+                    # fit now (the model the images will use): a library that cannot be fitted is
+                    # one error, not one per image
+                    lib.model(condition_on_e=reference_area is not None)
             except CvtinferError as exc:
                 where = library if library is not None else scene
                 fail(str(exc) if exc.path else f"library {where}: {exc}")
