@@ -61,7 +61,7 @@ def subset(table: pd.DataFrame, *, p0_step=None, e_step=None, seeds=None, p0_max
 
 
 def score(table: pd.DataFrame, card: dict, hold: pd.DataFrame, name: str) -> dict:
-    from cvtinfer.library import Library
+    from cvtinfer.inference.library import Library
 
     # point errors and phase do not depend on the interval calibration: skip its cross-validation
     inf = {k: v for k, v in card.get("inference", {}).items() if k in ("method", "k")}
@@ -73,7 +73,7 @@ def score(table: pd.DataFrame, card: dict, hold: pd.DataFrame, name: str) -> dic
 
 
 def build(name: str, overrides: dict, workers: int) -> tuple[pd.DataFrame, dict]:
-    from cvtinfer.calibrate import DEFAULT_VIEWS, calibrate
+    from cvtinfer.calibration.build import DEFAULT_VIEWS, calibrate
 
     out = RESULTS / "sweep" / f"{name}.csv"
     views = [v for v in DEFAULT_VIEWS if v.name in ("exact", COARSE_VIEW)]
@@ -93,7 +93,7 @@ def main(argv=None):
     ap.add_argument("--plot-only", action="store_true")
     a = ap.parse_args(argv)
 
-    from cvtinfer.library import Library
+    from cvtinfer.inference.library import Library
 
     csv = RESULTS / "accuracy_vs_cost.csv"
     if not a.plot_only:

@@ -38,8 +38,8 @@ def _one_image(args):
     import sim
 
     from cvtinfer.pipeline import analyze
-    from cvtinfer.network import Network
-    from cvtinfer.render import render_network
+    from cvtinfer.geometry.network import Network
+    from cvtinfer.front.render import render_network
 
     t0 = time.process_time()
     try:
@@ -55,7 +55,7 @@ def _one_image(args):
 def holdout_set(scene: str = "static", n: int = 120, *, p0_range=(3.7, 5.8), e_range=(0.0, 0.5), seed: int = 0,
                 workers: int = 2, overrides: dict | None = None, cache: bool = True) -> pd.DataFrame:
     """Observables of ``n`` held-out rendered raw images (cached under benchmarks/results/library)."""
-    from cvtinfer.calibrate import effective_stretch
+    from cvtinfer.calibration.build import effective_stretch
 
     path = RESULTS / f"holdout_{scene}_{n}_{seed}_p0-{p0_range[0]:g}-{p0_range[1]:g}.csv"
     if cache and path.exists() and not overrides:
@@ -97,7 +97,7 @@ def evaluate(lib, holdout: pd.DataFrame) -> pd.DataFrame:
 
 def summary(pred: pd.DataFrame) -> pd.DataFrame:
     """MAE, coverage, phase accuracy (solid/fluid) plus bias of e and p0_eff."""
-    from cvtinfer.inference import P_RIGIDITY, summarize_errors
+    from cvtinfer.inference.model import P_RIGIDITY, summarize_errors
 
     s = summarize_errors(pred)
     solid = pred["p0_eff"] < P_RIGIDITY
@@ -117,7 +117,7 @@ def main(argv=None):
     ap.add_argument("--workers", type=int, default=2)
     a = ap.parse_args(argv)
 
-    from cvtinfer.library import Library
+    from cvtinfer.inference.library import Library
 
     t0 = time.perf_counter()
     hold = holdout_set(a.scene, a.n, p0_range=(3.7, a.p0_max), workers=a.workers)

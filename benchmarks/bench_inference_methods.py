@@ -35,8 +35,8 @@ def main(argv=None):
     ap.add_argument("--methods", default=",".join(f"{m}:{k}" for m, k in CANDIDATES))
     a = ap.parse_args(argv)
 
-    from cvtinfer.inference import calibrate_intervals, cross_validate, select_features, summarize_errors
-    from cvtinfer.library import Library
+    from cvtinfer.inference.model import calibrate_intervals, cross_validate, select_features, summarize_errors
+    from cvtinfer.inference.library import Library
 
     base = Library.read(a.library)
     hold = holdout_set(a.scene, a.n, p0_range=(3.7, a.p0_max))

@@ -1,10 +1,10 @@
-"""Speed of ``cvtinfer.observables.measure`` on a 256-cell periodic tissue and a 10 000-cell image network.
+"""Speed of ``cvtinfer.observables.summary.measure`` on a 256-cell periodic tissue and a 10 000-cell image network.
 
 Targets (issue 3): 256-cell periodic ≤ 5 ms, 10 000-cell open network ≤ 0.5 s, after warm-up.
 Every figure is also given as a ratio to ``scipy.spatial.Voronoi`` alone on the same centroids,
 timed side by side in the same run, because absolute times on a shared machine are noisy.
 
-Each repetition measures a *fresh* :class:`~cvtinfer.network.Network` built from the arrays
+Each repetition measures a *fresh* :class:`~cvtinfer.geometry.network.Network` built from the arrays
 (as the library does for every simulated tissue), so cached geometry does not flatter it.
 
 Run::
@@ -14,7 +14,7 @@ Run::
     python benchmarks/bench_measure.py --quick    # fewer repetitions
 
 Without ``--quick`` a third network is traced from a 2000 × 2000 label image by
-``cvtinfer.labels`` (four-fold vertices, as images have). Writes
+``cvtinfer.front.labels`` (four-fold vertices, as images have). Writes
 ``benchmarks/results/measure/bench_measure.csv``, ``.md`` and ``.png``.
 """
 
@@ -29,9 +29,9 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import Voronoi
 
-from cvtinfer.cvt import voronoi_network, voronoi_of_centroids
-from cvtinfer.network import Network
-from cvtinfer.observables import measure
+from cvtinfer.observables.cvt import voronoi_network, voronoi_of_centroids
+from cvtinfer.geometry.network import Network
+from cvtinfer.observables.summary import measure
 
 OUT = Path(__file__).resolve().parent / "results" / "measure"
 
@@ -63,9 +63,9 @@ def open_network() -> tuple[Network, str]:
 
 
 def label_network() -> tuple[Network, str] | None:
-    """10 000 cells traced from a 2000 x 2000 label image by cvtinfer.labels (4-fold vertices and all)."""
+    """10 000 cells traced from a 2000 x 2000 label image by cvtinfer.front.labels (4-fold vertices and all)."""
     try:
-        from cvtinfer.labels import network_from_labels
+        from cvtinfer.front.labels import network_from_labels
     except ImportError:  # pragma: no cover - before the labels module exists
         return None
     from scipy.spatial import cKDTree

@@ -2,8 +2,8 @@
 
 Times, side by side in one run (best of ``--repeat``):
 
-* raw image -> labels (:func:`cvtinfer.segmentation.segment_raw`)
-* labels -> network (:func:`cvtinfer.labels.network_from_labels`)
+* raw image -> labels (:func:`cvtinfer.front.segmentation.segment_raw`)
+* labels -> network (:func:`cvtinfer.front.labels.network_from_labels`)
 * raw -> labels -> network -> observables (``measure(extended=False)``)
 * ``skimage.segmentation.watershed`` alone on the same elevation and seeds, and our
   bucket-queue watershed on the same input (the flooding step we replace)
@@ -27,12 +27,16 @@ import os
 import time
 from pathlib import Path
 
+import sys
+
 import numpy as np
 
-from cvtinfer._seg_kernels import watershed_levels
-from cvtinfer._seg_synthetic import simple_render, voronoi_tissue
-from cvtinfer.labels import network_from_labels
-from cvtinfer.segmentation import _blur, _local_minima, _normalise, _ridge, segment_raw
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the synthetic tissues of the tests
+
+from synthetic_tissues import simple_render, voronoi_tissue  # noqa: E402
+from cvtinfer.front._seg_kernels import watershed_levels  # noqa: E402
+from cvtinfer.front.labels import network_from_labels
+from cvtinfer.front.segmentation import _blur, _local_minima, _normalise, _ridge, segment_raw
 
 OUT = Path(__file__).resolve().parent / "results" / "segment"
 
@@ -51,9 +55,9 @@ def floor(sizes=(10, 15, 20, 26, 40), seeds=(1, 2)) -> None:
     """Δ_CVT / <p> floor of labels -> network on exact Voronoi tissues (see module docstring)."""
     from scipy.spatial import cKDTree
 
-    from cvtinfer._seg_synthetic import exact_voronoi_polygons
-    from cvtinfer.network import Network
-    from cvtinfer.observables import measure
+    from synthetic_tissues import exact_voronoi_polygons
+    from cvtinfer.geometry.network import Network
+    from cvtinfer.observables.summary import measure
 
     rows = []
     for d in sizes:
@@ -122,7 +126,7 @@ def main() -> None:
     t_net_gap, _ = best_of(lambda: network_from_labels(gap), args.repeat)
     rows.append(("labels -> network (1-px junction lines)", t_net_gap))
     try:
-        from cvtinfer.observables import measure
+        from cvtinfer.observables.summary import measure
 
         t_obs, _ = best_of(lambda: measure(net, extended=False), args.repeat)
     except Exception as exc:  # noqa: BLE001 - observables belong to another module; report, do not fail

@@ -3,7 +3,7 @@
     python benchmarks/bench_segmentation_accuracy.py [--quick] [--out benchmarks/results/segmentation]
 
 Simulated vertex-model tissues (``sim``, static scene) and Voronoi tilings (Poisson and
-Lloyd-relaxed, near a CVT) are rendered with :func:`cvtinfer.render.render_network` over
+Lloyd-relaxed, near a CVT) are rendered with :func:`cvtinfer.front.render.render_network` over
 cell diameters 10-40 px, SNR 2-20 and blur 0.5-2 px, then analysed exactly as a user's file
 would be (:func:`cvtinfer.analyze`: ``segment`` + ``network_from_labels`` + ``measure``) as
 
@@ -46,8 +46,8 @@ def tissues(quick: bool, *, resimulate: bool = False):
     benchmark's fixed inputs: the front end is measured, not the simulator); ``--resimulate``
     makes them again with ``sim``.
     """
-    from cvtinfer.network import Network, load_network
-    from cvtinfer.render import voronoi_network
+    from cvtinfer.geometry.network import Network, load_network
+    from cvtinfer.front.render import voronoi_network
 
     out = {}
     specs = [("vm_p3.80_e0", 3.80, 0.0), ("vm_p4.10_e0", 4.10, 0.0), ("vm_p3.90_e0.2", 3.90, 0.2)]
@@ -71,8 +71,8 @@ def tissues(quick: bool, *, resimulate: bool = False):
 
 def run_one(net, kind: str, *, diameter: float, snr: float, blur: float, seed: int) -> dict:
     from cvtinfer.pipeline import analyze
-    from cvtinfer.observables import measure
-    from cvtinfer.render import render_network
+    from cvtinfer.observables.summary import measure
+    from cvtinfer.front.render import render_network
 
     t0 = time.perf_counter()
     r = render_network(net, cell_diameter_px=diameter, snr=snr, blur_px=blur, seed=seed)
@@ -90,7 +90,7 @@ def run_one(net, kind: str, *, diameter: float, snr: float, blur: float, seed: i
     t0 = time.perf_counter()
     try:
         if kind == "labels_min_edge0":  # the same labels, no short-edge collapse
-            from cvtinfer.labels import network_from_labels
+            from cvtinfer.front.labels import network_from_labels
 
             obs = measure(network_from_labels(r.labels, min_edge=0.0), extended=False)
         else:

@@ -5,7 +5,7 @@ Run (both cores, about 10 + 10 minutes on an idle 2-core machine)::
     python benchmarks/build_libraries.py            # static, cyclic and quench
     python benchmarks/build_libraries.py static     # one of them
 
-Each library is built with :func:`cvtinfer.calibrate.calibrate` (resumable: rerun after a kill),
+Each library is built with :func:`cvtinfer.calibration.build.calibrate` (resumable: rerun after a kill),
 then fitted, conformally calibrated and cross-validated (grouped by seed) into its card.
 End-to-end figures on held-out raw images come from ``bench_inference_e2e.py`` and are merged
 into the card when ``benchmarks/results/library/e2e_<name>_summary.csv`` exists.
@@ -83,8 +83,8 @@ SPECS = {
 
 
 def build(name: str, workers: int = 2, card_only: bool = False, models: Path = MODELS) -> dict:
-    from cvtinfer.calibrate import calibrate
-    from cvtinfer.library import Library
+    from cvtinfer.calibration.build import calibrate
+    from cvtinfer.inference.library import Library
 
     spec = SPECS[name]
     out = Path(models) / f"{name}.csv"

@@ -47,9 +47,9 @@ def make(name: str, out: Path) -> dict:
     import tifffile
 
     import sim
-    from cvtinfer.network import Network
-    from cvtinfer.observables import measure
-    from cvtinfer.render import render_network
+    from cvtinfer.geometry.network import Network
+    from cvtinfer.observables.summary import measure
+    from cvtinfer.front.render import render_network
 
     scene_name, p0, e, seed, kw = TISSUES[name]
     scene = sim.scenes.get(scene_name, p0=p0, e=e, seed=seed)

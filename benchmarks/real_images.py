@@ -25,10 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
-from cvtinfer.imageio import read_image
-from cvtinfer.labels import network_from_labels
-from cvtinfer.network import Network
-from cvtinfer.segmentation import segment
+from cvtinfer.io.images import read_image
+from cvtinfer.front.labels import network_from_labels
+from cvtinfer.geometry.network import Network
+from cvtinfer.front.segmentation import segment
 
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "results" / "real"
@@ -43,7 +43,7 @@ def _root(arg: str | None) -> Path:
 
 def _stats(net: Network) -> dict:
     try:
-        from cvtinfer.observables import measure
+        from cvtinfer.observables.summary import measure
 
         m = measure(net, extended=False)
         return {k: m[k] for k in ("n_cells", "mean_p", "var_p", "p6", "delta_cvt")}

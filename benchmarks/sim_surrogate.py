@@ -7,7 +7,7 @@ measured at s = 1), the ``static_surrogate`` scene (static stretch e_h = sqrt(1 
 zeta = 1) and, for comparison, the static scene at the paper's first-order e/2. Static
 tissues are measured stretched (shape observables are scale-free), the cyclic one at s = 1:
 <p>, var(p), P(6) from the simulator's polygons and, when cvtinfer is importable,
-Delta_CVT from ``cvtinfer.observables.measure``. Predictions: p0_eff = p0 / sqrt(1 + e)
+Delta_CVT from ``cvtinfer.observables.summary.measure``. Predictions: p0_eff = p0 / sqrt(1 + e)
 (fast-cycle average) and p0 / (1 + e/2).
 """
 
@@ -30,8 +30,8 @@ def observe(t):
     p = t.shape_indices()
     row = dict(mean_p=float(p.mean()), var_p=float(p.var()), p6=float(np.mean(t.n_sides() == 6)))
     try:
-        from cvtinfer.network import Network
-        from cvtinfer.observables import measure
+        from cvtinfer.geometry.network import Network
+        from cvtinfer.observables.summary import measure
 
         row["delta_cvt"] = float(measure(Network.from_tissue(t), extended=False)["delta_cvt"])
     except Exception as exc:  # cvtinfer is optional here  # noqa: BLE001

@@ -32,8 +32,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "stability"))
 
 import sim  # noqa: E402
-from cvtinfer.network import Network  # noqa: E402
-from cvtinfer.observables import measure  # noqa: E402
+from cvtinfer.geometry.network import Network  # noqa: E402
+from cvtinfer.observables.summary import measure  # noqa: E402
 from stabhelpers import HONEYCOMB_P, check_tissue  # noqa: E402
 
 OUT = ROOT / "benchmarks" / "results" / "stability"

@@ -18,17 +18,17 @@ __version__ = "0.1.0"
 
 # public name -> module that defines it
 _LAZY = {
-    "Network": "cvtinfer.network",
-    "load_network": "cvtinfer.network",
-    "measure": "cvtinfer.observables",
-    "cell_table": "cvtinfer.observables",
+    "Network": "cvtinfer.geometry.network",
+    "load_network": "cvtinfer.geometry.network",
+    "measure": "cvtinfer.observables.summary",
+    "cell_table": "cvtinfer.observables.summary",
     "analyze": "cvtinfer.pipeline",
     "AnalysisResult": "cvtinfer.pipeline",
-    "Library": "cvtinfer.library",
-    "render_network": "cvtinfer.render",
-    "read_image": "cvtinfer.imageio",
-    "segment": "cvtinfer.segmentation",
-    "network_from_labels": "cvtinfer.labels",
+    "Library": "cvtinfer.inference.library",
+    "render_network": "cvtinfer.front.render",
+    "read_image": "cvtinfer.io.images",
+    "segment": "cvtinfer.front.segmentation",
+    "network_from_labels": "cvtinfer.front.labels",
     "InputError": "cvtinfer.errors",
     "CvtinferError": "cvtinfer.errors",
 }

@@ -2,8 +2,8 @@
 
 :func:`analyze` is what ``cvtinfer analyze`` runs for each file::
 
-    file ──read_image──► raw stain | label image | skeleton   (cvtinfer.imageio)
-         ──segment────► label image, 0 = junction/background     (cvtinfer.segmentation)
+    file ──read_image──► raw stain | label image | skeleton   (cvtinfer.io.images)
+         ──segment────► label image, 0 = junction/background     (cvtinfer.front.segmentation)
          ──network_from_labels──► open Network in pixels, border cells flagged
          ──measure / cell_table──► observables, per-cell table
          ──Library.infer──► e, p0, p0_eff, phase (optional)
@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from cvtinfer.errors import CvtinferError, InputError, NetworkError
-from cvtinfer.network import Network
+from cvtinfer.geometry.network import Network
 
 __all__ = ["AnalysisResult", "analyze", "KINDS"]
 
@@ -44,11 +44,11 @@ class AnalysisResult:
     kind_reason : str
         Why (auto-detection's reason, or "given").
     observables : dict
-        Tissue-level observables of :func:`cvtinfer.observables.measure` (border cells left out).
+        Tissue-level observables of :func:`cvtinfer.observables.summary.measure` (border cells left out).
     inference : dict or None
-        :meth:`cvtinfer.library.Library.infer`'s answer, ``None`` with ``infer=False``.
+        :meth:`cvtinfer.inference.library.Library.infer`'s answer, ``None`` with ``infer=False``.
     cells : pandas.DataFrame
-        Per-cell table (:func:`cvtinfer.observables.cell_table`), in pixels (and µm with a
+        Per-cell table (:func:`cvtinfer.observables.summary.cell_table`), in pixels (and µm with a
         pixel size: ``area_um2``, ``perimeter_um``).
     network : Network
         The polygon network (pixel coordinates for images).
@@ -99,18 +99,18 @@ class AnalysisResult:
         """The analysis as strict JSON text (non-finite numbers become ``null``)."""
         import json
 
-        from cvtinfer.outputs import to_jsonable
+        from cvtinfer.io.results import to_jsonable
 
         return json.dumps(to_jsonable(self.to_dict()), indent=indent, allow_nan=False)
 
     def plot(self, *, width_in: float = 8.0):
-        """The overlay figure (see :mod:`cvtinfer.overlay`).
+        """The overlay figure (see :mod:`cvtinfer.plots.overlay`).
 
         Returns
         -------
         matplotlib.figure.Figure
         """
-        from cvtinfer.overlay import overlay_figure
+        from cvtinfer.plots.overlay import overlay_figure
 
         shape_index = None
         if "shape_index" in getattr(self.cells, "columns", ()):
@@ -139,9 +139,9 @@ class AnalysisResult:
         Returns
         -------
         dict of str to pathlib.Path
-            See :func:`cvtinfer.outputs.save_analysis`.
+            See :func:`cvtinfer.io.results.save_analysis`.
         """
-        from cvtinfer.outputs import save_analysis
+        from cvtinfer.io.results import save_analysis
 
         return save_analysis(self, out_dir, stem=stem, plot=plot)
 
@@ -191,7 +191,7 @@ def analyze(
     scene : str or os.PathLike, default "static"
         Shipped calibration library by scene name, or a scene file (see ``cvtinfer calibrate``).
     library : str, os.PathLike or Library, optional
-        A calibration library file, or an already loaded :class:`~cvtinfer.library.Library`
+        A calibration library file, or an already loaded :class:`~cvtinfer.inference.library.Library`
         (anything with its ``infer`` method); overrides ``scene``.
     channel : int, optional
         Junction channel of a multi-channel image (default: detected).
@@ -220,7 +220,7 @@ def analyze(
 
     Examples
     --------
-    >>> from cvtinfer.render import render_network, voronoi_network
+    >>> from cvtinfer.front.render import render_network, voronoi_network
     >>> r = render_network(voronoi_network(64, seed=1, lloyd=20), cell_diameter_px=20, seed=0)
     >>> res = analyze(r.network, infer=False)
     >>> res.kind, res.observables["n_cells"] == int((~r.network.border).sum())
@@ -238,7 +238,7 @@ def analyze(
         where, net, kind_out, reason = "<network>", path, "network", "given a Network"
     elif isinstance(path, np.ndarray):
         where = "<array>"
-        from cvtinfer.imageio import ImageInput
+        from cvtinfer.io.images import ImageInput
 
         img = ImageInput.from_array(path, kind="auto" if kind in ("auto", "network") else kind)
         kind_out, reason, image, info = img.kind, img.reason, img.data, dict(img.info)
@@ -247,12 +247,12 @@ def analyze(
         p = Path(path)
         where = os.fspath(p)
         if kind == "network" or (kind == "auto" and _is_network_file(p)):
-            from cvtinfer.network import load_network
+            from cvtinfer.geometry.network import load_network
 
             net = load_network(p)
             kind_out, reason = "network", "a network .npz file (vertices, cell_vertices, cell_offsets)"
         else:
-            from cvtinfer.imageio import read_image
+            from cvtinfer.io.images import read_image
 
             img = read_image(p, kind=kind, channel=channel, project=project)
             if img.path is not None:
@@ -268,7 +268,7 @@ def analyze(
     if cell_diameter is not None:
         info["cell_diameter_px"] = float(cell_diameter)
 
-    from cvtinfer.observables import cell_table, measure
+    from cvtinfer.observables.summary import cell_table, measure
 
     try:
         observables = dict(measure(net))
@@ -318,7 +318,7 @@ def analyze(
 def _load_library(source: Any) -> Any:
     """A library by name or path; shipped ones are loaded (and their model fitted) once per
     process, since they cannot change while it runs and a refit costs about a second per call."""
-    from cvtinfer.library import Library
+    from cvtinfer.inference.library import Library
 
     if isinstance(source, str) and source in Library.available():
         return _shipped_library(source)
@@ -327,15 +327,15 @@ def _load_library(source: Any) -> Any:
 
 @functools.lru_cache(maxsize=None)
 def _shipped_library(name: str) -> Any:
-    from cvtinfer.library import Library
+    from cvtinfer.inference.library import Library
 
     return Library.load(name)
 
 
 def _network_from_image(img: Any, where: str, cell_diameter: float | None, info: dict):
-    """Labels and network of one image (an :class:`~cvtinfer.imageio.ImageInput`)."""
-    from cvtinfer.labels import network_from_labels
-    from cvtinfer.segmentation import segment
+    """Labels and network of one image (an :class:`~cvtinfer.io.images.ImageInput`)."""
+    from cvtinfer.front.labels import network_from_labels
+    from cvtinfer.front.segmentation import segment
 
     try:
         labels, seg_info = segment(img, cell_diameter=cell_diameter, return_info=True)

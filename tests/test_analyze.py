@@ -10,9 +10,9 @@ import tifffile
 import cvtinfer
 from cvtinfer.pipeline import AnalysisResult, analyze
 from cvtinfer.errors import InputError
-from cvtinfer.network import load_network
-from cvtinfer.outputs import OUTPUT_SUFFIXES
-from cvtinfer.render import render_network, voronoi_network
+from cvtinfer.geometry.network import load_network
+from cvtinfer.io.results import OUTPUT_SUFFIXES
+from cvtinfer.front.render import render_network, voronoi_network
 
 CELL_COLUMNS = ["cell", "n_sides", "area", "perimeter", "shape_index", "centroid_x", "centroid_y", "delta_cvt", "border"]
 
@@ -85,7 +85,7 @@ def test_network_file_skips_segmentation(files, truth):
 
 
 def test_raw_image_is_segmented(files, truth):
-    pytest.importorskip("cvtinfer.segmentation")
+    pytest.importorskip("cvtinfer.front.segmentation")
     res = analyze(files / "cells_raw.tif", kind="raw", infer=False, cell_diameter=20)
     assert res.kind == "raw"
     assert res.observables["mean_p"] == pytest.approx(truth["mean_p"], abs=0.05)
@@ -184,7 +184,7 @@ def test_plot_is_an_agg_figure(files):
 def test_overlay_draws_the_voronoi_of_the_centroids():
     from scipy.spatial import Voronoi
 
-    from cvtinfer.overlay import voronoi_segments
+    from cvtinfer.plots.overlay import voronoi_segments
 
     rng = np.random.default_rng(0)
     pts = rng.uniform(0, 10, size=(40, 2))
@@ -254,7 +254,7 @@ def test_periodic_network_input_plots_without_an_image(tmp_path):
 
 
 def test_periodic_voronoi_regions_tile_the_box():
-    from cvtinfer.overlay import voronoi_segments
+    from cvtinfer.plots.overlay import voronoi_segments
 
     rng = np.random.default_rng(1)
     box = np.array([6.0, 4.0])

@@ -9,7 +9,7 @@ from typer.testing import CliRunner
 
 from cvtinfer.cli import app
 from cvtinfer.cli.analyze import expand_inputs
-from cvtinfer.render import render_network, voronoi_network
+from cvtinfer.front.render import render_network, voronoi_network
 
 runner = CliRunner()
 
@@ -74,7 +74,7 @@ def test_no_plot_and_no_out(inputs, tmp_path):
 
 
 def test_inference_is_printed_as_a_table(inputs, tmp_path, monkeypatch):
-    import cvtinfer.library
+    import cvtinfer.inference.library
 
     seen = {}
 
@@ -82,7 +82,7 @@ def test_inference_is_printed_as_a_table(inputs, tmp_path, monkeypatch):
         seen["source"] = source
         return FakeLibrary()
 
-    monkeypatch.setattr(cvtinfer.library.Library, "load", staticmethod(load))
+    monkeypatch.setattr(cvtinfer.inference.library.Library, "load", staticmethod(load))
     res = invoke(inputs / "a_labels.tif", "--scene", "cyclic", "--out", tmp_path)
     assert res.exit_code == 0, res.output
     assert seen["source"] == "cyclic"
@@ -172,7 +172,7 @@ def test_interrupt_stops_cleanly(inputs, tmp_path, monkeypatch):
 
 
 def test_readme_quick_start_on_the_shipped_library(tmp_path):
-    from cvtinfer.library import Library
+    from cvtinfer.inference.library import Library
     import cvtinfer.sample_data as samples
 
     if "static" not in Library.available():

@@ -14,7 +14,7 @@ import pytest
 from typer.testing import CliRunner
 
 import sim
-from cvtinfer.calibrate import (
+from cvtinfer.calibration.build import (
     View, calibrate, derive_seed, file_sha256, journal_path, load_scene, make_jobs, parse_grid,
     protocol_hash, read_journal, run_job, scene_at,
 )
@@ -112,8 +112,8 @@ def test_table_has_one_row_per_tissue_and_view_with_truth_and_provenance(referen
     assert t["sim_seed"].nunique() == 12
     # the stored observables are those of the tissue the row names, simulated afresh
     r = t.iloc[5]
-    from cvtinfer.network import Network
-    from cvtinfer.observables import measure
+    from cvtinfer.geometry.network import Network
+    from cvtinfer.observables.summary import measure
     tissue = sim.simulate(sim.scenes.get("static", p0=r.p0, e=r.e, seed=int(r.sim_seed), **TINY))
     assert measure(Network.from_tissue(tissue))["mean_p"] == pytest.approx(r.mean_p, rel=1e-12)
     card = json.loads(reference.with_suffix(".json").read_text())
@@ -163,7 +163,7 @@ def test_interrupted_run_resumes_to_the_same_table(reference, tmp_path):
 
 def test_killed_process_resumes_to_the_same_table(reference, tmp_path):
     out = tmp_path / "killed.csv"
-    code = ("import sys; from cvtinfer.calibrate import calibrate, View; "
+    code = ("import sys; from cvtinfer.calibration.build import calibrate, View; "
             f"calibrate('static', sys.argv[1], p0='{GRID['p0']}', e='{GRID['e']}', seeds=2, views=[View('exact')], "
             f"workers=1, progress=False, overrides={TINY!r})")
     proc = subprocess.Popen([sys.executable, "-c", code, str(out)])

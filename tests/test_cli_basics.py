@@ -25,7 +25,7 @@ def test_api_functions_survive_submodule_imports():
     # Modules are named for what they hold (pipeline, segmentation), so importing them never
     # shadows the package-level functions of the same name.
     code = (
-        "import cvtinfer.pipeline, cvtinfer.segmentation, cvtinfer.observables, cvtinfer.cli; import cvtinfer; "
+        "import cvtinfer.pipeline, cvtinfer.front.segmentation, cvtinfer.observables.summary, cvtinfer.cli; import cvtinfer; "
         "print(all(callable(getattr(cvtinfer, n)) and not isinstance(getattr(cvtinfer, n), type(cvtinfer)) "
         "for n in ('analyze', 'segment', 'measure', 'read_image', 'render_network', 'network_from_labels', 'load_network')))"
     )
@@ -45,7 +45,7 @@ def test_every_command_is_registered():
 
 def test_shipped_library_name_wins_over_a_folder_of_that_name(tmp_path, monkeypatch):
     from cvtinfer.errors import LibraryError
-    from cvtinfer.library import Library
+    from cvtinfer.inference.library import Library
 
     monkeypatch.chdir(tmp_path)
     (tmp_path / "static").mkdir()
@@ -83,7 +83,7 @@ def test_calibrate_bad_scene_values_and_scheduler_exit_2_in_one_line(tmp_path):
 def test_a_scene_file_of_a_shipped_protocol_uses_the_shipped_library():
     from pathlib import Path
 
-    from cvtinfer.library import Library
+    from cvtinfer.inference.library import Library
 
     toml = Path(__file__).resolve().parents[1] / "sim" / "scenes" / "static.toml"
     assert Library.load(str(toml)).card["name"] == "static"

@@ -5,7 +5,7 @@ import pytest
 from scipy.spatial import Voronoi
 from test_observables import honeycomb, honeycomb_polygons, polygon_centroid, scipy_periodic_voronoi
 
-from cvtinfer.cvt import (
+from cvtinfer.observables.cvt import (
     delta_cvt,
     eq_steepness,
     quantizer_energy,
@@ -14,8 +14,8 @@ from cvtinfer.cvt import (
     voronoi_quantizer_energy,
 )
 from cvtinfer.errors import InputError
-from cvtinfer.network import Network
-from cvtinfer.observables import cell_table, measure
+from cvtinfer.geometry.network import Network
+from cvtinfer.observables.summary import cell_table, measure
 
 
 def poly_moments(v, about):
@@ -341,7 +341,7 @@ def test_all_three_rules_against_the_reference_on_a_poisson_voronoi_window(seed)
 
 
 def test_moving_the_tiling_with_its_generators_equals_a_fresh_diagram():
-    from cvtinfer.cvt import _perturbed_polar, auto_pairs
+    from cvtinfer.observables.cvt import _perturbed_polar, auto_pairs
 
     rng = np.random.default_rng(8)
     L = 8.0

@@ -4,7 +4,7 @@ Seed files of every format the front end reads (TIFF: 8/16-bit, float, multi-pag
 compressed; PNG grey/RGB/16-bit; JPEG; BMP; ``.npy``; network ``.npz``) are mutated by
 truncation, bit flips, byte runs overwritten, a wrong magic header, and huge declared sizes
 (TIFF ImageWidth/ImageLength, PNG IHDR with a valid CRC, ``.npy`` shape). For each mutant,
-:func:`cvtinfer.imageio.read_image` / :func:`cvtinfer.network.load_network` must either return
+:func:`cvtinfer.io.images.read_image` / :func:`cvtinfer.geometry.network.load_network` must either return
 a valid result or raise :class:`~cvtinfer.errors.InputError` with a one-line message that starts
 with the file's path. Any other exception, a warning (warnings are errors here) or a
 MemoryError is a failure. The case count is fixed (seeded), so the run is bounded; set
@@ -27,8 +27,8 @@ import tifffile
 from PIL import Image
 
 from cvtinfer.errors import InputError
-from cvtinfer.imageio import KINDS, read_image
-from cvtinfer.network import Network, load_network
+from cvtinfer.io.images import KINDS, read_image
+from cvtinfer.geometry.network import Network, load_network
 
 N_CASES = int(os.environ.get("CVTINFER_FUZZ_CASES", "40"))  # mutants per seed file and mutation kind
 
@@ -299,7 +299,7 @@ def small_library(tmp_path_factory):
     """The first 300 rows of the shipped static library, with a card whose checksum matches."""
     import pandas as pd
 
-    from cvtinfer.calibrate import file_sha256
+    from cvtinfer.calibration.build import file_sha256
 
     folder = tmp_path_factory.mktemp("lib")
     src = Path(__file__).resolve().parents[1] / "models" / "static.csv"
@@ -315,7 +315,7 @@ def small_library(tmp_path_factory):
 
 def test_corrupted_library_tables_and_cards_are_refused_or_read(small_library, tmp_path):
     from cvtinfer.errors import LibraryError
-    from cvtinfer.library import Library
+    from cvtinfer.inference.library import Library
 
     assert len(Library.read(small_library).table) == 300
     csv, card = small_library.read_bytes(), small_library.with_suffix(".json").read_bytes()

@@ -7,9 +7,9 @@ import pytest
 import tifffile
 from PIL import Image
 
-from cvtinfer._seg_synthetic import boundary_mask, simple_render, voronoi_tissue
+from synthetic_tissues import boundary_mask, simple_render, voronoi_tissue
 from cvtinfer.errors import InputError
-from cvtinfer.imageio import ImageInput, detect_kind, read_image
+from cvtinfer.io.images import ImageInput, detect_kind, read_image
 
 
 @pytest.fixture(scope="module")

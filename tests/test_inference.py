@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 
 from cvtinfer.errors import LibraryError
-from cvtinfer.inference import (
+from cvtinfer.inference.model import (
     P_RIGIDITY, Standardizer, calibrate_intervals, cross_validate, fit_model, select_features,
     summarize_errors,
 )

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from cvtinfer._seg_synthetic import exact_voronoi_polygons, voronoi_tissue
+from synthetic_tissues import exact_voronoi_polygons, voronoi_tissue
 from cvtinfer.errors import InputError
-from cvtinfer.labels import fill_junctions, network_from_labels
+from cvtinfer.front.labels import fill_junctions, network_from_labels
 
 
 def _shoelace(poly):

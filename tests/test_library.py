@@ -11,7 +11,7 @@ import pytest
 
 import sim
 from cvtinfer.errors import InputError, LibraryError
-from cvtinfer.library import Library
+from cvtinfer.inference.library import Library
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from test_inference import synthetic_table  # noqa: E402
@@ -156,8 +156,8 @@ def test_shipped_library_loads_with_a_consistent_card(name):
 def test_shipped_static_library_reads_rendered_raw_images_of_unseen_tissues():
     """End to end on two fresh tissues: a relaxed fluid and a stretched solid."""
     from cvtinfer.pipeline import analyze
-    from cvtinfer.network import Network
-    from cvtinfer.render import render_network
+    from cvtinfer.geometry.network import Network
+    from cvtinfer.front.render import render_network
 
     lib = Library.load("static")
     for p0, e, phase in ((4.4, 0.0, "fluid"), (3.8, 0.3, "solid")):

@@ -7,7 +7,7 @@ import pandas as pd
 from typer.testing import CliRunner
 
 from cvtinfer.cli import app
-from cvtinfer.observables import OBSERVABLES
+from cvtinfer.observables.summary import OBSERVABLES
 
 HEX_P = np.sqrt(8 * np.sqrt(3))
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from cvtinfer.errors import InputError, NetworkError
-from cvtinfer.network import Network, load_network
+from cvtinfer.geometry.network import Network, load_network
 
 
 def square_grid(n: int, periodic: bool) -> Network:

@@ -11,8 +11,8 @@ import pytest
 from scipy.spatial import Voronoi
 
 from cvtinfer.errors import InputError
-from cvtinfer.network import Network
-from cvtinfer.observables import OBSERVABLES, cell_table, edge_table, measure, vertex_table
+from cvtinfer.geometry.network import Network
+from cvtinfer.observables.summary import OBSERVABLES, cell_table, edge_table, measure, vertex_table
 
 HEX_P = np.sqrt(8 * np.sqrt(3))  # 3.72242
 HEX_EQ = 5 / (18 * np.sqrt(3))  # J / A² of a regular hexagon

@@ -5,9 +5,9 @@ import pytest
 from test_cvt import circumcentre, poly_moments
 from test_observables import HEX_P, flower, honeycomb, polygon_centroid
 
-from cvtinfer.cvt import delta_cvt
-from cvtinfer.network import Network
-from cvtinfer.observables import cell_table, measure
+from cvtinfer.observables.cvt import delta_cvt
+from cvtinfer.geometry.network import Network
+from cvtinfer.observables.summary import cell_table, measure
 
 
 def finite(obs):

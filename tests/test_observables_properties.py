@@ -5,9 +5,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from cvtinfer.cvt import voronoi_network
-from cvtinfer.network import Network
-from cvtinfer.observables import measure
+from cvtinfer.observables.cvt import voronoi_network
+from cvtinfer.geometry.network import Network
+from cvtinfer.observables.summary import measure
 
 SETTINGS = settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 MC = ("eq_steepness",)  # Monte-Carlo: equal under transformations of space, not under relabelling

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cvtinfer.network import Network
-from cvtinfer.observables import cell_table, measure
+from cvtinfer.geometry.network import Network
+from cvtinfer.observables.summary import cell_table, measure
 
 pytestmark = pytest.mark.realdata
 
@@ -44,7 +44,7 @@ def test_published_mdck_polygons_keep_their_coordination_numbers(image):
 
 
 def test_epitools_labels_measure_like_epitools():
-    labels_mod = pytest.importorskip("cvtinfer.labels")
+    labels_mod = pytest.importorskip("cvtinfer.front.labels")
     tifffile = pytest.importorskip("tifffile")
     import pandas as pd
 

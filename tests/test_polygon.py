@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from cvtinfer.network import Network
-from cvtinfer.polygon import polygon_is_simple, polygon_moments, ring_coordinates
+from cvtinfer.geometry.network import Network
+from cvtinfer.geometry.polygon import polygon_is_simple, polygon_moments, ring_coordinates
 
 
 def one(poly):

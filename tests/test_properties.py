@@ -17,11 +17,11 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import sim
-from cvtinfer.cvt import voronoi_network
+from cvtinfer.observables.cvt import voronoi_network
 from cvtinfer.errors import NetworkError
-from cvtinfer.network import Network
-from cvtinfer.observables import cell_table, measure
-from cvtinfer.polygon import polygon_is_simple, polygon_moments
+from cvtinfer.geometry.network import Network
+from cvtinfer.observables.summary import cell_table, measure
+from cvtinfer.geometry.polygon import polygon_is_simple, polygon_moments
 
 SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 FEW = settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])

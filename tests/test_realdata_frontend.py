@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cvtinfer.imageio import read_image
-from cvtinfer.labels import network_from_labels
-from cvtinfer.segmentation import segment
+from cvtinfer.io.images import read_image
+from cvtinfer.front.labels import network_from_labels
+from cvtinfer.front.segmentation import segment
 
 pytestmark = pytest.mark.realdata
 

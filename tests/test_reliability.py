@@ -34,7 +34,7 @@ from typer.testing import CliRunner
 import sim
 from cvtinfer.cli import app
 from cvtinfer.errors import InputError
-from cvtinfer.network import Network, load_network
+from cvtinfer.geometry.network import Network, load_network
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = dict(n_cells=36, prep_motility_steps=300, prep_relax_steps=300, steps=300, ramp_steps=100)
@@ -75,7 +75,7 @@ def tiny_scene(tmp_path_factory):
 @pytest.fixture(scope="module")
 def reference_library(tiny_scene, tmp_path_factory):
     """An uninterrupted in-process build (a pool gives the same bytes: tests/test_calibrate.py)."""
-    from cvtinfer.calibrate import calibrate
+    from cvtinfer.calibration.build import calibrate
 
     out = tmp_path_factory.mktemp("ref") / "lib.csv"
     calibrate(tiny_scene, out, workers=1, progress=False, **GRID)
@@ -88,7 +88,7 @@ def _kill_and_resume(reference_library, tiny_scene, tmp_path, n_kills, seed):
     A moment is drawn as a number of finished jobs j in 0..6 (0: during start-up, 6: while the
     table and card are written and the journal removed) plus 0-0.4 s more.
     """
-    from cvtinfer.calibrate import journal_path
+    from cvtinfer.calibration.build import journal_path
 
     ref = reference_library
     out = tmp_path / "lib.csv"
@@ -142,9 +142,9 @@ WRITER = textwrap.dedent('''
     import sys, json
     from pathlib import Path
     import numpy as np, pandas as pd, sim, cvtinfer
-    from cvtinfer.calibrate import write_card
-    from cvtinfer.network import Network
-    from cvtinfer.cvt import voronoi_network
+    from cvtinfer.calibration.build import write_card
+    from cvtinfer.geometry.network import Network
+    from cvtinfer.observables.cvt import voronoi_network
     out = Path(sys.argv[1])
     tissues = [sim.simulate(sim.scenes.none(p0=p0, seed=1, n_cells=100, prep_motility_steps=0,
                                             prep_relax_steps=0)) for p0 in (3.8, 4.2)]
@@ -232,7 +232,7 @@ def test_failed_write_keeps_the_previous_file(tmp_path, monkeypatch):
 
 # ---------------------------------------------------------------------------- batches with bad files
 def _good_images(folder: Path):
-    from cvtinfer.render import render_network, voronoi_network
+    from cvtinfer.front.render import render_network, voronoi_network
 
     good = []
     for k, seed in enumerate((1, 2)):
@@ -317,7 +317,7 @@ def test_huge_image_is_refused_in_one_line_by_the_cli(tmp_path):
     p.write_bytes(bytes(b))
     # a 2 GiB address-space limit: reading must not even try to allocate the 3.4 GiB declared
     code = ("import resource, sys; resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30)); "
-            "from cvtinfer.imageio import read_image; from cvtinfer.errors import InputError\n"
+            "from cvtinfer.io.images import read_image; from cvtinfer.errors import InputError\n"
             "try:\n    read_image(sys.argv[1])\nexcept InputError as e:\n    print(e); sys.exit(2)\n")
     run = subprocess.run([sys.executable, "-c", code, str(p)], capture_output=True, text=True, timeout=120)
     assert run.returncode == 2, run.stderr
@@ -330,7 +330,7 @@ def test_huge_image_is_refused_in_one_line_by_the_cli(tmp_path):
 @pytest.mark.slow
 def test_memory_per_pixel_of_a_raw_image_stays_within_the_stated_bound(tmp_path):
     """Peak RSS of analysing a 2048 x 2048 raw image, over the imports: <= 200 bytes per pixel."""
-    from cvtinfer.render import render_network, voronoi_network
+    from cvtinfer.front.render import render_network, voronoi_network
 
     r = render_network(voronoi_network(10000, seed=1, lloyd=5), cell_diameter_px=20, seed=0)
     p = tmp_path / "raw.tif"
@@ -367,7 +367,7 @@ def test_sources_never_unpickle_or_evaluate():
 def test_pickles_in_data_files_are_refused_and_never_run(tmp_path, monkeypatch):
     bomb = tmp_path / "BOOM"
     monkeypatch.setenv("CVTINFER_BOMB", str(bomb))
-    from cvtinfer.imageio import read_image
+    from cvtinfer.io.images import read_image
 
     for name in ("cells_seg.npy", "x.npy", "hidden.tif"):
         p = tmp_path / name
@@ -416,7 +416,7 @@ def test_failed_scene_write_leaves_no_temporary(tmp_path, monkeypatch):
 
 
 def test_resume_detects_a_corrupted_journal_line(tiny_scene, reference_library, tmp_path):
-    from cvtinfer.calibrate import calibrate, journal_path
+    from cvtinfer.calibration.build import calibrate, journal_path
 
     out = tmp_path / "lib.csv"
     with pytest.raises(KeyboardInterrupt):

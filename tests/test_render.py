@@ -7,9 +7,9 @@ import pytest
 from matplotlib.path import Path as MplPath
 from scipy import ndimage
 
-from cvtinfer import _render_kernels as K
-from cvtinfer.network import Network
-from cvtinfer.render import render_network, voronoi_network
+from cvtinfer.front import _render_kernels as K
+from cvtinfer.geometry.network import Network
+from cvtinfer.front.render import render_network, voronoi_network
 
 
 @pytest.fixture(scope="module")

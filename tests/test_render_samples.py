@@ -9,8 +9,8 @@ import pytest
 import tifffile
 
 import cvtinfer.sample_data as samples
-from cvtinfer.network import load_network
-from cvtinfer.observables import measure
+from cvtinfer.geometry.network import load_network
+from cvtinfer.observables.summary import measure
 
 ROOT = Path(__file__).resolve().parents[1]
 TISSUES = ["synthetic", "synthetic_fluid"]

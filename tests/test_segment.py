@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cvtinfer._seg_kernels import watershed_levels
-from cvtinfer._seg_synthetic import simple_render, voronoi_tissue
+from cvtinfer.front._seg_kernels import watershed_levels
+from synthetic_tissues import simple_render, voronoi_tissue
 from cvtinfer.errors import InputError
-from cvtinfer.imageio import ImageInput
-from cvtinfer.labels import network_from_labels
-from cvtinfer.segmentation import clean_labels, estimate_cell_diameter, labels_from_skeleton, segment
+from cvtinfer.io.images import ImageInput
+from cvtinfer.front.labels import network_from_labels
+from cvtinfer.front.segmentation import clean_labels, estimate_cell_diameter, labels_from_skeleton, segment
 
 
 def _interior_stats(net):
@@ -167,7 +167,7 @@ def test_segment_errors():
 
 def test_raw_vertex_exclusion_against_renderer():
     """Rendered tissue, large cells: with the ridge-scale exclusion <p> stays unbiased."""
-    render = pytest.importorskip("cvtinfer.render")
+    render = pytest.importorskip("cvtinfer.front.render")
     from scipy.spatial import cKDTree
 
     truth = render.voronoi_network(150, seed=3, lloyd=3)
@@ -198,7 +198,7 @@ def test_vertex_exclusion_validated(tissue):
 
 
 def test_weak_boundaries_are_merged(tissue):
-    from cvtinfer.segmentation import _merge_weak
+    from cvtinfer.front.segmentation import _merge_weak
 
     _, labels = tissue
     ridge = np.zeros(labels.shape, np.float32)
@@ -217,7 +217,7 @@ def test_weak_boundaries_are_merged(tissue):
 def test_dense_seeds_with_merging_segment_unequal_cells():
     seeds, labels = voronoi_tissue(140, (260, 280), seed=11, lloyd=1)
     img = simple_render(labels, snr=10, blur=1.0, seed=2)
-    from cvtinfer.segmentation import segment_raw
+    from cvtinfer.front.segmentation import segment_raw
 
     dense, info = segment_raw(img, seed_spacing=0.2, seed_smoothing=0.125, weak_boundary=0.35)
     assert info["weak_merged"] >= 0
@@ -231,7 +231,7 @@ def test_dense_seeds_with_merging_segment_unequal_cells():
 
 @pytest.mark.parametrize("blur", [1.0, 2.5])
 def test_junction_sigma_follows_line_width(tissue, blur):
-    from cvtinfer.segmentation import junction_sigma
+    from cvtinfer.front.segmentation import junction_sigma
 
     _, labels = tissue
     line = np.zeros(labels.shape, np.float32)

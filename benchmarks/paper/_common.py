@@ -1,7 +1,7 @@
 """Shared plumbing for the paper figures: cached sweeps of simulated tissues, and plotting.
 
 A *sweep* is a list of points ``(scene, p0, e, seed)`` simulated with :mod:`sim` and measured
-with :func:`cvtinfer.observables.measure` on the exact periodic network (as the paper does;
+with :func:`cvtinfer.observables.summary.measure` on the exact periodic network (as the paper does;
 no rendering). Every finished tissue becomes one row of a CSV under
 ``benchmarks/results/paper/``; re-running a script skips the rows already there, so figures
 re-plot without re-simulating (delete the CSV, or pass ``--fresh``, to recompute).
@@ -121,8 +121,8 @@ def simulate_and_measure(point: dict) -> dict:
     ``keep`` (bool: also save the network file for insets).
     """
     import sim
-    from cvtinfer.network import Network
-    from cvtinfer.observables import measure
+    from cvtinfer.geometry.network import Network
+    from cvtinfer.observables.summary import measure
 
     t0, c0 = time.perf_counter(), time.process_time()
     scene = sim.scenes.get(point["scene"], p0=point["p0"], e=point["e"], seed=point["seed"],

@@ -8,7 +8,7 @@ Paper claims checked (numbers printed and written to ``fig1_summary.csv``):
 * S1: P(6) decreases with increasing p0.
 
 Insets: VM networks (black) and the Voronoi tessellation of their centroids (red,
-:func:`cvtinfer.cvt.voronoi_network`) at a few p0.
+:func:`cvtinfer.observables.cvt.voronoi_network`) at a few p0.
 
 Run: ``python benchmarks/paper/fig1_unstretched.py [--quick] [--workers 2]``
 """
@@ -124,8 +124,8 @@ def main(argv=None) -> int:
         if not path.exists():
             ax.set_axis_off()
             continue
-        from cvtinfer.cvt import voronoi_network
-        from cvtinfer.network import Network
+        from cvtinfer.observables.cvt import voronoi_network
+        from cvtinfer.geometry.network import Network
         if next((r for r in rows if abs(r["p0"] - ip0) < 1e-9 and r["seed"] == seed), None) is None:
             ax.set_axis_off()
             continue

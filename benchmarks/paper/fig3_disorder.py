@@ -50,7 +50,7 @@ def library_views_check() -> list[dict]:
     no static library is shipped.
     """
     try:
-        from cvtinfer.library import Library
+        from cvtinfer.inference.library import Library
         table = Library.load("static").table
     except Exception as exc:  # noqa: BLE001 - no library shipped (yet): nothing to compare
         print(f"  (no shipped static library: {exc})")
@@ -159,7 +159,7 @@ def main(argv=None) -> int:
     plt = pyplot()
     fig = plt.figure(figsize=(12, 7))
     gs = fig.add_gridspec(2, 4)
-    from cvtinfer.network import Network
+    from cvtinfer.geometry.network import Network
     picks = []
     for label, pool in (("unstretched", [r for r in none]), ("stretched", stretched)):
         best = min(pool, key=lambda r: abs(r["mean_p"] - P_TARGET))

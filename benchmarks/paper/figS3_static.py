@@ -24,7 +24,7 @@ def library_crosscheck(rows) -> list[dict]:
     import numpy as np
 
     try:
-        from cvtinfer.library import Library
+        from cvtinfer.inference.library import Library
         table = Library.load("static").table
     except Exception as exc:  # noqa: BLE001 - no library shipped (yet): nothing to compare
         print(f"  (no shipped static library to compare with: {exc})")

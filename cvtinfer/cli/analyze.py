@@ -125,7 +125,7 @@ def register(app: typer.Typer) -> None:
         lib = None
         if not no_infer:
             try:
-                from cvtinfer.library import Library
+                from cvtinfer.inference.library import Library
 
                 lib = Library.load(library if library is not None else scene)
                 if callable(getattr(lib, "model", None)):

@@ -30,8 +30,8 @@ def register(app: typer.Typer) -> None:
         progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bar with ETA on stderr."),
     ) -> None:
         """Simulate a (p0, e) grid x seeds for one scene, measure every tissue like an image, write the library."""
-        from cvtinfer.calibrate import calibrate
-        from cvtinfer.library import Library
+        from cvtinfer.calibration.build import calibrate
+        from cvtinfer.inference.library import Library
 
         if workers is not None and workers < 1:
             fail(f"--workers must be at least 1, got {workers}")

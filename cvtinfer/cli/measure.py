@@ -24,10 +24,10 @@ def register(app: typer.Typer) -> None:
         cells: Optional[Path] = typer.Option(None, "--cells", help="Also write the per-cell table to this CSV."),
         indent: int = typer.Option(1, "--indent", help="JSON indentation (0: one line)."),
     ) -> None:
-        """Print the observables of NETWORK (keys of cvtinfer.observables.OBSERVABLES) as JSON."""
-        from cvtinfer._atomic import atomic_path
-        from cvtinfer.network import load_network
-        from cvtinfer.observables import cell_table, measure
+        """Print the observables of NETWORK (keys of cvtinfer.observables.summary.OBSERVABLES) as JSON."""
+        from cvtinfer.io.atomic import atomic_path
+        from cvtinfer.geometry.network import load_network
+        from cvtinfer.observables.summary import cell_table, measure
 
         net = load_network(network)
         obs = measure(net, extended=extended)

@@ -109,9 +109,9 @@ def _given(ctx, param: str) -> bool:
 def _render(network_path: Path, image_path: Path) -> None:
     import tifffile
 
-    from cvtinfer._atomic import atomic_path
-    from cvtinfer.network import load_network
-    from cvtinfer.render import render_network
+    from cvtinfer.io.atomic import atomic_path
+    from cvtinfer.geometry.network import load_network
+    from cvtinfer.front.render import render_network
 
     net = load_network(network_path)
     rendered = render_network(net)

@@ -1,4 +1,4 @@
-"""Validity checks for the stability suite, independent of ``sim`` and of ``cvtinfer.polygon``.
+"""Validity checks for the stability suite, independent of ``sim`` and of ``cvtinfer.geometry.polygon``.
 
 Everything here is plain NumPy written for the tests: minimum-image unwrapping, shoelace
 areas, a segment-crossing test and the torus Euler characteristic. The simulator and the

@@ -1,6 +1,6 @@
 """Measurement on degenerate networks: finite and right, or a clear one-line InputError.
 
-Every network here is measured by :func:`cvtinfer.observables.measure` and, independently,
+Every network here is measured by :func:`cvtinfer.observables.summary.measure` and, independently,
 by a brute-force NumPy reference (``stabhelpers``: unwrapped shoelace areas, perimeters,
 pairwise segment tests, corner counts from an edge dictionary). The hard cases are those of
 issue 3: 3- and 12-sided cells, non-convex, self-intersecting and near-zero-area cells,
@@ -12,10 +12,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cvtinfer.cvt import voronoi_network
+from cvtinfer.observables.cvt import voronoi_network
 from cvtinfer.errors import InputError, NetworkError
-from cvtinfer.network import Network
-from cvtinfer.observables import cell_table, measure
+from cvtinfer.geometry.network import Network
+from cvtinfer.observables.summary import cell_table, measure
 
 from stabhelpers import cells_of, perimeter, self_intersects, shoelace, unwrapped
 

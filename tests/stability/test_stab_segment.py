@@ -15,7 +15,7 @@ import tifffile
 
 import cvtinfer
 from cvtinfer.errors import InputError
-from cvtinfer.render import render_network, voronoi_network
+from cvtinfer.front.render import render_network, voronoi_network
 
 from stabhelpers import self_intersects, shoelace
 

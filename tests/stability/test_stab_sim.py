@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 
 import sim
-from cvtinfer.network import Network
-from cvtinfer.observables import measure
+from cvtinfer.geometry.network import Network
+from cvtinfer.observables.summary import measure
 
 from stabhelpers import HONEYCOMB_P, check_measured, check_tissue
 

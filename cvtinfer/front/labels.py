@@ -1,7 +1,7 @@
 """Label image -> polygon network, with sub-pixel vertices.
 
 :func:`network_from_labels` turns a label image (cells 1..K; 0 = junction lines or
-background) into an open :class:`~cvtinfer.network.Network` in pixel coordinates,
+background) into an open :class:`~cvtinfer.geometry.network.Network` in pixel coordinates,
 x = column and y = row, pixel (r, c) covering ``[c - 0.5, c + 0.5] x [r - 0.5, r + 0.5]``.
 
 Method
@@ -31,7 +31,7 @@ Method
 Examples
 --------
 >>> import numpy as np
->>> from cvtinfer.labels import network_from_labels
+>>> from cvtinfer.front.labels import network_from_labels
 >>> lab = np.ones((40, 40), dtype=int); lab[:, 20:] = 2; lab[20:, :20] = 3
 >>> net = network_from_labels(lab)
 >>> net.n_cells, bool(net.border.all())
@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 
 from cvtinfer.errors import InputError, NetworkError
-from cvtinfer.network import Network
+from cvtinfer.geometry.network import Network
 
 __all__ = ["network_from_labels", "fill_junctions", "label_vertices"]
 
@@ -91,7 +91,7 @@ def network_from_labels(
         centres of the pixel-corner clusters.
     vertex_exclusion : float, optional
         Boundary points closer than this (px) to a vertex are left out of the line fits.
-        Default 0.5 (exact rasterised labels). For labels from :func:`cvtinfer.segmentation.segment`
+        Default 0.5 (exact rasterised labels). For labels from :func:`cvtinfer.front.segmentation.segment`
         of a raw image pass ``info["vertex_exclusion"]`` (``0.5 + ridge sigma``): the ridge
         filter rounds the corners of the watershed boundaries within about one sigma of a
         vertex, which otherwise shortens perimeters (Δ⟨p⟩ ≈ -0.02 on fluid tissues at 40 px).
@@ -199,7 +199,7 @@ def fill_junctions(labels: np.ndarray, *, junction_radius: float | None = None
     zero = lab == 0
     if not zero.any():
         return lab, None, 0.0
-    from cvtinfer._seg_kernels import fill_gaps
+    from cvtinfer.front._seg_kernels import fill_gaps
 
     rmax = 8 if junction_radius is None else int(np.ceil(junction_radius))
     rmax = max(1, rmax)
@@ -249,7 +249,7 @@ def label_vertices(filled: np.ndarray, *, merge: bool = True) -> tuple[np.ndarra
     padded[-1, :] = k + 2
     padded[1:-1, 0] = k + 3
     padded[1:-1, -1] = k + 4
-    from cvtinfer._seg_kernels import corner_mask
+    from cvtinfer.front._seg_kernels import corner_mask
 
     inner = corner_mask(padded)  # (hp-1, wp-1): corner (i+1, j+1)
     structure = np.ones((3, 3), dtype=bool) if merge else np.array([[0, 0, 0], [0, 1, 0], [0, 0, 0]], dtype=bool)
@@ -263,7 +263,7 @@ def _build(filled: np.ndarray, src: np.ndarray | None, k: int, *, min_edge: floa
            split_4fold: bool, where: Any, exclusion: float):
     from scipy import ndimage as ndi
 
-    from cvtinfer._seg_kernels import first_pixels, trace_cells
+    from cvtinfer.front._seg_kernels import first_pixels, trace_cells
 
     h, w = filled.shape
     corner, padded, n_clusters = label_vertices(filled, merge=src is not None)
@@ -421,7 +421,7 @@ def _relabel_loops(root, loop_ids, loop_off, crack_cell, crack_seg):
 
 def _refine(v0, loop_ids, loop_off, crack_xy, crack_cell, crack_seg, keep, exclusion):
     """Least-squares intersection of lines fitted to the edges around every vertex."""
-    from cvtinfer._seg_kernels import refine_normal_equations
+    from cvtinfer.front._seg_kernels import refine_normal_equations
 
     if crack_xy.shape[0] == 0:
         return v0

@@ -1,4 +1,4 @@
-"""Numba kernels behind :mod:`cvtinfer.render` (private: call the wrappers there).
+"""Numba kernels behind :mod:`cvtinfer.front.render` (private: call the wrappers there).
 
 Pixel convention: pixel ``(row, col)`` has its centre at ``(x, y) = (col, row)``.
 The kernels trust their inputs: C-contiguous float64 / int64 arrays of the shapes stated.

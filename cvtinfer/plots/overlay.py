@@ -21,7 +21,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from cvtinfer.network import Network
+from cvtinfer.geometry.network import Network
 
 __all__ = ["overlay_figure", "voronoi_segments", "P_RANGE"]
 

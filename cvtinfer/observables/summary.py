@@ -8,12 +8,12 @@ Which cells count
 -----------------
 * **used** (statistics): cells that are complete — not flagged ``border`` and, on an open
   network, with no edge facing the outside — and geometrically sound: simple (see
-  :func:`cvtinfer.polygon.polygon_is_simple`) and of non-zero area (``A > 1e-14 P²``).
+  :func:`cvtinfer.geometry.polygon.polygon_is_simple`) and of non-zero area (``A > 1e-14 P²``).
   Self-intersecting and zero-area cells are counted (``n_self_intersecting``,
   ``n_degenerate``) and excluded, never measured with a signed shoelace area.
   A periodic network uses every sound cell.
 * **Δ_CVT-eligible**: used cells whose network neighbours are all used
-  (see :func:`cvtinfer.cvt.delta_cvt`).
+  (see :func:`cvtinfer.observables.cvt.delta_cvt`).
 
 Sides
 -----
@@ -25,8 +25,8 @@ vertex-model network every vertex is a corner and ``n_sides`` is the vertex coun
 Examples
 --------
 >>> import numpy as np
->>> from cvtinfer.cvt import voronoi_network
->>> from cvtinfer.observables import measure
+>>> from cvtinfer.observables.cvt import voronoi_network
+>>> from cvtinfer.observables.summary import measure
 >>> g = np.stack(np.meshgrid(np.arange(6) + 0.5, np.arange(6) + 0.5), -1).reshape(-1, 2)
 >>> obs = measure(voronoi_network(g, box=[6, 6]))     # a periodic square lattice
 >>> obs["n_cells"], obs["mean_p"], obs["pn_4"], round(obs["eq"], 6), obs["delta_cvt"] < 1e-12
@@ -41,9 +41,9 @@ from typing import Any
 
 import numpy as np
 
-from cvtinfer.cvt import EQ_SIGMA, DeltaCVT, delta_cvt, eq_steepness
+from cvtinfer.observables.cvt import EQ_SIGMA, DeltaCVT, delta_cvt, eq_steepness
 from cvtinfer.errors import InputError
-from cvtinfer.polygon import polygon_is_simple, polygon_moments, polygon_perimeter, ring_coordinates
+from cvtinfer.geometry.polygon import polygon_is_simple, polygon_moments, polygon_perimeter, ring_coordinates
 
 __all__ = ["measure", "cell_table", "vertex_table", "edge_table", "OBSERVABLES", "as_network"]
 
@@ -101,8 +101,8 @@ _EXTENDED = ("eq_steepness",)
 
 
 def as_network(obj: Any) -> Any:
-    """A :class:`~cvtinfer.network.Network` from a network, a ``sim.Tissue`` or a ``.npz`` path."""
-    from cvtinfer.network import Network
+    """A :class:`~cvtinfer.geometry.network.Network` from a network, a ``sim.Tissue`` or a ``.npz`` path."""
+    from cvtinfer.geometry.network import Network
 
     if isinstance(obj, Network):
         return obj
@@ -216,8 +216,8 @@ def measure(
         10 000-cell image). With False that key is absent; ``eq_curvature``, its exact small-σ
         limit over σ², is always there.
     sigma, pairs, seed
-        Noise (units of √Ā), antithetic pairs (default :func:`cvtinfer.cvt.auto_pairs`) and
-        seed of ``eq_steepness``; see :func:`cvtinfer.cvt.eq_steepness`. Change them only
+        Noise (units of √Ā), antithetic pairs (default :func:`cvtinfer.observables.cvt.auto_pairs`) and
+        seed of ``eq_steepness``; see :func:`cvtinfer.observables.cvt.eq_steepness`. Change them only
         together with the library you compare against.
 
     Returns

@@ -1,7 +1,7 @@
 """Writing an analysis to disk: JSON, per-cell / vertex / edge CSVs, network npz, overlay PNG.
 
 Every file of one analysis is first written under a temporary name next to its destination
-and renamed only once *all* of them have been written (:func:`cvtinfer._atomic.atomic_path`
+and renamed only once *all* of them have been written (:func:`cvtinfer.io.atomic.atomic_path`
 nested in one :class:`contextlib.ExitStack`), so a failure part-way leaves neither partial
 files nor a half-written set behind, and earlier results under the same names stay intact.
 
@@ -14,7 +14,7 @@ Files, for an input with stem ``<stem>``:
 ``<stem>_vertices.csv`` ``vertex, x, y, n_cells_meeting``
 ``<stem>_edges.csv``    ``edge, vertex_a, vertex_b, cell_a, cell_b, length`` (``-1``: no cell)
 ``<stem>_network.npz``  the network file format of ``DESIGN.md``
-``<stem>_overlay.png``  the overlay figure (:mod:`cvtinfer.overlay`)
+``<stem>_overlay.png``  the overlay figure (:mod:`cvtinfer.plots.overlay`)
 ======================  ==========================================================================
 """
 
@@ -29,7 +29,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from cvtinfer._atomic import atomic_path
+from cvtinfer.io.atomic import atomic_path
 
 __all__ = ["OUTPUT_SUFFIXES", "to_jsonable", "save_analysis", "output_paths"]
 
@@ -101,7 +101,7 @@ def save_analysis(result: Any, out_dir: str | os.PathLike, *, stem: str | None =
     dict of str to pathlib.Path
         The files written, keyed as in :data:`OUTPUT_SUFFIXES`.
     """
-    from cvtinfer.observables import edge_table, vertex_table
+    from cvtinfer.observables.summary import edge_table, vertex_table
 
     stem = result.stem if stem is None else stem
     paths = output_paths(out_dir, stem, plot=plot)

@@ -8,7 +8,7 @@ when first used -- nothing is unpickled.
 
 Examples
 --------
->>> from cvtinfer.library import Library
+>>> from cvtinfer.inference.library import Library
 >>> Library.available()  # doctest: +SKIP
 ['cyclic', 'static']
 >>> lib = Library.load("static")  # doctest: +SKIP
@@ -133,7 +133,7 @@ class Library:
         """
         import pandas as pd
 
-        from cvtinfer.calibrate import card_path, file_sha256
+        from cvtinfer.calibration.build import card_path, file_sha256
 
         path = Path(path)
         if not path.exists():
@@ -165,7 +165,7 @@ class Library:
 
     @classmethod
     def _for_scene(cls, scene_path: str, *, build: bool, progress: bool) -> "Library":
-        from cvtinfer.calibrate import calibrate, load_scene, protocol_hash
+        from cvtinfer.calibration.build import calibrate, load_scene, protocol_hash
 
         template = load_scene(scene_path)
         key = protocol_hash(template)
@@ -197,8 +197,8 @@ class Library:
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the table (CSV) and the card (JSON, with the new checksum), both atomically."""
-        from cvtinfer._atomic import atomic_path
-        from cvtinfer.calibrate import card_path, file_sha256, write_card
+        from cvtinfer.io.atomic import atomic_path
+        from cvtinfer.calibration.build import card_path, file_sha256, write_card
 
         path = Path(path)
         with atomic_path(path) as tmp:
@@ -221,8 +221,8 @@ class Library:
         return t.reset_index(drop=True)
 
     def model(self, *, condition_on_e: bool = False):
-        """The fitted :class:`~cvtinfer.inference.FittedModel` (fitted once, then cached)."""
-        from cvtinfer.inference import fit_model
+        """The fitted :class:`~cvtinfer.inference.model.FittedModel` (fitted once, then cached)."""
+        from cvtinfer.inference.model import fit_model
 
         if condition_on_e not in self._models:
             inf = self.card.get("inference", {})
@@ -242,7 +242,7 @@ class Library:
         dict
             The card's ``inference`` block (method, k, features, calibrations, CV accuracy).
         """
-        from cvtinfer.inference import calibrate_intervals, cross_validate, select_features, summarize_errors
+        from cvtinfer.inference.model import calibrate_intervals, cross_validate, select_features, summarize_errors
 
         inf = dict(self.card.get("inference", {}))
         inf["method"] = method or inf.get("method", "knn")
@@ -275,7 +275,7 @@ class Library:
         Parameters
         ----------
         observables : mapping
-            ``cvtinfer.observables.measure`` output for the image.
+            ``cvtinfer.observables.summary.measure`` output for the image.
         reference_area : float, optional
             Mean unstretched cell area (µm²) from a control. With ``pixel_size`` it pins the
             stretch, ``e = sqrt(A_mean / A_ref) - 1``, for scenes whose images are taken stretched
@@ -369,7 +369,7 @@ class Library:
         # The classifier and the p0_eff regression are fitted separately; where they disagree
         # about which side of 3.81 the tissue lies, or p0_eff's interval straddles it, the phase
         # is not settled by the image, whatever p_solid says.
-        from cvtinfer.inference import P_RIGIDITY
+        from cvtinfer.inference.model import P_RIGIDITY
 
         pe = res["p0_eff"]
         straddles = pe["low"] < P_RIGIDITY < pe["high"]

@@ -1,4 +1,4 @@
-"""Segmentation: any :class:`~cvtinfer.imageio.ImageInput` -> label image.
+"""Segmentation: any :class:`~cvtinfer.io.images.ImageInput` -> label image.
 
 :func:`segment` dispatches on the image kind:
 
@@ -15,8 +15,8 @@
 Examples
 --------
 >>> import numpy as np
->>> from cvtinfer.imageio import ImageInput
->>> from cvtinfer.segmentation import segment
+>>> from cvtinfer.io.images import ImageInput
+>>> from cvtinfer.front.segmentation import segment
 >>> sk = np.zeros((30, 30), bool); sk[10, :] = sk[:, 15] = True
 >>> lab = segment(ImageInput.from_array(sk.astype(np.uint8) * 255, kind="skeleton"))
 >>> int(lab.max())
@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from cvtinfer.errors import InputError
-from cvtinfer.imageio import ImageInput
+from cvtinfer.io.images import ImageInput
 
 __all__ = ["segment", "segment_raw", "labels_from_skeleton", "clean_labels", "estimate_cell_diameter",
            "junction_sigma"]
@@ -43,7 +43,7 @@ def segment(img: ImageInput | np.ndarray, *, cell_diameter: float | None = None,
     Parameters
     ----------
     img : ImageInput or (H, W) ndarray
-        From :func:`cvtinfer.imageio.read_image`; a bare array is wrapped with
+        From :func:`cvtinfer.io.images.read_image`; a bare array is wrapped with
         ``kind="auto"``.
     cell_diameter : float, optional
         Typical cell diameter in pixels (raw images only). ``None``: estimate it.
@@ -385,9 +385,9 @@ def segment_raw(image: np.ndarray, *, cell_diameter: float | None = None, seed_s
     info : dict
         ``cell_diameter``, ``cell_diameter_estimated``, ``ridge_sigma``, ``seeds``,
         ``tiny_merged``, ``huge_removed``, and ``vertex_exclusion`` (``0.5 + ridge_sigma``,
-        to pass to :func:`cvtinfer.labels.network_from_labels`).
+        to pass to :func:`cvtinfer.front.labels.network_from_labels`).
     """
-    from cvtinfer._seg_kernels import watershed_levels
+    from cvtinfer.front._seg_kernels import watershed_levels
 
     img = np.asarray(image, dtype=np.float32)
     estimated = cell_diameter is None

@@ -363,7 +363,7 @@ def voronoi_of_centroids(points: Any, *, box: Any = None, what: str = "network")
     Examples
     --------
     >>> import numpy as np
-    >>> from cvtinfer.cvt import voronoi_of_centroids
+    >>> from cvtinfer.observables.cvt import voronoi_of_centroids
     >>> g = np.stack(np.meshgrid(np.arange(4) + 0.5, np.arange(4) + 0.5), -1).reshape(-1, 2)
     >>> vor = voronoi_of_centroids(g, box=[4, 4])
     >>> area, centroid, polar = vor.region_moments()
@@ -462,7 +462,7 @@ def delta_cvt(net: Any, *, used: Any = None, centroids: Any = None, area: Any = 
 
     Parameters
     ----------
-    net : cvtinfer.network.Network
+    net : cvtinfer.geometry.network.Network
     used : (C,) array_like of bool, optional
         Cells with trustworthy geometry (complete, simple, non-zero area); default: every cell
         that is not flagged ``border``. Only used cells are generators of the Voronoi diagram's
@@ -680,15 +680,15 @@ def cell_polar_moment(net: Any) -> np.ndarray:
 
     Parameters
     ----------
-    net : cvtinfer.network.Network
+    net : cvtinfer.geometry.network.Network
 
     Returns
     -------
     (C,) ndarray
         NaN for zero-area cells; meaningless for self-intersecting cells (flag those first
-        with :func:`cvtinfer.polygon.polygon_is_simple`).
+        with :func:`cvtinfer.geometry.polygon.polygon_is_simple`).
     """
-    from cvtinfer.polygon import polygon_moments, ring_coordinates
+    from cvtinfer.geometry.polygon import polygon_moments, ring_coordinates
 
     return polygon_moments(ring_coordinates(net), np.asarray(net.cell_offsets))[2]
 
@@ -698,7 +698,7 @@ def quantizer_energy(net: Any, *, cells: Any = None, normalize: bool = True, pol
 
     Parameters
     ----------
-    net : cvtinfer.network.Network
+    net : cvtinfer.geometry.network.Network
     cells : (C,) array_like of bool, optional
         Cells to sum over (default all).
     normalize : bool, default True
@@ -851,7 +851,7 @@ def eq_steepness(
 
 
 def voronoi_network(points: Any, *, box: Any = None) -> Any:
-    """The Voronoi tessellation of generators as a :class:`~cvtinfer.network.Network`.
+    """The Voronoi tessellation of generators as a :class:`~cvtinfer.geometry.network.Network`.
 
     Parameters
     ----------
@@ -866,7 +866,7 @@ def voronoi_network(points: Any, *, box: Any = None) -> Any:
     Network
         ``meta["generator"]`` lists, per cell, the index of its generator.
     """
-    from cvtinfer.network import Network
+    from cvtinfer.geometry.network import Network
 
     vor = voronoi_of_centroids(points, box=box)
     polys = vor.region_polygons()

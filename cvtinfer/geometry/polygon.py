@@ -1,6 +1,6 @@
 """Exact geometry of ragged polygon arrays: unwrapping, second moments, simplicity.
 
-Polygons are stored the way :class:`cvtinfer.network.Network` stores cells: one array of
+Polygons are stored the way :class:`cvtinfer.geometry.network.Network` stores cells: one array of
 vertex coordinates, concatenated cell after cell, and ``offsets`` (C+1,) marking where each
 cell starts. Every function here takes coordinates that are already *unwrapped* (each cell
 in one periodic image, see :func:`ring_coordinates`), so periodicity never appears below.
@@ -10,7 +10,7 @@ All formulas are exact for simple polygons (Green's theorem); nothing is sampled
 Examples
 --------
 >>> import numpy as np
->>> from cvtinfer.polygon import polygon_moments, polygon_is_simple
+>>> from cvtinfer.geometry.polygon import polygon_moments, polygon_is_simple
 >>> square = np.array([[0., 0.], [1., 0.], [1., 1.], [0., 1.]])
 >>> area, centroid, polar = polygon_moments(square, np.array([0, 4]))
 >>> float(area[0]), centroid[0].tolist(), round(float(polar[0]), 12)   # J = (1 + 1) / 12
@@ -52,7 +52,7 @@ def ring_coordinates(net: Any) -> np.ndarray:
 
     Parameters
     ----------
-    net : cvtinfer.network.Network
+    net : cvtinfer.geometry.network.Network
         Consecutive vertices of a cell are joined by their minimum-image vector
         (``net.edge_vectors``), so a cell that crosses the periodic box comes out in one piece.
 

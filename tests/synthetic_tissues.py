@@ -2,7 +2,7 @@
 
 A centroidal-ish Voronoi tessellation of random seeds is rasterised by nearest-seed
 assignment of pixel centres, so the exact polygons are the Voronoi cells of the seeds
-(pixel (r, c) centre at x = c, y = r). Independent of :mod:`cvtinfer.render`, which is
+(pixel (r, c) centre at x = c, y = r). Independent of :mod:`cvtinfer.front.render`, which is
 owned elsewhere; this module only needs numpy/scipy.
 """
 

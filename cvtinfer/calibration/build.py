@@ -34,7 +34,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from cvtinfer._atomic import atomic_path
+from cvtinfer.io.atomic import atomic_path
 from cvtinfer.errors import InputError, LibraryError
 
 __all__ = [
@@ -268,7 +268,7 @@ def make_jobs(template, p0s: Iterable[float], es: Iterable[float], seeds: int | 
 
 def _measure_views(net, views: Sequence[View], measure_seed: int) -> list[dict]:
     """Observables of one tissue in every view; image views go through ``analyze`` like a user's image."""
-    from cvtinfer.observables import measure
+    from cvtinfer.observables.summary import measure
 
     rows = []
     for i, v in enumerate(views):
@@ -276,7 +276,7 @@ def _measure_views(net, views: Sequence[View], measure_seed: int) -> list[dict]:
             obs = measure(net)
         else:
             from cvtinfer.pipeline import analyze
-            from cvtinfer.render import render_network
+            from cvtinfer.front.render import render_network
 
             rendered = render_network(net, cell_diameter_px=v.cell_diameter_px, junction_width_px=v.junction_width_px,
                                       blur_px=v.blur_px, snr=v.snr, seed=(measure_seed + i) % (2**63))
@@ -307,7 +307,7 @@ def run_job(job: Mapping[str, Any]) -> dict:
 
     from cvtinfer import __version__
     from cvtinfer.errors import CvtinferError
-    from cvtinfer.network import Network
+    from cvtinfer.geometry.network import Network
 
     t0 = time.process_time()
     p0, e, s = job["key"]

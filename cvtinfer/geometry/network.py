@@ -24,7 +24,7 @@ inside the observables.
 Examples
 --------
 >>> import numpy as np
->>> from cvtinfer.network import Network
+>>> from cvtinfer.geometry.network import Network
 >>> square = [[0, 0], [1, 0], [1, 1], [0, 1]]
 >>> net = Network.from_polygons([square])
 >>> float(net.cell_area()[0]), float(net.cell_perimeter()[0])
@@ -41,7 +41,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from cvtinfer._atomic import atomic_path
+from cvtinfer.io.atomic import atomic_path
 from cvtinfer.errors import InputError, NetworkError
 
 __all__ = ["Network", "load_network"]

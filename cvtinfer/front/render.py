@@ -1,6 +1,6 @@
 """Ground truth: draw a polygon network as a synthetic junction micrograph.
 
-:func:`render_network` turns a :class:`~cvtinfer.network.Network` (periodic or open) into
+:func:`render_network` turns a :class:`~cvtinfer.geometry.network.Network` (periodic or open) into
 
 * ``image`` -- a float32 junction stain: every junction a bright line of width
   ``junction_width_px`` blurred by a Gaussian of s.d. ``blur_px``, with a per-junction
@@ -44,7 +44,7 @@ from typing import Sequence
 import numpy as np
 
 from cvtinfer.errors import InputError
-from cvtinfer.network import Network
+from cvtinfer.geometry.network import Network
 
 __all__ = ["Rendered", "render_network", "voronoi_network"]
 
@@ -234,7 +234,7 @@ def render_network(
 
     Examples
     --------
-    >>> from cvtinfer.render import render_network, voronoi_network
+    >>> from cvtinfer.front.render import render_network, voronoi_network
     >>> r = render_network(voronoi_network(64, seed=1, lloyd=5), cell_diameter_px=16, seed=2)
     >>> r.image.dtype.name, int(r.labels.max()) == r.network.n_cells
     ('float32', True)
@@ -257,7 +257,7 @@ def render_network(
         raise ValueError(f"noise must be 'gaussian' or 'poisson', got {noise!r}")
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
 
-    from cvtinfer import _render_kernels as K
+    from cvtinfer.front import _render_kernels as K
 
     area = net.cell_area()
     mean_area = float(np.mean(area))
@@ -318,7 +318,7 @@ def render_network(
     if net.border.any():
         border |= net.border[src[keep]]
     meta = {
-        "renderer": "cvtinfer.render",
+        "renderer": "cvtinfer.front.render",
         "scale": scale,
         "window": list(win),
         "cell_diameter_px": cell_diameter_px,

@@ -1,7 +1,7 @@
-"""Numba kernels of the label-image -> network step (private; see :mod:`cvtinfer.labels`).
+"""Numba kernels of the label-image -> network step (private; see :mod:`cvtinfer.front.labels`).
 
 The kernels trust their inputs: C-contiguous int32 arrays, shapes as documented. The
-public wrappers in :mod:`cvtinfer.labels` validate and coerce.
+public wrappers in :mod:`cvtinfer.front.labels` validate and coerce.
 """
 
 from __future__ import annotations

@@ -18,7 +18,7 @@ that starts with the file name.
 Examples
 --------
 >>> import numpy as np, tifffile, tempfile, os
->>> from cvtinfer.imageio import read_image
+>>> from cvtinfer.io.images import read_image
 >>> lab = np.repeat(np.repeat(np.arange(1, 17, dtype=np.uint16).reshape(4, 4), 8, 0), 8, 1)
 >>> path = os.path.join(tempfile.mkdtemp(), "cells.tif")
 >>> tifffile.imwrite(path, lab)

@@ -1,0 +1,1 @@
+"""Building calibration libraries: grids of simulated tissues measured like images."""

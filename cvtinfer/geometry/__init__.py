@@ -1,0 +1,1 @@
+"""Geometry shared by images and simulations: polygons, the periodic box, the polygon network."""

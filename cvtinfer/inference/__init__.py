@@ -1,0 +1,1 @@
+"""Inference from a calibration library: the library, its model card, the fitted model."""

@@ -1,0 +1,1 @@
+"""Files in and out: image readers, atomic writes, the analysis output set."""

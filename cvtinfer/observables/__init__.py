@@ -1,0 +1,1 @@
+"""Observables of a polygon network: shape index statistics, side numbers, Delta_CVT, E_q."""
