@@ -1,15 +1,8 @@
 """From a junction image (or a network file) to observables and an inference, in one call.
 
-:func:`analyze` is what ``cvtinfer analyze`` runs for each file::
-
-    file ──read_image──► raw stain | label image | skeleton   (cvtinfer.io.images)
-         ──segment────► label image, 0 = junction/background     (cvtinfer.front.segmentation)
-         ──network_from_labels──► open Network in pixels, border cells flagged
-         ──measure / cell_table──► observables, per-cell table
-         ──Library.infer──► e, p0, p0_eff, phase (optional)
-
-A network ``.npz`` (the format of ``DESIGN.md``) skips the image steps; its kind is
-``"network"``.
+:func:`analyze` is what ``cvtinfer analyze`` runs for each file: the front end
+(:func:`cvtinfer.front.measurement.measure_image`: image → labels → network → observables), then
+the inference of a calibration library (:meth:`cvtinfer.inference.library.Library.infer`).
 """
 
 from __future__ import annotations
@@ -22,13 +15,11 @@ from typing import Any
 
 import numpy as np
 
-from cvtinfer.errors import CvtinferError, InputError, NetworkError
+from cvtinfer.errors import InputError
+from cvtinfer.front.measurement import KINDS, measure_image
 from cvtinfer.geometry.network import Network
 
 __all__ = ["AnalysisResult", "analyze", "KINDS"]
-
-#: Values of ``kind`` that :func:`analyze` accepts.
-KINDS = ("auto", "raw", "labels", "skeleton", "network")
 
 
 @dataclass(frozen=True, eq=False)
@@ -146,26 +137,6 @@ class AnalysisResult:
         return save_analysis(self, out_dir, stem=stem, plot=plot)
 
 
-def _is_network_file(path: Path) -> bool:
-    if path.suffix.lower() != ".npz" or not path.is_file():
-        return False
-    import zipfile
-
-    try:
-        with zipfile.ZipFile(path) as z:
-            return "vertices.npy" in z.namelist()
-    except (zipfile.BadZipFile, OSError):
-        return False
-
-
-def _with_path(exc: CvtinferError, where: str) -> CvtinferError:
-    """The same error, naming the file if it does not yet."""
-    if exc.path is not None:
-        return exc
-    new = type(exc)(exc.message, path=where)
-    return new
-
-
 def analyze(
     path: str | os.PathLike | np.ndarray | Network,
     *,
@@ -226,102 +197,37 @@ def analyze(
     >>> res.kind, res.observables["n_cells"] == int((~r.network.border).sum())
     ('network', True)
     """
-    if kind not in KINDS:
-        raise InputError(f"unknown kind {kind!r}; expected one of {', '.join(KINDS)}")
-    for name, value in (("pixel_size", pixel_size), ("cell_diameter", cell_diameter), ("reference_area", reference_area)):
-        if value is not None and not (np.isfinite(float(value)) and float(value) > 0):
-            raise InputError(f"{name} must be a positive number, got {value!r}")
-
-    info: dict[str, Any] = {}
-    image = labels = None
-    if isinstance(path, Network):
-        where, net, kind_out, reason = "<network>", path, "network", "given a Network"
-    elif isinstance(path, np.ndarray):
-        where = "<array>"
-        from cvtinfer.io.images import ImageInput
-
-        img = ImageInput.from_array(path, kind="auto" if kind in ("auto", "network") else kind)
-        kind_out, reason, image, info = img.kind, img.reason, img.data, dict(img.info)
-        net, labels = _network_from_image(img, where, cell_diameter, info)
-    else:
-        p = Path(path)
-        where = os.fspath(p)
-        if kind == "network" or (kind == "auto" and _is_network_file(p)):
-            from cvtinfer.geometry.network import load_network
-
-            net = load_network(p)
-            kind_out, reason = "network", "a network .npz file (vertices, cell_vertices, cell_offsets)"
-        else:
-            from cvtinfer.io.images import read_image
-
-            img = read_image(p, kind=kind, channel=channel, project=project)
-            if img.path is not None:
-                info["file"] = os.fspath(img.path)
-            kind_out, reason, image = img.kind, img.reason or ("given" if kind != "auto" else ""), img.data
-            info.update(img.info)
-            net, labels = _network_from_image(img, where, cell_diameter, info)
-
-    if pixel_size is not None:
-        info["pixel_size_um"] = float(pixel_size)
-        if not isinstance(path, Network):  # never edit a caller's network
-            net.meta.setdefault("pixel_size_um", float(pixel_size))
-    if cell_diameter is not None:
-        info["cell_diameter_px"] = float(cell_diameter)
-
-    from cvtinfer.observables.summary import cell_table, measure
-
-    try:
-        observables = dict(measure(net))
-        cells = cell_table(net)
-    except CvtinferError as exc:
-        raise _with_path(exc, where) from None
-    if int(observables.get("n_cells", 0) or 0) == 0:
-        raise InputError(
-            f"no complete cell to measure ({net.n_cells} segmented, all cut by the image edge or touching "
-            "background); check --kind and --cell-diameter",
-            path=where,
-        )
-    if pixel_size is not None and "area" in cells:
-        cells["area_um2"] = cells["area"] * float(pixel_size) ** 2
-        cells["perimeter_um"] = cells["perimeter"] * float(pixel_size)
-
-    if "mean_area" not in observables and "area" in cells:
-        # The mean area (px², or network units) of the cells in the statistics: what
-        # --reference-area compares with, so `lib.infer(result.observables, ...)` can use it too.
-        used = cells["used"].to_numpy(bool) if "used" in cells else ~cells["border"].to_numpy(bool)
-        areas = cells["area"].to_numpy(float)[used]
-        if np.isfinite(areas).any():
-            observables = dict(observables, mean_area=float(np.nanmean(areas)))
-
+    if reference_area is not None and not (np.isfinite(float(reference_area)) and float(reference_area) > 0):
+        raise InputError(f"reference_area must be a positive number, got {reference_area!r}")
+    m = measure_image(path, kind=kind, channel=channel, project=project, pixel_size=pixel_size,
+                      cell_diameter=cell_diameter)
     inference = None
     if infer:
-        if library is not None and hasattr(library, "infer"):
-            lib = library
-        else:
-            lib = _load_library(library if library is not None else scene)
-        inference = dict(lib.infer(observables, reference_area=reference_area, pixel_size=pixel_size))
-
-    return AnalysisResult(
-        input=where,
-        kind=kind_out,
-        kind_reason=reason,
-        observables=observables,
-        inference=inference,
-        cells=cells,
-        network=net,
-        labels=labels,
-        image=image,
-        info=info,
-    )
+        lib = library if library is not None and hasattr(library, "infer") else load_library(
+            library if library is not None else scene)
+        inference = dict(lib.infer(m.observables, reference_area=reference_area, pixel_size=pixel_size))
+    return AnalysisResult(input=m.input, kind=m.kind, kind_reason=m.kind_reason, observables=m.observables,
+                          inference=inference, cells=m.cells, network=m.network, labels=m.labels, image=m.image,
+                          info=m.info)
 
 
-def _load_library(source: Any) -> Any:
-    """A library by name or path; shipped ones are loaded (and their model fitted) once per
-    process, since they cannot change while it runs and a refit costs about a second per call."""
+def load_library(source: Any, *, build: bool = False, progress: bool = True) -> Any:
+    """The library a scene name, scene file or library file stands for.
+
+    Shipped libraries are loaded once per process (they cannot change while it runs); a scene
+    TOML is looked up (or, with ``build=True``, built) by :func:`cvtinfer.calibration.on_demand.library_for_scene`.
+    """
     from cvtinfer.inference.library import Library
 
     if isinstance(source, str) and source in Library.available():
         return _shipped_library(source)
+    if os.fspath(source).endswith(".toml"):
+        found = Library.find_for_scene(source)
+        if found is not None:
+            return _shipped_library(found.name) if found.name in Library.available() else found
+        from cvtinfer.calibration.on_demand import library_for_scene
+
+        return library_for_scene(os.fspath(source), build=build, progress=progress)
     return Library.load(source)
 
 
@@ -330,24 +236,3 @@ def _shipped_library(name: str) -> Any:
     from cvtinfer.inference.library import Library
 
     return Library.load(name)
-
-
-def _network_from_image(img: Any, where: str, cell_diameter: float | None, info: dict):
-    """Labels and network of one image (an :class:`~cvtinfer.io.images.ImageInput`)."""
-    from cvtinfer.front.labels import network_from_labels
-    from cvtinfer.front.segmentation import segment
-
-    try:
-        labels, seg_info = segment(img, cell_diameter=cell_diameter, return_info=True)
-        info["segmentation"] = dict(seg_info)
-        # The segmenter says how far from a vertex its boundaries are unreliable (ridge blur).
-        excl = seg_info.get("vertex_exclusion")
-        net = network_from_labels(labels, path=where, **({} if excl is None else {"vertex_exclusion": excl}))
-        net.edge_cells  # builds (and so checks) the edge topology here, where the cause is known
-    except NetworkError as exc:
-        # The regions did not form a tiling of polygons: most often the wrong --kind was forced.
-        raise InputError(f"its {img.kind} do not form a network of cells ({exc.message}); "
-                         f"check --kind (the image was read as {img.kind})", path=where) from None
-    except CvtinferError as exc:
-        raise _with_path(exc, where) from None
-    return net, labels

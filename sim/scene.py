@@ -255,6 +255,19 @@ class Scene:
         phases = tuple(Phase.from_dict(p) for p in d.pop("phases", ()))
         return cls(phases=phases, **d)
 
+    def protocol_hash(self) -> str:
+        """Hash of the protocol alone: the scene without its ``p0``, ``e``, seed and the effect
+        parameters that follow them (a library's cache key: one library serves every grid point)."""
+        d = self.to_dict()
+        for k in ("p0", "e", "seed"):
+            d.pop(k, None)
+        for ph in d.get("phases", ()):
+            for eff in ph.get("effects", ()):
+                eff.pop("e", None)
+                eff.pop("p0_final", None)
+        blob = json.dumps(d, sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
     def hash(self) -> str:
         """Stable hex digest (SHA-256) of the canonical scene content, for caching."""
         blob = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"),

@@ -27,8 +27,10 @@ from typing import Any, Mapping
 import numpy as np
 
 from cvtinfer.errors import InputError, LibraryError
+from cvtinfer.inference.card import card_path, file_sha256, write_card
+from cvtinfer.io.atomic import atomic_path
 
-__all__ = ["Library", "cache_dir", "DEFAULT_GRID"]
+__all__ = ["Library", "cache_dir", "shipped_card", "scene_cache_path", "DEFAULT_GRID", "missing_scene_library"]
 
 #: Grid of a library built on demand for a scene TOML (see ``docs/library.md``).
 DEFAULT_GRID = {"p0": "3.7:4.7:0.1", "e": "0:0.5:0.1", "seeds": 2}
@@ -46,6 +48,15 @@ def _models_dir():
     from importlib.resources import files
 
     return files("cvtinfer.models")
+
+
+def shipped_card(name: str) -> dict:
+    """The model card of a shipped library (``{}`` if it cannot be read)."""
+    try:
+        card = json.loads((_models_dir() / f"{name}.json").read_text())
+    except (OSError, ValueError):
+        return {}
+    return card if isinstance(card, dict) else {}
 
 
 class Library:
@@ -81,7 +92,7 @@ class Library:
         return sorted(p.name[:-4] for p in _models_dir().iterdir() if p.name.endswith(".csv"))
 
     @classmethod
-    def load(cls, source: str | os.PathLike = "static", *, build: bool = False, progress: bool = True) -> "Library":
+    def load(cls, source: str | os.PathLike = "static") -> "Library":
         """Load a shipped library by name, a library CSV, or the library of a scene TOML.
 
         Parameters
@@ -89,22 +100,28 @@ class Library:
         source : str or os.PathLike
             A shipped name (see :meth:`available`), a path to a library ``.csv`` (its card
             ``.json`` beside it is read if present), or a scene ``.toml``: its library is looked
-            up in :func:`cache_dir` by the scene's protocol hash.
-        build : bool
-            For a scene TOML without a cached library: build it now (minutes, with a progress
-            bar) instead of raising.
-        progress : bool
-            Progress bar while building.
+            up by the scene's protocol hash among the shipped libraries, then in :func:`cache_dir`
+            (:func:`cvtinfer.calibration.on_demand.library_for_scene` builds one that is missing).
 
         Raises
         ------
         LibraryError
             Unknown name (listing the valid ones), a CSV whose checksum disagrees with its card,
             or a scene without a built library (giving the command that builds it).
+
+        Examples
+        --------
+        >>> Library.load("no-such-library")
+        Traceback (most recent call last):
+        ...
+        cvtinfer.errors.LibraryError: no shipped library 'no-such-library'; valid names: cyclic, quench, static; or pass a library .csv or a scene .toml
         """
         text = os.fspath(source)
         if text.endswith(".toml"):
-            return cls._for_scene(text, build=build, progress=progress)
+            found = cls.find_for_scene(text)
+            if found is None:
+                raise LibraryError(missing_scene_library(text), path=text)
+            return found
         names = cls.available()
         # A shipped name wins over a file or folder that happens to carry it in the working dir.
         if text not in names and (text.endswith(".csv") or os.sep in text or os.path.exists(text)):
@@ -123,6 +140,20 @@ class Library:
             return cls.read(path)
 
     @classmethod
+    def find_for_scene(cls, scene_path: str | os.PathLike) -> "Library | None":
+        """The library built from a scene file's protocol: a shipped one, else one in :func:`cache_dir`.
+
+        Returns ``None`` when there is none (build it with ``cvtinfer calibrate``).
+        """
+        scene = _read_scene(scene_path)
+        key = scene.protocol_hash()
+        for name in cls.available():
+            if shipped_card(name).get("protocol_hash") == key:
+                return cls.load(name)
+        target = scene_cache_path(scene)
+        return cls.read(target) if target.exists() else None
+
+    @classmethod
     def read(cls, path: str | os.PathLike, *, verify: bool = True) -> "Library":
         """Read a library CSV and the card next to it; check the card's checksum.
 
@@ -132,8 +163,6 @@ class Library:
             If the file is missing, not a library table, or its SHA-256 disagrees with the card.
         """
         import pandas as pd
-
-        from cvtinfer.calibration.build import card_path, file_sha256
 
         path = Path(path)
         if not path.exists():
@@ -163,43 +192,8 @@ class Library:
             raise LibraryError(f"not a library table: lacks column(s) {', '.join(missing)}", path=path)
         return cls(table, card, name=card.get("name", path.stem))
 
-    @classmethod
-    def _for_scene(cls, scene_path: str, *, build: bool, progress: bool) -> "Library":
-        from cvtinfer.calibration.build import calibrate, load_scene, protocol_hash
-
-        template = load_scene(scene_path)
-        key = protocol_hash(template)
-        for name in cls.available():  # a shipped library built from this very protocol
-            card = _models_dir() / f"{name}.json"
-            try:
-                shipped_key = json.loads(card.read_text()).get("protocol_hash")
-            except (OSError, ValueError):
-                continue
-            if shipped_key == key:
-                return cls.load(name)
-        target = cache_dir() / f"{template.name}-{key}.csv"
-        if target.exists():
-            return cls.read(target)
-        if not build:
-            g = DEFAULT_GRID
-            raise LibraryError(
-                f"no library built yet for scene {template.name!r} (protocol {key}); build it with "
-                f"`cvtinfer calibrate --scene {scene_path} --p0 {g['p0']} --e {g['e']} --seeds {g['seeds']} "
-                f"--out {target}`",
-                path=scene_path,
-            )
-        calibrate(template, target, p0=DEFAULT_GRID["p0"], e=DEFAULT_GRID["e"], seeds=DEFAULT_GRID["seeds"],
-                  progress=progress, resume=True)
-        lib = cls.read(target)
-        lib.finalize_card()
-        lib.save(target)
-        return lib
-
     def save(self, path: str | os.PathLike) -> Path:
         """Write the table (CSV) and the card (JSON, with the new checksum), both atomically."""
-        from cvtinfer.io.atomic import atomic_path
-        from cvtinfer.calibration.build import card_path, file_sha256, write_card
-
         path = Path(path)
         with atomic_path(path) as tmp:
             self.table.to_csv(tmp, index=False)
@@ -381,6 +375,29 @@ class Library:
                          f"the transition at {P_RIGIDITY}")
         out["note"] = "; ".join(notes) if notes else "all quantities identified by the image's geometry"
         return out
+
+
+def scene_cache_path(scene) -> Path:
+    """Where the library of a :class:`sim.Scene`'s protocol is cached."""
+    return cache_dir() / f"{scene.name}-{scene.protocol_hash()}.csv"
+
+
+def _read_scene(path: str | os.PathLike):
+    import sim
+
+    try:
+        return sim.Scene.from_toml(path)
+    except sim.SceneError as exc:
+        raise LibraryError(str(exc)) from None
+
+
+def missing_scene_library(scene_path: str) -> str:
+    """The error message for a scene file whose library has not been built (with the command to build it)."""
+    g = DEFAULT_GRID
+    scene = _read_scene(scene_path)
+    return (f"no library built yet for scene {scene.name!r} (protocol {scene.protocol_hash()}); build it with "
+            f"`cvtinfer calibrate --scene {scene_path} --p0 {g['p0']} --e {g['e']} --seeds {g['seeds']} "
+            f"--out {scene_cache_path(scene)}`")
 
 
 def _features(inf: Mapping[str, Any], condition_on_e: bool):

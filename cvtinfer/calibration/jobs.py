@@ -1,0 +1,139 @@
+"""One job per grid point: simulate the scene there and measure the tissue in every view."""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import asdict
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from cvtinfer.calibration.grid import derive_seed
+from cvtinfer.calibration.views import DEFAULT_VIEWS, View, measure_views
+from cvtinfer.errors import LibraryError
+
+__all__ = ["load_scene", "scene_at", "protocol_hash", "effective_stretch", "make_jobs", "run_job"]
+
+
+def load_scene(scene: Any, **overrides):
+    """A template :class:`sim.Scene` from a built-in name, a TOML path or a Scene.
+
+    Parameters
+    ----------
+    scene : str, os.PathLike or sim.Scene
+        ``"static"`` (any name of ``sim.scenes.NAMES``), a path to a scene TOML, or a Scene.
+    **overrides
+        Built-in scenes only: keyword overrides of ``sim.scenes.get`` (``n_cells``, steps ...).
+
+    Raises
+    ------
+    LibraryError
+        Unknown scene name (listing the valid ones), or overrides given with a TOML scene.
+    """
+    import sim
+
+    if isinstance(scene, sim.Scene):
+        if overrides:
+            raise LibraryError("overrides apply to built-in scene names only, not to a Scene object")
+        return scene
+    text = os.fspath(scene)
+    if text in sim.scenes.NAMES:
+        try:
+            return sim.scenes.get(text, p0=4.0, e=0.0, seed=0, **overrides)
+        except sim.SceneError as exc:
+            raise LibraryError(str(exc)) from None
+    if text.endswith(".toml") or os.path.exists(text):
+        if overrides:
+            raise LibraryError(f"{text}: overrides apply to built-in scene names only; edit the TOML instead")
+        try:
+            return sim.Scene.from_toml(text)
+        except sim.SceneError as exc:
+            raise LibraryError(str(exc)) from None
+    raise LibraryError(f"unknown scene {text!r}; valid scenes: {', '.join(sim.scenes.NAMES)}, or a scene TOML file")
+
+
+def scene_at(template, p0: float, e: float, seed: int):
+    """The template scene at grid point ``(p0, e)`` with simulator seed ``seed``.
+
+    Uses :func:`sim.scenes.retarget`: every stretch effect takes the grid ``e`` (``sqrt(1 + e) - 1``
+    in a scene named ``static_surrogate``) and a quench's ``p0_final`` becomes ``p0 / (1 + e)``.
+    """
+    import sim
+
+    return sim.scenes.retarget(template, p0=float(p0), e=float(e), seed=int(seed))
+
+
+def protocol_hash(template) -> str:
+    """Hash of a scene's protocol, independent of its p0, e and seed (the library's cache key)."""
+    return template.protocol_hash()
+
+
+def effective_stretch(scene_name: str, e: float) -> float:
+    """The stretch that sets ``p0_eff = p0 / (1 + e_eff)`` under a scene's protocol.
+
+    ``static``: ``e``. ``cyclic`` and ``static_surrogate``: the fast-cycle average
+    ``sqrt(1 + e) - 1`` (the paper's time average ``e/2`` differs by < 1.5 % in ``1 + e_eff`` for
+    ``e <= 0.5``). ``quench``: ``e`` (p0 is lowered to ``p0 / (1 + e)``). ``none``: 0.
+    """
+    if scene_name == "none":
+        return 0.0
+    if scene_name in ("cyclic", "static_surrogate"):
+        return math.sqrt(1.0 + e) - 1.0
+    return float(e)
+
+
+def make_jobs(template, p0s: Iterable[float], es: Iterable[float], seeds: int | Sequence[int],
+              *, views: Sequence[View] = DEFAULT_VIEWS) -> list[dict]:
+    """The job specs (plain dicts, picklable) of a grid, in canonical order (p0, e, seed)."""
+    proto = protocol_hash(template)
+    seed_list = list(range(int(seeds))) if isinstance(seeds, (int, np.integer)) else [int(s) for s in seeds]
+    jobs = []
+    for p0 in p0s:
+        for e in es:
+            for s in seed_list:
+                sim_seed = derive_seed(proto, p0, e, s)
+                jobs.append({
+                    "key": [round(float(p0), 10), round(float(e), 10), int(s)],
+                    "scene": scene_at(template, p0, e, sim_seed).to_dict(),
+                    "scene_name": template.name,
+                    "protocol": proto,
+                    "views": [asdict(v) for v in views],
+                    "measure_seed": derive_seed(proto + "/measure", p0, e, s),
+                })
+    return jobs
+
+
+def run_job(job: Mapping[str, Any]) -> dict:
+    """Simulate and measure one grid point (runs in a worker process).
+
+    Returns
+    -------
+    dict
+        ``{"key": [p0, e, seed], "rows": [...], "cpu_s": float}`` or, when the simulation or
+        a measurement fails, ``{"key": ..., "rows": [], "error": "..."}``.
+    """
+    import sim
+
+    from cvtinfer import __version__
+    from cvtinfer.errors import CvtinferError
+    from cvtinfer.geometry.network import Network
+
+    t0 = time.process_time()
+    p0, e, s = job["key"]
+    scene = sim.Scene.from_dict(job["scene"])
+    try:
+        tissue = sim.simulate(scene)
+        net = Network.from_tissue(tissue)
+        rows = measure_views(net, [View(**v) for v in job["views"]], job["measure_seed"])
+    except (sim.SimulationError, CvtinferError) as exc:
+        return {"key": job["key"], "rows": [], "error": f"{type(exc).__name__}: {exc}",
+                "cpu_s": time.process_time() - t0}
+    e_eff = effective_stretch(job["scene_name"], e)
+    base = {"scene": job["scene_name"], "p0": p0, "e": e, "seed": s, "e_eff": e_eff,
+            "p0_eff": p0 / (1.0 + e_eff), "sim_seed": scene.seed, "n_cells_sim": scene.n_cells}
+    tail = {"version": __version__, "sim_version": sim.__version__, "scene_hash": scene.hash(),
+            "protocol_hash": job["protocol"]}
+    out = [{**base, **r, **tail} for r in rows]
+    return {"key": job["key"], "rows": out, "cpu_s": time.process_time() - t0}

@@ -1,0 +1,224 @@
+"""The front end as one step: an image (or network file) to its polygon network and observables.
+
+::
+
+    file ──read_image──► raw stain | label image | skeleton   (cvtinfer.io.images)
+         ──segment────► label image, 0 = junction/background     (cvtinfer.front.segmentation)
+         ──network_from_labels──► open Network in pixels, border cells flagged
+         ──measure / cell_table──► observables, per-cell table
+
+A network ``.npz`` (the format of ``DESIGN.md``) skips the image steps; its kind is
+``"network"``. No calibration library is involved: :func:`cvtinfer.pipeline.analyze` adds the
+inference, and library building (:mod:`cvtinfer.calibration`) measures its rendered tissues here.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cvtinfer.errors import CvtinferError, InputError, NetworkError
+from cvtinfer.geometry.network import Network
+
+__all__ = ["Measurement", "measure_image", "KINDS"]
+
+#: Values of ``kind`` that :func:`measure_image` accepts.
+KINDS = ("auto", "raw", "labels", "skeleton", "network")
+
+
+@dataclass(frozen=True, eq=False)
+class Measurement:
+    """What the front end found for one input.
+
+    Attributes
+    ----------
+    input : str
+        The file analysed (``"<array>"`` for in-memory input).
+    kind : {"raw", "labels", "skeleton", "network"}
+        What the input was taken to be.
+    kind_reason : str
+        Why (auto-detection's reason, or "given").
+    observables : dict
+        Tissue-level observables of :func:`cvtinfer.observables.summary.measure` (border cells left out).
+    cells : pandas.DataFrame
+        Per-cell table (:func:`cvtinfer.observables.summary.cell_table`), in pixels (and µm with a
+        pixel size: ``area_um2``, ``perimeter_um``).
+    network : Network
+        The polygon network (pixel coordinates for images).
+    labels : (H, W) ndarray of int or None
+        The label image the network came from (``None`` for network input).
+    image : (H, W) ndarray or None
+        The plane that was analysed (raw intensities, label image or skeleton mask).
+    info : dict
+        Reading provenance (dtype, axes, channel, projection, notes) and parameters.
+    """
+
+    input: str
+    kind: str
+    kind_reason: str
+    observables: dict
+    cells: Any
+    network: Network
+    labels: np.ndarray | None = None
+    image: np.ndarray | None = None
+    info: dict = field(default_factory=dict)
+
+
+def _is_network_file(path: Path) -> bool:
+    if path.suffix.lower() != ".npz" or not path.is_file():
+        return False
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as z:
+            return "vertices.npy" in z.namelist()
+    except (zipfile.BadZipFile, OSError):
+        return False
+
+
+def _with_path(exc: CvtinferError, where: str) -> CvtinferError:
+    """The same error, naming the file if it does not yet."""
+    if exc.path is not None:
+        return exc
+    new = type(exc)(exc.message, path=where)
+    return new
+
+
+def measure_image(
+    path: str | os.PathLike | np.ndarray | Network,
+    *,
+    kind: str = "auto",
+    channel: int | None = None,
+    project: str = "max",
+    pixel_size: float | None = None,
+    cell_diameter: float | None = None,
+) -> Measurement:
+    """Segment a junction image and measure its network (the front end, no library).
+
+    Parameters
+    ----------
+    path : str, os.PathLike, ndarray or Network
+        An image file (TIFF, PNG, ``.npy``; label image, skeleton or raw stain), a Tissue
+        Analyzer folder, a network ``.npz``, a 2-D array or a :class:`Network`.
+    kind : {"auto", "raw", "labels", "skeleton", "network"}, default "auto"
+        What the image shows; ``"auto"`` detects it and says why in ``kind_reason``.
+    channel : int, optional
+        Junction channel of a multi-channel image (default: detected).
+    project : {"max", "mean", "none"}, default "max"
+        How to reduce a z-stack to one plane.
+    pixel_size : float, optional
+        µm per pixel; adds µm columns to the cell table.
+    cell_diameter : float, optional
+        Typical cell diameter in pixels, the one segmentation knob most users need.
+
+    Returns
+    -------
+    Measurement
+
+    Raises
+    ------
+    InputError
+        Unreadable or degenerate input (the message starts with the file name).
+
+    Examples
+    --------
+    >>> from cvtinfer.front.render import render_network, voronoi_network
+    >>> r = render_network(voronoi_network(64, seed=1, lloyd=20), cell_diameter_px=20, seed=0)
+    >>> res = measure_image(r.network)
+    >>> res.kind, res.observables["n_cells"] == int((~r.network.border).sum())
+    ('network', True)
+    """
+    if kind not in KINDS:
+        raise InputError(f"unknown kind {kind!r}; expected one of {', '.join(KINDS)}")
+    for name, value in (("pixel_size", pixel_size), ("cell_diameter", cell_diameter)):
+        if value is not None and not (np.isfinite(float(value)) and float(value) > 0):
+            raise InputError(f"{name} must be a positive number, got {value!r}")
+
+    info: dict[str, Any] = {}
+    image = labels = None
+    if isinstance(path, Network):
+        where, net, kind_out, reason = "<network>", path, "network", "given a Network"
+    elif isinstance(path, np.ndarray):
+        where = "<array>"
+        from cvtinfer.io.images import ImageInput
+
+        img = ImageInput.from_array(path, kind="auto" if kind in ("auto", "network") else kind)
+        kind_out, reason, image, info = img.kind, img.reason, img.data, dict(img.info)
+        net, labels = _network_from_image(img, where, cell_diameter, info)
+    else:
+        p = Path(path)
+        where = os.fspath(p)
+        if kind == "network" or (kind == "auto" and _is_network_file(p)):
+            from cvtinfer.geometry.network import load_network
+
+            net = load_network(p)
+            kind_out, reason = "network", "a network .npz file (vertices, cell_vertices, cell_offsets)"
+        else:
+            from cvtinfer.io.images import read_image
+
+            img = read_image(p, kind=kind, channel=channel, project=project)
+            if img.path is not None:
+                info["file"] = os.fspath(img.path)
+            kind_out, reason, image = img.kind, img.reason or ("given" if kind != "auto" else ""), img.data
+            info.update(img.info)
+            net, labels = _network_from_image(img, where, cell_diameter, info)
+
+    if pixel_size is not None:
+        info["pixel_size_um"] = float(pixel_size)
+        if not isinstance(path, Network):  # never edit a caller's network
+            net.meta.setdefault("pixel_size_um", float(pixel_size))
+    if cell_diameter is not None:
+        info["cell_diameter_px"] = float(cell_diameter)
+
+    from cvtinfer.observables.summary import cell_table, measure
+
+    try:
+        observables = dict(measure(net))
+        cells = cell_table(net)
+    except CvtinferError as exc:
+        raise _with_path(exc, where) from None
+    if int(observables.get("n_cells", 0) or 0) == 0:
+        raise InputError(
+            f"no complete cell to measure ({net.n_cells} segmented, all cut by the image edge or touching "
+            "background); check --kind and --cell-diameter",
+            path=where,
+        )
+    if pixel_size is not None and "area" in cells:
+        cells["area_um2"] = cells["area"] * float(pixel_size) ** 2
+        cells["perimeter_um"] = cells["perimeter"] * float(pixel_size)
+
+    if "mean_area" not in observables and "area" in cells:
+        # The mean area (px², or network units) of the cells in the statistics: what
+        # --reference-area compares with, so `lib.infer(result.observables, ...)` can use it too.
+        used = cells["used"].to_numpy(bool) if "used" in cells else ~cells["border"].to_numpy(bool)
+        areas = cells["area"].to_numpy(float)[used]
+        if np.isfinite(areas).any():
+            observables = dict(observables, mean_area=float(np.nanmean(areas)))
+
+    return Measurement(input=where, kind=kind_out, kind_reason=reason, observables=observables, cells=cells,
+                       network=net, labels=labels, image=image, info=info)
+
+
+def _network_from_image(img: Any, where: str, cell_diameter: float | None, info: dict):
+    """Labels and network of one image (an :class:`~cvtinfer.io.images.ImageInput`)."""
+    from cvtinfer.front.labels import network_from_labels
+    from cvtinfer.front.segmentation import segment
+
+    try:
+        labels, seg_info = segment(img, cell_diameter=cell_diameter, return_info=True)
+        info["segmentation"] = dict(seg_info)
+        # The segmenter says how far from a vertex its boundaries are unreliable (ridge blur).
+        excl = seg_info.get("vertex_exclusion")
+        net = network_from_labels(labels, path=where, **({} if excl is None else {"vertex_exclusion": excl}))
+        net.edge_cells  # builds (and so checks) the edge topology here, where the cause is known
+    except NetworkError as exc:
+        # The regions did not form a tiling of polygons: most often the wrong --kind was forced.
+        raise InputError(f"its {img.kind} do not form a network of cells ({exc.message}); "
+                         f"check --kind (the image was read as {img.kind})", path=where) from None
+    except CvtinferError as exc:
+        raise _with_path(exc, where) from None
+    return net, labels
