@@ -17,7 +17,7 @@ could not be repaired, 5 too many crossing repairs in one step, 6 energy above `
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from .jit import njit
 
 OK = 0
 NONFINITE = 1

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from sim.jit import njit
 
 
 @njit(cache=True)

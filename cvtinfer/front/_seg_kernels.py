@@ -7,7 +7,7 @@ public wrappers in :mod:`cvtinfer.front.labels` validate and coerce.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from sim.jit import njit
 
 # Direction d: 0 = +col (right), 1 = +row (down), 2 = -col (left), 3 = -row (up).
 _DI = np.array([0, 1, 0, -1], dtype=np.int64)
