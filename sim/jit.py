@@ -10,7 +10,7 @@ the same process keeps numba's own default.
 Examples
 --------
 >>> from sim.jit import njit
->>> @njit(cache=True)
+>>> @njit  # in a module file, ``@njit(cache=True)`` caches it under cache_root()
 ... def twice(x):
 ...     return 2 * x
 >>> twice(21)
