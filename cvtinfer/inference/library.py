@@ -84,6 +84,7 @@ class Library:
         self.card = dict(card or {})
         self.name = name or self.card.get("name") or "library"
         self._models: dict[bool, Any] = {}
+        self.path: Path | None = None  # the CSV it was read from (tree files live beside it)
 
     # -- loading ----------------------------------------------------------------------------
     @staticmethod
@@ -190,17 +191,37 @@ class Library:
         missing = [c for c in ("p0", "e", "p0_eff", "seed") if c not in table]
         if missing:
             raise LibraryError(f"not a library table: lacks column(s) {', '.join(missing)}", path=path)
-        return cls(table, card, name=card.get("name", path.stem))
+        lib = cls(table, card, name=card.get("name", path.stem))
+        lib.path = path
+        return lib
 
     def save(self, path: str | os.PathLike) -> Path:
-        """Write the table (CSV) and the card (JSON, with the new checksum), both atomically."""
+        """Write the table (CSV), the card (JSON, with the new checksum) and the fitted trees
+        (``<stem>.plain.trees.npz``, ``<stem>.e_known.trees.npz``), each atomically."""
         path = Path(path)
         with atomic_path(path) as tmp:
             self.table.to_csv(tmp, index=False)
         self.card["csv_sha256"] = file_sha256(path)
         self.card.setdefault("name", path.stem)
         write_card(card_path(path), self.card)
+        self.path = path
+        self.save_trees()
         return path
+
+    def save_trees(self) -> list[Path]:
+        """Write the fitted trees of both models (plain and conditioned on e) beside the library's
+        CSV, so that no later process fits them (nothing to write for ``method="knn"``)."""
+        from cvtinfer.inference.store import write_trees
+
+        if self.path is None:
+            raise LibraryError("this library was not read from or saved to a file; save() it first")
+        written = []
+        if self.card.get("inference", {}).get("method", "knn") != "knn":
+            for condition_on_e in (False, True):
+                trees = self.model(condition_on_e=condition_on_e).trees()
+                key, places = self._tree_files(self.training_table, self._fit_settings(condition_on_e))
+                written.append(write_trees(places[0], trees, key))
+        return written
 
     # -- the model --------------------------------------------------------------------------
     @property
@@ -215,18 +236,58 @@ class Library:
         return t.reset_index(drop=True)
 
     def model(self, *, condition_on_e: bool = False):
-        """The fitted :class:`~cvtinfer.inference.model.FittedModel` (fitted once, then cached)."""
+        """The :class:`~cvtinfer.inference.model.FittedModel` (built once per library object).
+
+        Its trees are read from the library's tree file (beside the CSV, else in the user cache)
+        when one matches this table and these settings; only otherwise are they fitted, and then
+        written to the user cache, so no later process fits them again.
+        """
         from cvtinfer.inference.model import fit_model
 
         if condition_on_e not in self._models:
             inf = self.card.get("inference", {})
             suffix = "_e_known" if condition_on_e else ""
-            self._models[condition_on_e] = fit_model(
-                self.training_table, method=inf.get("method", "knn"), k=int(inf.get("k", 10)),
-                features=_features(inf, condition_on_e), calibration=inf.get("calibration" + suffix),
-                condition_on_e=condition_on_e, weights=inf.get("weights" + suffix),
-            )
+            settings = self._fit_settings(condition_on_e)
+            table = self.training_table
+            trees = self._stored_trees(table, settings) if settings["method"] != "knn" else None
+            model = fit_model(table, **settings, calibration=inf.get("calibration" + suffix),
+                              weights=inf.get("weights" + suffix), trees=trees)
+            if trees is None and model.trees():
+                self._store_trees(table, settings, model.trees())
+            self._models[condition_on_e] = model
         return self._models[condition_on_e]
+
+    def _fit_settings(self, condition_on_e: bool) -> dict:
+        inf = self.card.get("inference", {})
+        return dict(method=inf.get("method", "knn"), k=int(inf.get("k", 10)),
+                    features=_features(inf, condition_on_e), condition_on_e=condition_on_e)
+
+    def _tree_files(self, table, settings) -> tuple[str, list[Path]]:
+        from cvtinfer.inference.store import fingerprint, tree_cache_dir
+
+        key = fingerprint(table, settings)
+        tag = "e_known" if settings["condition_on_e"] else "plain"
+        places = [self.path.with_name(f"{self.path.stem}.{tag}.trees.npz")] if self.path is not None else []
+        return key, places + [tree_cache_dir() / f"{key}.trees.npz"]
+
+    def _stored_trees(self, table, settings):
+        from cvtinfer.inference.store import read_trees
+
+        key, places = self._tree_files(table, settings)
+        for place in places:
+            trees = read_trees(place, key)
+            if trees is not None:
+                return trees
+        return None
+
+    def _store_trees(self, table, settings, trees) -> None:
+        from cvtinfer.inference.store import write_trees
+
+        key, places = self._tree_files(table, settings)
+        try:
+            write_trees(places[-1], trees, key)
+        except OSError:  # an unwritable cache only costs the next process a refit
+            pass
 
     def finalize_card(self, *, method: str | None = None, k: int | None = None) -> dict:
         """Fit, calibrate the intervals and cross-validate; store all of it in the card.

@@ -142,12 +142,25 @@ class Standardizer:
         return np.where(np.isfinite(Z), Z, 0.0)
 
 
+class _Index:
+    """Exact k-nearest-neighbour queries on a fixed set of rows (a k-d tree; milliseconds to build)."""
+
+    def __init__(self, rows: np.ndarray, k: int):
+        from scipy.spatial import cKDTree
+
+        self.k = min(int(k), len(rows))
+        self.tree = cKDTree(np.ascontiguousarray(rows, dtype=np.float64))
+
+    def query(self, Z: np.ndarray, k: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Distances and indices, both (N, k), nearest first."""
+        k = self.k if k is None else min(int(k), self.tree.n)
+        dist, idx = self.tree.query(np.atleast_2d(Z), k=k)
+        return dist.reshape(len(np.atleast_2d(Z)), k), idx.reshape(len(np.atleast_2d(Z)), k)
+
+
 def _neighbours(Zlib: np.ndarray, Z: np.ndarray, k: int, *, exclude_self: bool = False):
     """Indices (N, k) and distances of the k nearest library rows to each row of Z."""
-    from sklearn.neighbors import NearestNeighbors
-
-    nn = NearestNeighbors(n_neighbors=min(k + int(exclude_self), len(Zlib))).fit(Zlib)
-    dist, idx = nn.kneighbors(Z)
+    dist, idx = _Index(Zlib, k + int(exclude_self)).query(Z)
     if exclude_self:
         dist, idx = dist[:, 1:], idx[:, 1:]
     return dist, idx
@@ -189,9 +202,9 @@ def _make_classifier(method: str, seed: int):
                                 random_state=seed)
 
 
-@dataclass
+@dataclass(frozen=True)
 class FittedModel:
-    """A model fitted on a library table; see :func:`fit_model`.
+    """A model fitted on a library table; built once by :func:`fit_model`, never changed after.
 
     Attributes
     ----------
@@ -201,12 +214,26 @@ class FittedModel:
         Regression method.
     k : int
         Neighbours used for the kNN regressor and for the interval normaliser.
+    standardizer : Standardizer
+    Z : (N, F) ndarray
+        The library's standardised features.
+    Y : dict of target -> (N,) ndarray
+    solid : (N,) ndarray of float
+        1 where the library tissue is solid (``p0_eff < P_RIGIDITY``).
+    ranges : dict
+        ``{target: (min, max)}`` over the library; intervals are clipped to them.
     calibration : dict
         ``{"q": {target: float}, "sigma_floor": {target: float}, "distance_q99": float}``: the
         conformal quantiles, the normaliser floors and the 99th percentile of the library's
         leave-one-out nearest-neighbour distance (JSON-serialisable; stored in model cards).
-    ranges : dict
-        ``{target: (min, max)}`` over the library; intervals are clipped to them.
+    feature_ranges : dict
+        ``{feature: (min, max)}`` over the library.
+    weights : dict of target -> (F,) ndarray
+        Feature weights of each target's neighbour metric (empty: the plain metric).
+    regressors : dict of target -> TreeEnsemble
+        Point regressors (empty for ``method="knn"``).
+    classifier : TreeEnsemble or None
+        P(solid) (None for ``method="knn"`` or a library on one side of the transition).
     """
 
     features: list[str]
@@ -217,22 +244,26 @@ class FittedModel:
     Y: dict[str, np.ndarray]
     solid: np.ndarray
     ranges: dict[str, tuple[float, float]]
-    calibration: dict[str, Any] = field(default_factory=dict)
+    calibration: dict[str, Any]
+    feature_ranges: dict[str, tuple[float, float]]
+    weights: dict[str, np.ndarray] = field(default_factory=dict)
     regressors: dict[str, Any] = field(default_factory=dict)
     classifier: Any = None
-    feature_ranges: dict[str, tuple[float, float]] = field(default_factory=dict)
-    weights: dict[str, np.ndarray] = field(default_factory=dict)
-    _index: dict[str, Any] = field(default_factory=dict, repr=False)
+    _index: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)  # k-d trees, built lazily
 
     def _nn(self, key: str, Z: np.ndarray):
         """Neighbours of standardised rows ``Z`` in the metric of ``key`` (a target, or "plain")."""
-        from sklearn.neighbors import NearestNeighbors
-
         w = self.weights.get(key) if key != "plain" else None
         if key not in self._index:
-            lib = self.Z if w is None else self.Z * w
-            self._index[key] = NearestNeighbors(n_neighbors=min(self.k, len(lib))).fit(lib)
-        return self._index[key].kneighbors(Z if w is None else Z * w)
+            self._index[key] = _Index(self.Z if w is None else self.Z * w, self.k)
+        return self._index[key].query(Z if w is None else Z * w)
+
+    def trees(self) -> dict[str, Any]:
+        """The fitted tree ensembles by name (``"e"``, ``"p0"``, ``"p0_eff"``, ``"solid"``)."""
+        out = dict(self.regressors)
+        if self.classifier is not None:
+            out["solid"] = self.classifier
+        return out
 
     # -- prediction -------------------------------------------------------------------------
     def _matrix(self, rows: pd.DataFrame | Mapping[str, Any]) -> np.ndarray:
@@ -260,7 +291,7 @@ class FittedModel:
             w = 1.0 / (dist + 1e-3)
             out["p_solid"] = (w * self.solid[idx]).sum(axis=1) / w.sum(axis=1)
         else:
-            out["p_solid"] = self.classifier.predict_proba(Z)[:, list(self.classifier.classes_).index(True)]
+            out["p_solid"] = self.classifier.predict(Z)
         return out
 
     def predict(self, rows: pd.DataFrame | Mapping[str, Any]) -> pd.DataFrame:
@@ -330,6 +361,7 @@ def fit_model(
     condition_on_e: bool = False,
     seed: int = 0,
     weights: Mapping[str, Sequence[float]] | None | bool = None,
+    trees: Mapping[str, Any] | None = None,
 ) -> FittedModel:
     """Fit the inference model on a library table.
 
@@ -356,6 +388,9 @@ def fit_model(
         Per-target feature weights of the neighbour metric (``{target: [w_1 ... w_F]}``, e.g.
         from a model card). ``None`` computes them (:func:`feature_weights`); ``False`` uses
         the plain standardised metric.
+    trees : mapping of name -> TreeEnsemble, optional
+        Already fitted regressors (``"e"``, ``"p0"``, ``"p0_eff"``) and classifier (``"solid"``),
+        e.g. read back from a library's stored model file: nothing is fitted then.
 
     Returns
     -------
@@ -392,29 +427,50 @@ def fit_model(
         std.scale[j] /= 5.0
     Y = {t: table[t].to_numpy(float) for t in TARGETS}
     solid = Y["p0_eff"] < P_RIGIDITY
-    model = FittedModel(
-        features=features, method=method, k=int(k), standardizer=std, Z=Z, Y=Y, solid=solid.astype(float),
-        ranges={t: (float(Y[t].min()), float(Y[t].max())) for t in TARGETS},
-        feature_ranges={f: (float(np.nanmin(X[:, j])), float(np.nanmax(X[:, j]))) for j, f in enumerate(features)},
-    )
+    if method not in METHODS:
+        raise LibraryError(f"unknown inference method {method!r}; expected one of {', '.join(METHODS)}")
     if weights is None:
         weights = feature_weights(Z, Y, seed=seed)
-    if weights:
-        model.weights = {t: np.asarray(w, dtype=float) for t, w in weights.items()}
-        if any(w.shape != (len(features),) for w in model.weights.values()):
-            raise LibraryError(f"feature weights must have one entry per feature ({len(features)})")
-    if method != "knn":
-        for t in TARGETS:
-            model.regressors[t] = _make_regressor(method, seed).fit(Z, Y[t])
-        if 0 < solid.sum() < len(solid):
-            model.classifier = _make_classifier(method, seed).fit(Z, solid)
-    elif method not in METHODS:
-        raise LibraryError(f"unknown inference method {method!r}; expected one of {', '.join(METHODS)}")
+    weights = {t: np.asarray(w, dtype=float) for t, w in (weights or {}).items()}
+    if any(w.shape != (len(features),) for w in weights.values()):
+        raise LibraryError(f"feature weights must have one entry per feature ({len(features)})")
+    if method == "knn":
+        regressors, classifier = {}, None
+    elif trees is not None:
+        regressors = {t: trees[t] for t in TARGETS}
+        classifier = trees.get("solid")
+        if any(tr.n_features != len(features) for tr in trees.values()):
+            raise LibraryError(f"stored trees expect another number of features than {len(features)}")
+    else:
+        regressors, classifier = _fit_trees(Z, Y, solid, method=method, seed=seed)
     if calibration is None:
         calibration = calibrate_intervals(table, method=method, features=features, k=k,
                                           condition_on_e=condition_on_e, seed=seed)
-    model.calibration = dict(calibration)
-    return model
+    return FittedModel(
+        features=features, method=method, k=int(k), standardizer=std, Z=Z, Y=Y, solid=solid.astype(float),
+        ranges={t: (float(Y[t].min()), float(Y[t].max())) for t in TARGETS},
+        calibration=dict(calibration),
+        feature_ranges={f: (float(np.nanmin(X[:, j])), float(np.nanmax(X[:, j]))) for j, f in enumerate(features)},
+        weights=weights, regressors=regressors, classifier=classifier,
+    )
+
+
+def _fit_trees(Z: np.ndarray, Y: Mapping[str, np.ndarray], solid: np.ndarray, *, method: str, seed: int):
+    """Fit the point regressors and the phase classifier, exported as :class:`TreeEnsemble`.
+
+    The fit runs with one native thread: scikit-learn's OpenMP pool spin-waits when other
+    processes share the cores (a fit took 24-239 s instead of 1.3 s with one other busy process).
+    """
+    from threadpoolctl import threadpool_limits
+
+    from cvtinfer.inference.trees import export_estimator
+
+    with threadpool_limits(limits=1):
+        regressors = {t: export_estimator(_make_regressor(method, seed).fit(Z, Y[t])) for t in TARGETS}
+        classifier = None
+        if 0 < solid.sum() < len(solid):
+            classifier = export_estimator(_make_classifier(method, seed).fit(Z, solid))
+    return regressors, classifier
 
 
 def feature_weights(Z: np.ndarray, Y: Mapping[str, np.ndarray], *, seed: int = 0) -> dict[str, list[float]]:
