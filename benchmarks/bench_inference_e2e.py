@@ -55,7 +55,7 @@ def _one_image(args):
 def holdout_set(scene: str = "static", n: int = 120, *, p0_range=(3.7, 5.8), e_range=(0.0, 0.5), seed: int = 0,
                 workers: int = 2, overrides: dict | None = None, cache: bool = True) -> pd.DataFrame:
     """Observables of ``n`` held-out rendered raw images (cached under benchmarks/results/library)."""
-    from cvtinfer.calibration.build import effective_stretch
+    import sim
 
     path = RESULTS / f"holdout_{scene}_{n}_{seed}_p0-{p0_range[0]:g}-{p0_range[1]:g}.csv"
     if cache and path.exists() and not overrides:
@@ -72,7 +72,7 @@ def holdout_set(scene: str = "static", n: int = 120, *, p0_range=(3.7, 5.8), e_r
         rows = list(pool.map(_one_image, jobs))
     ok = [r for r in rows if "error" not in r]
     df = pd.DataFrame(ok)
-    df["e_eff"] = [effective_stretch(scene, e) for e in df["e"]]
+    df["e_eff"] = [sim.scenes.get(scene, p0=4.0, e=e).meaning().e_eff for e in df["e"]]  # from the effects
     df["p0_eff"] = df["p0"] / (1 + df["e_eff"])
     df["seed"] = df["i"]
     df.attrs["n_failed"] = len(rows) - len(ok)

@@ -22,7 +22,7 @@ import platform
 import time
 
 import sim
-from sim import _engine
+from sim.engine.run import Arrays, run
 from sim.scene import Phase, Scene
 
 #: process CPU time: the kernels are single-threaded, and on a shared, oversubscribed machine
@@ -31,13 +31,12 @@ CLOCK = time.process_time
 
 
 def _prepared(n=256, p0=3.9, seed=1):
-    state, _ = _engine.run(sim.scenes.none(p0=p0, seed=seed, n_cells=n))
+    state, _ = run(sim.scenes.none(p0=p0, seed=seed, n_cells=n))
     return state
 
 
 def _copy(state):
-    st = _engine.State(state.pos.copy(), state.tissue({}).cells(), state.box.copy())
-    return st
+    return Arrays(state.pos, state.tissue({}).cells(), state.box)
 
 
 def time_phase(state, phase: Phase, p0=3.9, n=256, repeat=3) -> float:
@@ -47,7 +46,7 @@ def time_phase(state, phase: Phase, p0=3.9, n=256, repeat=3) -> float:
     for _ in range(repeat):
         st = _copy(state)
         t0 = CLOCK()
-        _engine.run(scene, state=st)
+        run(scene, state=st)
         best = min(best, CLOCK() - t0)
     return best / phase.steps * 1e6
 

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 import sim
-from sim import _engine
+from sim.engine.run import Arrays, run
 
 OUT = Path(__file__).resolve().parent / "results" / "sim"
 
@@ -34,7 +34,7 @@ def main(argv=None):
         for seed in range(args.seeds):
             scene = sim.scenes.none(p0=p0, seed=seed, t1_threshold=thr, t1_length=2 * thr)
             try:
-                state, _ = _engine.run(scene, repair=False)
+                state, _ = run(scene, repair=False)
                 t = state.tissue({})
                 bad.append(len(sim.mechanics.self_intersecting(t)))
                 inv.append(int(np.sum(t.cell_areas() <= 0)))

@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 import sim
-from sim import _engine
+from sim.engine.run import Arrays, run
 from sim.scene import Phase, Scene
 
 OUT = Path(__file__).resolve().parent / "results" / "sim"
@@ -28,9 +28,9 @@ def per_step(state, phase, n, repeat=3):
     scene = Scene(name="bench", p0=3.9, n_cells=n, phases=(phase,))
     best = float("inf")
     for _ in range(repeat):
-        st = _engine.State(state.pos.copy(), state.tissue({}).cells(), state.box.copy())
+        st = Arrays(state.pos, state.tissue({}).cells(), state.box)
         t0 = CLOCK()
-        _engine.run(scene, state=st)
+        run(scene, state=st)
         best = min(best, CLOCK() - t0)
     return best / phase.steps * 1e6
 
@@ -43,7 +43,7 @@ def main(argv=None):
     sizes = [int(x) for x in args.sizes.split(",")]
     rows = []
     for n in sizes:
-        state, _ = _engine.run(sim.scenes.none(p0=3.9, seed=1, n_cells=n, prep_motility_steps=1000,
+        state, _ = run(sim.scenes.none(p0=3.9, seed=1, n_cells=n, prep_motility_steps=1000,
                                                prep_relax_steps=500))
         steps = max(200, int(args.work / n))
         el = per_step(state, Phase("elastic", steps, 1.0), n)

@@ -2,6 +2,11 @@
 
 Light to import: numba kernels are compiled/loaded on the first :func:`simulate` call.
 
+Layout: :mod:`sim.scene` (scenes and phases), :mod:`sim.effects` (one module per effect),
+:mod:`sim.meaning` (what a scene means for inference), :mod:`sim.scenes` (the built-in scenes),
+:mod:`sim.box` (the periodic box), :mod:`sim.engine` (kernels, generated phase loops, driver),
+:mod:`sim.mechanics` (energy, forces, T1s on a tissue, for checks), :mod:`sim.tissue` (the output).
+
 Examples
 --------
 >>> import sim
@@ -12,15 +17,15 @@ Examples
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
-
+from ._version import __version__
 from . import effects, mechanics, scenes  # noqa: E402
-from .effects import CyclicStretch, Motility, Noise, Quench, StaticStretch  # noqa: E402
+from .box import Box  # noqa: E402
+from .effects import CyclicStretch, CyclicSurrogate, Motility, Noise, Quench, StaticStretch  # noqa: E402
 from .errors import SceneError, SimulationError  # noqa: E402
 from .scene import Phase, Scene  # noqa: E402
 from .tissue import Tissue  # noqa: E402
-from ._simulate import simulate  # noqa: E402
+from ._simulate import simulate, trajectory  # noqa: E402
 
-__all__ = ["simulate", "Scene", "Phase", "Tissue", "scenes", "effects", "SceneError",
-           "SimulationError", "mechanics", "Motility", "Noise", "StaticStretch", "CyclicStretch", "Quench",
-           "__version__"]
+__all__ = ["simulate", "trajectory", "Scene", "Phase", "Tissue", "Box", "scenes", "effects", "SceneError",
+           "SimulationError", "mechanics", "Motility", "Noise", "StaticStretch", "CyclicStretch", "CyclicSurrogate",
+           "Quench", "__version__"]

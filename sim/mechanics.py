@@ -14,51 +14,60 @@ __all__ = ["energy", "forces", "flip_edge", "flip_short_edges", "repair", "self_
 
 
 def _state(tissue: Tissue):
-    from ._engine import State
+    from .engine.run import Arrays
 
-    return State(np.array(tissue.vertices, dtype=np.float64), tissue.cells(),
-                 np.array(tissue.box, dtype=np.float64))
+    return Arrays.from_tissue(tissue)
 
 
-def energy(tissue: Tissue, p0: float, *, ka: float = 1.0, kp: float = 1.0,
-           a0: float = 1.0) -> float:
-    """Vertex-model energy ``E = Σ ka (A - a0)² + kp (P - p0 sqrt(a0))²`` (no 1/2).
+def _targets(st, p0, a0) -> tuple[np.ndarray, np.ndarray]:
+    """(C,) target areas and perimeters from scalar or per-cell ``p0`` and ``a0``."""
+    C = len(st.cn)
+    a0 = np.broadcast_to(np.asarray(a0, dtype=np.float64), (C,)).copy()
+    p0 = np.broadcast_to(np.asarray(p0, dtype=np.float64), (C,))
+    if not (np.all(np.isfinite(a0)) and np.all(a0 > 0) and np.all(np.isfinite(p0))):
+        raise ValueError("a0 must be positive and p0 finite (scalars or one value per cell)")
+    return a0, np.ascontiguousarray(p0 * np.sqrt(a0))
+
+
+def energy(tissue: Tissue, p0, *, ka: float = 1.0, kp: float = 1.0, a0=1.0) -> float:
+    """Vertex-model energy ``E = Σ_c ka (A_c - a0_c)² + kp (P_c - p0_c sqrt(a0_c))²`` (no 1/2).
 
     Parameters
     ----------
     tissue : Tissue
-    p0 : float
-        Target shape index.
-    ka, kp, a0 : float, optional
-        Moduli and preferred area.
+    p0 : float or (C,) array
+        Target shape index (one for all cells, or one per cell).
+    ka, kp : float, optional
+        Moduli.
+    a0 : float or (C,) array, optional
+        Preferred area (one for all cells, or one per cell).
 
     Returns
     -------
     float
     """
-    from . import _kernels as K
+    from .engine import kernels as K
 
     st = _state(tissue)
-    return float(K.energy_only(st.pos, st.cv, st.cn, st.box, float(ka), float(kp), float(a0),
-                               float(p0) * np.sqrt(a0)))
+    a0v, P0 = _targets(st, p0, a0)
+    return float(K.energy_only(st.pos, st.cv, st.cn, st.box, float(ka), float(kp), a0v, P0))
 
 
-def forces(tissue: Tissue, p0: float, *, ka: float = 1.0, kp: float = 1.0,
-           a0: float = 1.0) -> np.ndarray:
-    """Analytic forces ``F = -∇E`` on every vertex.
+def forces(tissue: Tissue, p0, *, ka: float = 1.0, kp: float = 1.0, a0=1.0) -> np.ndarray:
+    """Analytic forces ``F = -∇E`` on every vertex (``p0``, ``a0`` as in :func:`energy`).
 
     Returns
     -------
     (V, 2) ndarray of float64
     """
-    from . import _kernels as K
+    from .engine import kernels as K
 
     st = _state(tissue)
     V, C = len(st.pos), len(st.cn)
+    a0v, P0 = _targets(st, p0, a0)
     F = np.zeros((V, 2))
-    K.geometry_forces(st.pos, st.cv, st.cn, st.box, float(ka), float(kp), float(a0),
-                      float(p0) * np.sqrt(a0), F, np.zeros(C), np.zeros(C),
-                      np.zeros(C, dtype=np.uint8), 0.0)
+    K.geometry_forces(st.pos, st.cv, st.cn, st.box, float(ka), float(kp), a0v, P0, F, np.zeros(C),
+                      np.zeros(C), np.zeros(C, dtype=np.uint8), 0.0)
     return F
 
 
@@ -71,7 +80,7 @@ def flip_edge(tissue: Tissue, i: int, j: int, *, new_length: float = 0.02) -> Ti
         If ``i``–``j`` is not an edge, or the T1 is refused (it would leave a cell with fewer
         than three sides).
     """
-    from . import _kernels as K
+    from .engine import kernels as K
 
     st = _state(tissue)
     for c in range(len(st.cn)):
@@ -96,7 +105,7 @@ def flip_short_edges(tissue: Tissue, threshold: float, *,
     tissue : Tissue
     n_flipped, n_refused : int
     """
-    from . import _kernels as K
+    from .engine import kernels as K
 
     new_length = 2.0 * threshold if new_length is None else new_length
     st = _state(tissue)
@@ -118,7 +127,7 @@ def repair(tissue: Tissue, *, new_length: float = 0.02) -> tuple[Tissue, int]:
     ValueError
         If some cell could not be untangled.
     """
-    from . import _kernels as K
+    from .engine import kernels as K
 
     st = _state(tissue)
     C = len(st.cn)
@@ -127,11 +136,12 @@ def repair(tissue: Tissue, *, new_length: float = 0.02) -> tuple[Tissue, int]:
     area = np.zeros(C)
     perim = np.zeros(C)
     flags = np.zeros(C, dtype=np.uint8)
-    energy, _ = K.geometry_forces(st.pos, st.cv, st.cn, st.box, 1.0, 1.0, 1.0, 1.0, force, area,
+    ones = np.ones(C)
+    energy, _ = K.geometry_forces(st.pos, st.cv, st.cn, st.box, 1.0, 1.0, ones, ones, force, area,
                                   perim, flags, 0.0)
     flags[:] |= 1  # check every cell, not only the non-convex ones
-    K.repair_loop(st.pos, st.cv, st.cn, st.vc, st.box, force, area, perim, flags, 1.0, 1.0, 1.0,
-                  1.0, 0.0, float(new_length), st.counters, st.info, 10 ** 9, energy)
+    K.repair_loop(st.pos, st.cv, st.cn, st.vc, st.box, force, area, perim, flags, 1.0, 1.0, ones,
+                  ones, 0.0, float(new_length), st.counters, st.info, 10 ** 9, energy)
     if st.info[0]:
         raise ValueError(f"cell {int(st.info[2])} could not be untangled")
     return st.tissue(dict(tissue.meta)), int(st.counters[K.C_REPAIR])

@@ -40,8 +40,8 @@ import math
 import os
 from dataclasses import dataclass, field, fields
 
-from .effects import (CyclicStretch, Motility, Noise, Quench, StaticStretch, effect_from_dict,
-                      effect_to_dict, _check_number)
+from .effects import EFFECT_KINDS, Effect, effect_from_dict
+from .effects.base import check_number as _check_number
 from .errors import SceneError
 
 try:  # Python >= 3.11
@@ -52,7 +52,9 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10 needs the tomli ba
 __all__ = ["Phase", "Scene", "STARTS"]
 
 STARTS = ("honeycomb", "voronoi")
-SCENE_FORMAT = 1
+SCENE_FORMAT = 2
+#: scene file formats that can be read (1: before tissue effects)
+READABLE_FORMATS = (1, 2)
 
 
 @dataclass(frozen=True)
@@ -84,21 +86,30 @@ class Phase:
         _check_number(f"phase {self.name!r}", "zeta", self.zeta, lo=0.0, lo_open=True)
         object.__setattr__(self, "zeta", float(self.zeta))
         effects = tuple(self.effects)
-        kinds = [getattr(e, "kind", None) for e in effects]
-        for e, k in zip(effects, kinds):
-            if not isinstance(e, (Motility, Noise, StaticStretch, CyclicStretch, Quench)):
-                raise SceneError(f"phase {self.name!r}: {e!r} is not an effect from sim.effects")
+        for e in effects:
+            if not isinstance(e, Effect) or type(e) not in EFFECT_KINDS.values():
+                raise SceneError(f"phase {self.name!r}: {e!r} is not an effect of sim.effects")
+            if e.scope != "phase":
+                raise SceneError(f"phase {self.name!r}: {e.kind!r} is a property of the tissue; list it in "
+                                 f"the scene's tissue effects, not in a phase")
+        kinds = [e.kind for e in effects]
         if len(set(kinds)) != len(kinds):
             raise SceneError(f"phase {self.name!r}: an effect kind is listed twice: {kinds}")
-        if "static_stretch" in kinds and "cyclic_stretch" in kinds:
-            raise SceneError(f"phase {self.name!r}: static and cyclic stretch cannot be combined")
-        cyc = self.effect("cyclic_stretch", effects)
-        if cyc is not None and self.steps % cyc.period_steps:
-            raise SceneError(
-                f"phase {self.name!r}: cyclic stretch must run a whole number of periods so that "
-                f"it ends unstretched; steps={self.steps} is not a multiple of "
-                f"period_steps={cyc.period_steps}")
+        groups = [e.group for e in effects if e.group is not None]
+        for g in set(groups):
+            if groups.count(g) > 1:
+                same = [e.kind for e in effects if e.group == g]
+                raise SceneError(f"phase {self.name!r}: {' and '.join(same)} cannot be combined (one {g} per phase)")
+        for e in effects:
+            e.validate(self)
         object.__setattr__(self, "effects", effects)
+
+    def replace(self, **changes) -> "Phase":
+        """A copy with some fields changed (errors as :class:`SceneError`)."""
+        try:
+            return dataclasses.replace(self, **changes)
+        except TypeError as exc:
+            raise SceneError(str(exc)) from None
 
     def effect(self, kind: str, _effects=None):
         """The effect of this ``kind`` in the phase, or None."""
@@ -107,17 +118,10 @@ class Phase:
                 return e
         return None
 
-    @property
-    def is_active(self) -> bool:
-        """True when the phase needs random numbers (motility or noise)."""
-        mot = self.effect("motility")
-        noi = self.effect("noise")
-        return (mot is not None and mot.v0 > 0) or (noi is not None and noi.temperature > 0)
-
     def to_dict(self) -> dict:
         """Plain, JSON-able dict of the phase (effects as ``{"kind": ..., ...}`` dicts)."""
         return {"name": self.name, "steps": self.steps, "zeta": self.zeta,
-                "effects": [effect_to_dict(e) for e in self.effects]}
+                "effects": [e.to_dict() for e in self.effects]}
 
     @classmethod
     def from_dict(cls, d: dict) -> "Phase":
@@ -167,6 +171,12 @@ class Scene:
         Length of the new edge created by a T1 (must exceed ``t1_threshold``).
     phases : tuple of Phase
         The protocol, run in order.
+    tissue : tuple of Effect
+        Properties of the cells that hold in every phase (per-cell target areas or shapes ...:
+        effects whose ``scope`` is ``"tissue"``).
+
+    The ``name`` and the phase names are labels: they enter neither :meth:`hash` nor
+    :meth:`protocol_hash`, and no meaning is read from them (see :meth:`meaning`).
     """
 
     name: str
@@ -182,6 +192,7 @@ class Scene:
     t1_threshold: float = 0.01
     t1_length: float = 0.02
     phases: tuple = field(default=())
+    tissue: tuple = field(default=())
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
@@ -210,6 +221,16 @@ class Scene:
         if len(set(names)) != len(names):
             raise SceneError(f"phase names must be unique, got {names}")
         object.__setattr__(self, "phases", phases)
+        tissue = tuple(self.tissue)
+        for e in tissue:
+            if not isinstance(e, Effect) or type(e) not in EFFECT_KINDS.values():
+                raise SceneError(f"scene.tissue must hold effects of sim.effects, got {e!r}")
+            if e.scope != "tissue":
+                raise SceneError(f"{e.kind!r} acts in a phase; list it in a phase's effects, not in the tissue")
+        kinds = [e.kind for e in tissue]
+        if len(set(kinds)) != len(kinds):
+            raise SceneError(f"scene.tissue lists an effect kind twice: {kinds}")
+        object.__setattr__(self, "tissue", tissue)
 
     # ------------------------------------------------------------------ derived
     @property
@@ -217,16 +238,11 @@ class Scene:
         """Total number of steps over all phases."""
         return sum(p.steps for p in self.phases)
 
-    @property
-    def has_motility(self) -> bool:  # noqa: D401
-        """True when some phase with steps draws random numbers (motility or noise)."""
-        return any(p.is_active and p.steps > 0 for p in self.phases)
-
     def replace(self, **changes) -> "Scene":
         """A copy with some fields changed (``dataclasses.replace``; errors as SceneError).
 
         The phases are kept as they are: changing ``p0`` or ``e`` here does not change a
-        stretch or quench effect. Use :func:`sim.scenes.retarget` for another ``(p0, e)``.
+        stretch or quench effect. Use :meth:`retarget` for another ``(p0, e)``.
         """
         try:
             return dataclasses.replace(self, **changes)
@@ -234,17 +250,59 @@ class Scene:
             raise SceneError(str(exc)) from None
 
     # ------------------------------------------------------------------ (de)serialisation
+    def retarget(self, *, p0: float | None = None, e: float | None = None, seed: int | None = None) -> "Scene":
+        """The same protocol at another grid point ``(p0, e)`` (and/or seed).
+
+        Unlike :meth:`replace`, which only changes the recorded values, every effect that follows
+        the grid takes the new point (:meth:`sim.effects.base.Effect.retarget`): a stretch takes
+        ``e``, a quench ``p0_final = p0 / (1 + e)``.
+
+        Examples
+        --------
+        >>> import sim
+        >>> s = sim.scenes.quench(p0=4.0, e=0.25).retarget(p0=4.4, e=0.1)
+        >>> round(s.phases[-1].effect("quench").p0_final, 6), s.p0, s.e
+        (4.0, 4.4, 0.1)
+        """
+        p0 = self.p0 if p0 is None else p0
+        e = self.e if e is None else e
+        seed = self.seed if seed is None else seed
+        if isinstance(e, bool) or not isinstance(e, (int, float)) or not e > -1.0:
+            raise SceneError(f"e must be a number > -1, got {e!r}")
+        phases = tuple(dataclasses.replace(ph, effects=tuple(eff.retarget(p0, e) for eff in ph.effects))
+                       for ph in self.phases)
+        tissue = tuple(eff.retarget(p0, e) for eff in self.tissue)
+        return self.replace(p0=p0, e=e, seed=seed, phases=phases, tissue=tissue)
+
+    def meaning(self):
+        """What the scene means for inference: effective stretch, measurement, area pinning.
+
+        Returns
+        -------
+        sim.meaning.Meaning
+        """
+        from .meaning import meaning
+
+        return meaning(self)
+
+    # ------------------------------------------------------------------ (de)serialisation
     def to_dict(self) -> dict:
         """Plain, JSON-able dict of the scene (the canonical content)."""
-        d = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "phases"}
+        d = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("phases", "tissue")}
         d["phases"] = [p.to_dict() for p in self.phases]
+        if self.tissue:
+            d["tissue"] = [e.to_dict() for e in self.tissue]
         return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "Scene":
         """Inverse of :meth:`to_dict`; unknown keys raise :class:`SceneError`."""
+        if not isinstance(d, dict):
+            raise SceneError(f"a scene must be a table of keys, got {type(d).__name__}")
         d = dict(d)
-        d.pop("format", None)
+        fmt = d.pop("format", SCENE_FORMAT)
+        if fmt not in READABLE_FORMATS:
+            raise SceneError(f"scene format {fmt!r} is not one this version reads ({', '.join(map(str, READABLE_FORMATS))})")
         known = {f.name for f in fields(cls)}
         extra = set(d) - known
         if extra:
@@ -252,27 +310,36 @@ class Scene:
                              f"valid: {', '.join(sorted(known))}")
         if "name" not in d or "p0" not in d:
             raise SceneError("scene: 'name' and 'p0' are required")
-        phases = tuple(Phase.from_dict(p) for p in d.pop("phases", ()))
-        return cls(phases=phases, **d)
+        phases = tuple(Phase.from_dict(p) for p in _table_list(d.pop("phases", ()), "phases"))
+        tissue = tuple(effect_from_dict(e) for e in _table_list(d.pop("tissue", ()), "tissue"))
+        try:
+            return cls(phases=phases, tissue=tissue, **d)
+        except TypeError as exc:
+            raise SceneError(f"scene: {exc}") from None
 
-    def protocol_hash(self) -> str:
-        """Hash of the protocol alone: the scene without its ``p0``, ``e``, seed and the effect
-        parameters that follow them (a library's cache key: one library serves every grid point)."""
+    def physics(self) -> dict:
+        """The canonical content without its labels (scene and phase names)."""
         d = self.to_dict()
-        for k in ("p0", "e", "seed"):
-            d.pop(k, None)
-        for ph in d.get("phases", ()):
-            for eff in ph.get("effects", ()):
-                eff.pop("e", None)
-                eff.pop("p0_final", None)
-        blob = json.dumps(d, sort_keys=True, separators=(",", ":"))
-        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+        d.pop("name", None)
+        for ph in d["phases"]:
+            ph.pop("name", None)
+        return d
 
     def hash(self) -> str:
-        """Stable hex digest (SHA-256) of the canonical scene content, for caching."""
-        blob = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"),
-                          allow_nan=False)
-        return hashlib.sha256(blob.encode()).hexdigest()
+        """Stable hex digest (SHA-256) of what is simulated (labels left out), for caching."""
+        return _digest(self.physics())
+
+    def protocol_hash(self) -> str:
+        """Hash of the protocol alone: :meth:`hash` without ``p0``, ``e``, the seed and the effect
+        fields that follow the grid point (a library's key: one library serves every grid point)."""
+        d = self.physics()
+        for k in ("p0", "e", "seed"):
+            d.pop(k, None)
+        for eff_list in [ph["effects"] for ph in d["phases"]] + [d.get("tissue", [])]:
+            for eff in eff_list:
+                for name in EFFECT_KINDS[eff["kind"]].grid_fields:
+                    eff.pop(name, None)
+        return _digest(d)[:16]
 
     def to_toml(self, path: str | os.PathLike | None = None) -> str:
         """Write the scene as TOML to ``path`` (if given) and return the text."""
@@ -280,7 +347,11 @@ class Scene:
         lines = [f"# cvtinfer vertex-model scene (sim), format {SCENE_FORMAT}",
                  f"format = {SCENE_FORMAT}"]
         for k, v in d.items():
-            if k != "phases":
+            if k not in ("phases", "tissue"):
+                lines.append(f"{k} = {_toml_value(v)}")
+        for eff in d.get("tissue", ()):
+            lines += ["", "[[tissue]]"]
+            for k, v in eff.items():
                 lines.append(f"{k} = {_toml_value(v)}")
         for p in d["phases"]:
             lines += ["", "[[phases]]"]
@@ -325,6 +396,17 @@ class Scene:
             return cls.from_dict(d)
         except SceneError as exc:
             raise SceneError(f"{os.fspath(path)}: {exc}") from None
+
+
+def _digest(d: dict) -> str:
+    blob = json.dumps(d, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def _table_list(value, what: str) -> list:
+    if not isinstance(value, (list, tuple)) or not all(isinstance(v, dict) for v in value):
+        raise SceneError(f"scene: {what!r} must be a list of tables")
+    return list(value)
 
 
 def _toml_value(v) -> str:

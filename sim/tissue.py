@@ -10,6 +10,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .box import Box
+
 __all__ = ["Tissue"]
 
 
@@ -26,8 +28,8 @@ class Tissue:
         when consecutive vertices are joined by the minimum-image vector).
     cell_offsets : (C + 1,) ndarray of int64
         Cell ``c`` is ``cell_vertices[cell_offsets[c]:cell_offsets[c + 1]]``.
-    box : (2,) ndarray of float64
-        Periodic box ``(Lx, Ly)``.
+    box : (2,) or (3,) ndarray of float64
+        Periodic box ``(Lx, Ly)``, or ``(Lx, Ly, xy)`` when tilted (:mod:`sim.box`).
     meta : dict
         JSON-able description (scene, p0, e, seed, start, scene hash, version, counts ...).
     """
@@ -48,12 +50,17 @@ class Tissue:
         o = self.cell_offsets
         return [self.cell_vertices[o[c]:o[c + 1]] for c in range(self.n_cells)]
 
+    @property
+    def space(self) -> Box:
+        """The periodic :class:`~sim.box.Box`."""
+        return Box.from_array(self.box)
+
     def cell_polygons(self) -> list[np.ndarray]:
         """Per-cell (n, 2) coordinates unwrapped by minimum-image steps from the first vertex."""
+        space = self.space
         out = []
         for idx in self.cells():
-            d = np.diff(self.vertices[np.r_[idx, idx[:1]]], axis=0)
-            d -= self.box * np.floor(d / self.box + 0.5)
+            d = space.minimum_image(np.diff(self.vertices[np.r_[idx, idx[:1]]], axis=0))
             xy = self.vertices[idx[0]] + np.concatenate([[[0.0, 0.0]], np.cumsum(d[:-1], 0)])
             out.append(xy)
         return out

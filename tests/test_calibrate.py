@@ -66,7 +66,7 @@ def test_scene_at_rebuilds_builtin_scenes_with_their_own_rules():
     s = scene_at(tpl, 4.0, 0.44, 5)
     ref = sim.scenes.get("static_surrogate", p0=4.0, e=0.44, seed=5, **TINY)
     assert s.hash() == ref.hash()
-    assert s.phases[-1].effects[0].e == pytest.approx(0.2)  # e_h = sqrt(1.44) - 1
+    assert s.phases[-1].effects[0].static_e == pytest.approx(0.2)  # e_h = sqrt(1.44) - 1
 
 
 def test_scene_at_sets_stretch_and_quench_in_a_toml_scene(tmp_path):
@@ -106,8 +106,9 @@ def test_table_has_one_row_per_tissue_and_view_with_truth_and_provenance(referen
     assert list(t[["p0", "e", "seed"]].itertuples(index=False, name=None)) == [
         (p0, e, s) for p0 in (3.8, 4.0, 4.2) for e in (0.0, 0.2) for s in (0, 1)]
     np.testing.assert_allclose(t["p0_eff"], t["p0"] / (1 + t["e"]))
-    for col in ("scene", "n_cells", "mean_p", "var_p", "p6", "delta_cvt", "version", "scene_hash", "sim_seed"):
+    for col in ("n_cells", "mean_p", "var_p", "p6", "delta_cvt", "version", "scene_hash", "sim_seed"):
         assert col in t
+    assert "scene" not in t  # rows carry no scene name: the card names the scene, the effects mean it
     assert (t["n_cells"] == 36).all() and (t["view"] == "exact").all()
     assert t["sim_seed"].nunique() == 12
     # the stored observables are those of the tissue the row names, simulated afresh

@@ -22,7 +22,7 @@ KEYS = {"scene", "library", "e", "p0", "p0_eff", "phase", "p_solid", "in_distrib
 
 @pytest.fixture(scope="module")
 def lib():
-    card = {"name": "synthetic", "scene": "static",
+    card = {"name": "synthetic", "scene": "static", "area_pins_e": True,
             "inference": {"method": "knn", "k": 8, "features": ["mean_p", "var_p", "p6"]}}
     return Library(synthetic_table(seeds=3), card)
 

@@ -10,14 +10,16 @@ import pytest
 
 import sim
 from cvtinfer.front import _render_kernels, _seg_kernels
-from sim import _kernels
+from sim.engine import kernels as _kernels
 from sim.jit import cache_root, njit
 
 PACKAGES = [Path(sim.__file__).parent, Path(_seg_kernels.__file__).parents[1]]
 
 
 def _dispatchers(module):
-    return [v for v in vars(module).values() if hasattr(v, "py_func") and hasattr(v, "_cache")]
+    from sim.jit import Kernel
+
+    return [v.dispatcher for v in vars(module).values() if isinstance(v, Kernel)]
 
 
 @pytest.mark.parametrize("module", [_kernels, _seg_kernels, _render_kernels], ids=lambda m: m.__name__)
@@ -45,7 +47,7 @@ def test_other_numba_code_keeps_numbas_default(tmp_path):
 
 
 def test_a_user_numba_cache_dir_is_respected(tmp_path):
-    code = ("from sim import _kernels as K; import sys; sys.stdout.write(K.geometry_forces._cache._cache_path)")
+    code = ("from sim.engine import kernels as K; import sys; sys.stdout.write(K.geometry_forces.dispatcher._cache._cache_path)")
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
                          cwd=Path(__file__).parents[1], check=True).stdout

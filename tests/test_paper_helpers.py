@@ -58,9 +58,10 @@ def test_issue_numbers_for_p0_4_5_e_0_2(paper):
 
 
 def test_simulator_surrogate_matches_the_fast_cycle_average(paper):
-    sim = pytest.importorskip("sim")
+    import sim
+
     for e in (0.1, 0.3, 0.5):
-        eh = sim.scenes.surrogate_stretch(e)
+        eh = sim.CyclicSurrogate(e).static_e
         assert 4.2 / (1 + eh) == pytest.approx(float(paper["fig2_cyclic"].p0_eff_fast(4.2, e)), rel=1e-12)
 
 

@@ -36,7 +36,7 @@ import numpy as np
 
 from cvtinfer.calibration.executors import run_jobs
 from cvtinfer.calibration.grid import derive_seed, parse_grid
-from cvtinfer.calibration.jobs import effective_stretch, load_scene, make_jobs, protocol_hash, run_job, scene_at
+from cvtinfer.calibration.jobs import labels, load_scene, make_jobs, protocol_hash, run_job, scene_at
 from cvtinfer.calibration.journal import (JOURNAL_FORMAT, JOURNAL_SUFFIX, append_line, drop_torn_tail,
                                           journal_path, read_journal)
 from cvtinfer.calibration.views import DEFAULT_VIEWS, View
@@ -45,7 +45,7 @@ from cvtinfer.inference.card import card_path, file_sha256, write_card
 from cvtinfer.io.atomic import atomic_path
 
 __all__ = ["calibrate", "View", "DEFAULT_VIEWS", "parse_grid", "derive_seed", "load_scene", "protocol_hash",
-           "effective_stretch", "make_jobs", "run_job", "read_journal", "journal_path", "JOURNAL_SUFFIX",
+           "labels", "make_jobs", "run_job", "read_journal", "journal_path", "JOURNAL_SUFFIX",
            "scene_at", "card_path", "file_sha256", "write_card"]
 
 
@@ -164,8 +164,11 @@ def calibrate(
     table = pd.DataFrame(rows)
     with atomic_path(out) as tmp:
         table.to_csv(tmp, index=False)
+    meaning = template.meaning()
     card = {
         "name": out.stem, "scene": template.name, "protocol_hash": header["protocol_hash"],
+        "area_pins_e": meaning.area_pins_e, "measured_phase": meaning.measured_phase,
+        "grid_drivers": list(meaning.drivers),
         "scene_template": template.to_dict(), "grid": {"p0": p0s.tolist(), "e": es.tolist(), "seeds": int(seeds)},
         "views": header["views"], "overrides": dict(overrides or {}), "n_tissues": len(jobs) - len(failed),
         "n_rows": len(table), "n_failed": len(failed), "failed": failed[:50],

@@ -14,7 +14,7 @@ from cvtinfer.calibration.grid import derive_seed
 from cvtinfer.calibration.views import DEFAULT_VIEWS, View, measure_views
 from cvtinfer.errors import LibraryError
 
-__all__ = ["load_scene", "scene_at", "protocol_hash", "effective_stretch", "make_jobs", "run_job"]
+__all__ = ["load_scene", "scene_at", "protocol_hash", "labels", "make_jobs", "run_job"]
 
 
 def load_scene(scene: Any, **overrides):
@@ -55,14 +55,9 @@ def load_scene(scene: Any, **overrides):
 
 
 def scene_at(template, p0: float, e: float, seed: int):
-    """The template scene at grid point ``(p0, e)`` with simulator seed ``seed``.
-
-    Uses :func:`sim.scenes.retarget`: every stretch effect takes the grid ``e`` (``sqrt(1 + e) - 1``
-    in a scene named ``static_surrogate``) and a quench's ``p0_final`` becomes ``p0 / (1 + e)``.
-    """
-    import sim
-
-    return sim.scenes.retarget(template, p0=float(p0), e=float(e), seed=int(seed))
+    """The template scene at grid point ``(p0, e)`` with simulator seed ``seed``
+    (:meth:`sim.Scene.retarget`: every effect that follows the grid takes the point)."""
+    return template.retarget(p0=float(p0), e=float(e), seed=int(seed))
 
 
 def protocol_hash(template) -> str:
@@ -70,18 +65,14 @@ def protocol_hash(template) -> str:
     return template.protocol_hash()
 
 
-def effective_stretch(scene_name: str, e: float) -> float:
-    """The stretch that sets ``p0_eff = p0 / (1 + e_eff)`` under a scene's protocol.
+def labels(scene) -> dict:
+    """The truth columns of a library row for a scene at its grid point, from its meaning.
 
-    ``static``: ``e``. ``cyclic`` and ``static_surrogate``: the fast-cycle average
-    ``sqrt(1 + e) - 1`` (the paper's time average ``e/2`` differs by < 1.5 % in ``1 + e_eff`` for
-    ``e <= 0.5``). ``quench``: ``e`` (p0 is lowered to ``p0 / (1 + e)``). ``none``: 0.
+    ``e_eff`` and ``p0_eff = p0 / (1 + e_eff)`` come from :meth:`sim.Scene.meaning` (the effects),
+    never from the scene's name.
     """
-    if scene_name == "none":
-        return 0.0
-    if scene_name in ("cyclic", "static_surrogate"):
-        return math.sqrt(1.0 + e) - 1.0
-    return float(e)
+    m = scene.meaning()
+    return {"p0": float(scene.p0), "e": float(scene.e), "e_eff": float(m.e_eff), "p0_eff": float(m.p0_eff)}
 
 
 def make_jobs(template, p0s: Iterable[float], es: Iterable[float], seeds: int | Sequence[int],
@@ -97,7 +88,6 @@ def make_jobs(template, p0s: Iterable[float], es: Iterable[float], seeds: int | 
                 jobs.append({
                     "key": [round(float(p0), 10), round(float(e), 10), int(s)],
                     "scene": scene_at(template, p0, e, sim_seed).to_dict(),
-                    "scene_name": template.name,
                     "protocol": proto,
                     "views": [asdict(v) for v in views],
                     "measure_seed": derive_seed(proto + "/measure", p0, e, s),
@@ -130,9 +120,9 @@ def run_job(job: Mapping[str, Any]) -> dict:
     except (sim.SimulationError, CvtinferError) as exc:
         return {"key": job["key"], "rows": [], "error": f"{type(exc).__name__}: {exc}",
                 "cpu_s": time.process_time() - t0}
-    e_eff = effective_stretch(job["scene_name"], e)
-    base = {"scene": job["scene_name"], "p0": p0, "e": e, "seed": s, "e_eff": e_eff,
-            "p0_eff": p0 / (1.0 + e_eff), "sim_seed": scene.seed, "n_cells_sim": scene.n_cells}
+    truth = labels(scene)
+    base = {"p0": p0, "e": e, "seed": s, "e_eff": truth["e_eff"], "p0_eff": truth["p0_eff"],
+            "sim_seed": scene.seed, "n_cells_sim": scene.n_cells}
     tail = {"version": __version__, "sim_version": sim.__version__, "scene_hash": scene.hash(),
             "protocol_hash": job["protocol"]}
     out = [{**base, **r, **tail} for r in rows]

@@ -60,8 +60,7 @@ def register(app: typer.Typer) -> None:
         try:
             if scene_file is not None:
                 scene = sim.Scene.from_toml(scene_file)
-                scene = sim.scenes.retarget(
-                    scene,
+                scene = scene.retarget(
                     p0=p0 if _given(ctx, "p0") else None,
                     e=e if _given(ctx, "e") else None,
                     seed=seed if _given(ctx, "seed") else None,

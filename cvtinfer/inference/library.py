@@ -378,15 +378,31 @@ class Library:
         res["e_source"] = "reference_area" if e_pinned is not None else "geometry"
         return res
 
+    @property
+    def area_pins_e(self) -> bool:
+        """Whether a control's mean cell area pins e in this library's scene: the card's
+        ``area_pins_e``, else the meaning of the card's scene template (:meth:`sim.Scene.meaning`),
+        else False (never guessed from the scene's name)."""
+        if isinstance(self.card.get("area_pins_e"), bool):
+            return self.card["area_pins_e"]
+        template = self.card.get("scene_template")
+        if isinstance(template, dict):
+            import sim
+
+            try:
+                return sim.Scene.from_dict(template).meaning().area_pins_e
+            except (sim.SceneError, TypeError, ValueError):
+                return False
+        return False
+
     def _stretch_from_area(self, obs: dict, reference_area: float, pixel_size: float | None):
         ref = float(reference_area)
         if not (math.isfinite(ref) and ref > 0):
             raise InputError(f"reference_area must be a positive area in µm², got {reference_area!r}")
-        pins = self.card.get("area_pins_e", self.card.get("scene") in (None, "static"))
-        if not pins:
+        if not self.area_pins_e:
             raise InputError(
-                f"scene {self.card.get('scene')!r} images are not taken at the applied stretch "
-                f"(cyclic stretch ends unstretched, a quench does not stretch), so a reference area "
+                f"in scene {self.card.get('scene')!r} the imaged tissue is not stretched by the applied e "
+                f"(e.g. cyclic stretch ends unstretched, a quench does not stretch), so a reference area "
                 f"does not pin e; omit --reference-area"
             )
         area = obs.get("mean_area")

@@ -15,8 +15,9 @@ Every scene starts with the preparation of Killeen et al. (2022) as adapted in t
 ``quench``
     ``quench``: p0 lowered linearly to ``p0 / (1 + e)`` over 1 000 steps, held to 5 000, ζ = 1.
 ``static_surrogate``
-    ``static`` at ``e_h = sqrt(1 + e) - 1``: a cheap stand-in for ``cyclic`` at ``e``
-    (fast-cycle average ``p0_eff = p0 <1/s> = p0 / sqrt(1 + e)``).
+    the static stretch ``sqrt(1 + e)`` that ``cyclic`` at ``e`` is felt as
+    (:class:`~sim.effects.CyclicSurrogate`; fast-cycle average ``p0_eff = p0 / sqrt(1 + e)``): a
+    cheap stand-in for ``cyclic``.
 
 Every parameter can be overridden by keyword, see :data:`OVERRIDES`.
 
@@ -34,12 +35,11 @@ from __future__ import annotations
 
 import math
 
-from ..effects import CyclicStretch, Motility, Noise, Quench, StaticStretch
+from ..effects import CyclicStretch, CyclicSurrogate, Motility, Noise, Quench, StaticStretch
 from ..errors import SceneError
 from ..scene import Phase, Scene
 
-__all__ = ["none", "static", "cyclic", "quench", "static_surrogate", "get", "retarget", "resolve",
-           "NAMES", "OVERRIDES", "surrogate_stretch"]
+__all__ = ["none", "static", "cyclic", "quench", "static_surrogate", "get", "NAMES", "OVERRIDES"]
 
 #: keyword overrides every builder accepts, with their defaults
 OVERRIDES = {
@@ -65,11 +65,6 @@ OVERRIDES = {
 }
 
 _SCENE_KEYS = ("n_cells", "start", "dt", "ka", "kp", "a0", "t1_threshold", "t1_length")
-
-
-def surrogate_stretch(e: float) -> float:
-    """Static stretch ``e_h = sqrt(1 + e) - 1`` equivalent to cyclic stretch ``e`` (fast cycle)."""
-    return math.sqrt(1.0 + e) - 1.0
 
 
 def _options(kw: dict) -> dict:
@@ -127,15 +122,12 @@ def static(p0: float, e: float = 0.0, seed: int = 0, **overrides) -> Scene:
 
 
 def static_surrogate(p0: float, e: float = 0.0, seed: int = 0, **overrides) -> Scene:
-    """The static scene at ``e_h = sqrt(1 + e) - 1``, a cheap surrogate of ``cyclic`` at ``e``.
-
-    ``Scene.e`` records the cyclic ``e``; the stretch effect carries ``e_h``.
-    """
+    """The static stretch ``sqrt(1 + e)`` that cyclic stretch at ``e`` is felt as (ramped over 1 000
+    steps, held to 5 000, ζ = 1): a cheap surrogate of ``cyclic`` at ``e``, with its meaning."""
     o = _options(overrides)
     steps = 5000 if o["steps"] is None else o["steps"]
     zeta = 1.0 if o["zeta"] is None else o["zeta"]
-    main = Phase("stretch", steps, zeta,
-                 (StaticStretch(surrogate_stretch(e), o["ramp_steps"]),) + _noise(o))
+    main = Phase("stretch", steps, zeta, (CyclicSurrogate(e, o["ramp_steps"]),) + _noise(o))
     return _scene("static_surrogate", p0, e, seed, o, (main,))
 
 
@@ -183,80 +175,3 @@ def get(name: str, p0: float, e: float = 0.0, seed: int = 0, **overrides) -> Sce
     except (KeyError, TypeError):
         raise SceneError(f"unknown scene {name!r}; valid scenes: {', '.join(NAMES)}") from None
     return builder(p0, e, seed, **overrides)
-
-
-def retarget(scene: Scene, *, p0: float | None = None, e: float | None = None,
-             seed: int | None = None) -> Scene:
-    """The same protocol at another ``(p0, e)`` (and/or seed), effects updated consistently.
-
-    Unlike ``scene.replace(e=...)``, which only changes the recorded value, this rewrites the
-    effects that depend on them: every ``StaticStretch`` and ``CyclicStretch`` gets ``e``
-    (``sqrt(1 + e) - 1`` for a stretch in a scene named ``static_surrogate``), every
-    ``Quench`` gets ``p0_final = p0 / (1 + e)``. Use it to run a scene file over a grid.
-
-    Examples
-    --------
-    >>> import sim
-    >>> s = sim.scenes.quench(p0=4.0, e=0.25)
-    >>> t = sim.scenes.retarget(s, p0=4.4, e=0.1)
-    >>> round(t.phases[-1].effect("quench").p0_final, 6), t.p0, t.e
-    (4.0, 4.4, 0.1)
-    """
-    import dataclasses
-
-    p0 = scene.p0 if p0 is None else p0
-    e = scene.e if e is None else e
-    seed = scene.seed if seed is None else seed
-    if not e > -1.0:
-        raise SceneError(f"e must be > -1, got {e!r}")
-    phases = []
-    for ph in scene.phases:
-        effects = []
-        for eff in ph.effects:
-            if isinstance(eff, (StaticStretch, CyclicStretch)):
-                val = surrogate_stretch(e) if (scene.name == "static_surrogate"
-                                               and isinstance(eff, StaticStretch)) else e
-                eff = dataclasses.replace(eff, e=val)
-            elif isinstance(eff, Quench):
-                eff = dataclasses.replace(eff, p0_final=p0 / (1.0 + e))
-            effects.append(eff)
-        phases.append(dataclasses.replace(ph, effects=tuple(effects)))
-    return scene.replace(p0=p0, e=e, seed=seed, phases=tuple(phases))
-
-
-def resolve(name_or_path, p0: float | None = None, e: float | None = None,
-            seed: int | None = None, **overrides) -> Scene:
-    """A built-in scene by name, or a scene TOML file, at the given ``(p0, e, seed)``.
-
-    Parameters
-    ----------
-    name_or_path : str or os.PathLike
-        A name from :data:`NAMES`, or a path to a TOML file (anything ending in ``.toml`` or
-        naming an existing file).
-    p0, e, seed : optional
-        For a file: override its values through :func:`retarget` (None keeps them). For a
-        name: ``p0`` is required, ``e`` and ``seed`` default to 0.
-    **overrides
-        For a name: any key of :data:`OVERRIDES`. For a file: scene-level fields only
-        (``n_cells, start, dt, ka, kp, a0, t1_threshold, t1_length``).
-
-    Raises
-    ------
-    SceneError
-        Unknown name (the message lists the valid ones), bad file, bad override.
-    FileNotFoundError
-        A ``.toml`` path that does not exist.
-    """
-    import os
-
-    text = os.fspath(name_or_path)
-    if text.endswith(".toml") or (text not in _BUILDERS and os.path.isfile(text)):
-        scene = Scene.from_toml(text)
-        bad = set(overrides) - set(_SCENE_KEYS)
-        if bad:
-            raise SceneError(f"{text}: cannot override {', '.join(sorted(bad))} of a scene file; "
-                             f"only {', '.join(_SCENE_KEYS)} (edit the file for the rest)")
-        return retarget(scene, p0=p0, e=e, seed=seed).replace(**overrides)
-    if p0 is None:
-        raise SceneError(f"scene {text!r}: p0 is required")
-    return get(text, p0, 0.0 if e is None else e, 0 if seed is None else seed, **overrides)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import sim
-from sim import _engine, _kernels
+from sim.engine.run import Arrays, run
 from sim.scene import Phase, Scene
 
 from simhelpers import check_invariants, quick
@@ -45,11 +45,8 @@ def test_energy_never_rises_in_noise_free_relaxation():
 
 
 def _relax(t, steps, p0=3.7, dt=0.002):
-    st = _engine.State(t.vertices.copy(), t.cells(), t.box.copy())
-    _kernels.run_elastic(st.pos, st.cv, st.cn, st.vc, st.box, st.box.copy(), 0, steps, dt, 1.0,
-                         1.0, 1.0, 1.0, p0, p0, 0, 0, 0.0, 1, 0.01, 0.02, 0.5, 1e12, 100,
-                         st.counters, st.info)
-    assert st.info[0] == 0
+    scene = Scene(name="relax", p0=p0, n_cells=t.n_cells, dt=dt, phases=(Phase("relax", steps, 1.0),))
+    st, _ = run(scene, state=Arrays.from_tissue(t))
     return st.tissue({})
 
 
@@ -75,15 +72,14 @@ def test_static_stretch_is_affine_at_the_moment_of_stretch():
     e = 0.3
     base = quick("none", p0=3.5, seed=1, n_cells=36)
     before = sim.simulate(base)
-    # the stretch part of one step of a one-step ramp: coordinates and box scale by 1 + e
-    st_before = _engine.run(base)[0]
-    st = _engine.State(st_before.pos.copy(), st_before.tissue({}).cells(), st_before.box.copy())
-    f = 1 + e
-    _kernels.prepare_step(0, st.pos, st.cv, st.cn, st.vc, st.box, st_before.box.copy(),
-                          np.zeros((len(st.pos), 2)), np.zeros(36), np.zeros(36),
-                          np.zeros(36, np.uint8), 1.0, 1.0, 1.0, 3.5, 3.5, 0, 1, e, 1,
-                          0.01, 0.02, st.counters, st.info, 100, 1e12)
+    # the stretch part of one step of a one-step ramp (the hook alone): coordinates and box scale by 1 + e
+    from sim.effects.static_stretch import RampParams, ramp_deform
+
+    st = Arrays.from_tissue(before)
+    s = st.kernel_state(np.ones(36), np.full(36, 3.5))
+    ramp_deform(0, s, RampParams(e=e, ramp=1), np.random.default_rng(0))
     after = st.tissue({})
+    f = 1 + e
     np.testing.assert_allclose(after.cell_areas(), before.cell_areas() * f ** 2, rtol=1e-10)
     np.testing.assert_allclose(after.box, before.box * f)
 
@@ -101,8 +97,12 @@ def test_cyclic_ends_unstretched():
     t = sim.simulate(s)
     h = sim.simulate(quick("none", p0=3.9, n_cells=36))
     np.testing.assert_allclose(t.box, h.box, rtol=1e-12)
-    assert _kernels.scale_factor(s.phases[-1].steps, 2, 0.3, 50) == pytest.approx(1.0)
-    assert _kernels.scale_factor(25, 2, 0.3, 50) == pytest.approx(1.3)
+    # half-way through a cycle the box is stretched by 1 + e, at its end by 1
+    frames = sim.trajectory(s.replace(phases=s.phases[:2] + (s.phases[2].replace(steps=50),)), every=25)
+    prep = s.phases[0].steps + s.phases[1].steps
+    at = {f.meta["step"]: f.box for f in frames}
+    np.testing.assert_allclose(at[prep + 25], at[prep] * 1.3, rtol=1e-12)
+    np.testing.assert_allclose(frames[-1].box, at[prep], rtol=1e-12)
     check_invariants(t)
 
 
@@ -138,17 +138,26 @@ def test_saved_file_format(tmp_path):
     check_invariants(back)
 
 
-def test_elastic_phase_draws_no_random_numbers(monkeypatch):
-    """A scene without motility never calls the active kernel (and draws nothing)."""
-    called = []
-    real = _kernels.run_active
-    monkeypatch.setattr(_kernels, "run_active", lambda *a: called.append(1) or real(*a))
+def test_elastic_phases_draw_no_random_numbers():
+    """Without motility or noise (and from a honeycomb, which draws nothing) the seed cannot matter:
+    no random number is drawn; with motility it does."""
     s = quick("static", p0=3.9, e=0.1, prep_motility_steps=0)
-    assert not s.has_motility
-    sim.simulate(s)
-    assert called == []
-    sim.simulate(quick("static", p0=3.9, e=0.1))
-    assert called
+    a, b = sim.simulate(s), sim.simulate(s.replace(seed=s.seed + 1))
+    np.testing.assert_array_equal(a.vertices, b.vertices)
+    m = quick("static", p0=3.9, e=0.1)
+    assert not np.array_equal(sim.simulate(m).vertices, sim.simulate(m.replace(seed=m.seed + 1)).vertices)
+
+
+def test_an_inactive_effect_is_left_out_of_the_step_loop():
+    from sim.engine.compose import source
+
+    text = source(())
+    assert "rng.standard_normal" not in text and "h0_" not in text
+    s = quick("static", p0=3.9, e=0.1, v0=0.0)   # motility with v0 = 0 is inactive
+    a = sim.simulate(s)
+    b = sim.simulate(quick("static", p0=3.9, e=0.1, prep_motility_steps=0).replace(
+        phases=s.phases))  # same phases, nothing drawn either way
+    np.testing.assert_array_equal(a.vertices, b.vertices)
 
 
 def test_progress_callback():

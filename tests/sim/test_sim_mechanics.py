@@ -225,10 +225,11 @@ def test_odd_cell_count_with_voronoi_start():
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_crossing_kernel_matches_numpy_reference(seed):
     """The kernel's self-intersection test agrees with the NumPy one on tangled tissues."""
-    from sim import _engine, _kernels
+    from sim.engine import kernels as _kernels
+    from sim.engine.run import Arrays
 
     t = _perturbed(seed, n=64, sigma=0.25)
-    st = _engine.State(t.vertices.copy(), t.cells(), t.box.copy())
+    st = Arrays.from_tissue(t)
     X = np.empty(40)
     Y = np.empty(40)
     kernel = [c for c in range(t.n_cells)
@@ -243,7 +244,7 @@ def test_crossing_kernel_matches_numpy_reference(seed):
 
 
 def test_polarity_rotation_matches_exact():
-    from sim._kernels import _rotate
+    from sim.engine.kernels import rotate_unit as _rotate
 
     rng = np.random.default_rng(0)
     x, y, total = 1.0, 0.0, 0.0

@@ -28,7 +28,11 @@ def test_builtin_names_and_phases():
 def test_surrogate_stretch():
     s = sim.scenes.static_surrogate(p0=4.5, e=0.2)
     assert s.e == 0.2
-    assert s.phases[-1].effect("static_stretch").e == pytest.approx(math.sqrt(1.2) - 1)
+    eff = s.phases[-1].effect("cyclic_surrogate")
+    assert eff.e == 0.2 and eff.static_e == pytest.approx(math.sqrt(1.2) - 1)
+    # it means what cyclic stretch at e means
+    assert s.meaning().e_eff == pytest.approx(sim.scenes.cyclic(p0=4.5, e=0.2, cycles=10).meaning().e_eff, abs=1e-15)
+    assert not s.meaning().area_pins_e
 
 
 def test_unknown_name_lists_valid():
@@ -128,7 +132,7 @@ def test_custom_scene():
         Phase("warm", 100, 1.0, (sim.Motility(0.2, 1.0), sim.Noise(0.001))),
         Phase("hold", 100, 1.0, (sim.StaticStretch(0.1, 50), sim.Quench(3.8, 50))),
     ))
-    assert s.total_steps == 200 and s.has_motility
+    assert s.total_steps == 200
     with pytest.raises(sim.SceneError):
         Phase("x", 10, 1.0, (sim.StaticStretch(0.1), sim.CyclicStretch(0.1)))
     with pytest.raises(sim.SceneError):
@@ -146,28 +150,13 @@ def test_import_is_light():
 
 def test_retarget_updates_effects():
     s = sim.scenes.static(p0=3.9, e=0.2, seed=1, n_cells=64, steps=777)
-    t = sim.scenes.retarget(s, p0=4.3, e=0.35, seed=9)
+    t = s.retarget(p0=4.3, e=0.35, seed=9)
     assert (t.p0, t.e, t.seed, t.n_cells) == (4.3, 0.35, 9, 64)
     assert t.phases[-1].effect("static_stretch").e == 0.35 and t.phases[-1].steps == 777
     assert t == sim.scenes.static(p0=4.3, e=0.35, seed=9, n_cells=64, steps=777)
-    c = sim.scenes.retarget(sim.scenes.cyclic(p0=4.0, e=0.1), e=0.4)
+    c = sim.scenes.cyclic(p0=4.0, e=0.1).retarget(e=0.4)
     assert c.phases[-1].effect("cyclic_stretch").e == 0.4
-    q = sim.scenes.retarget(sim.scenes.quench(p0=4.0, e=0.1), p0=4.4)
+    q = sim.scenes.quench(p0=4.0, e=0.1).retarget(p0=4.4)
     assert q.phases[-1].effect("quench").p0_final == pytest.approx(4.0)
-    h = sim.scenes.retarget(sim.scenes.static_surrogate(p0=4.0, e=0.1), e=0.44)
+    h = sim.scenes.static_surrogate(p0=4.0, e=0.1).retarget(e=0.44)
     assert h == sim.scenes.static_surrogate(p0=4.0, e=0.44)
-
-
-def test_resolve_name_or_file(tmp_path):
-    assert sim.scenes.resolve("static", p0=3.9, e=0.2, seed=1) == sim.scenes.static(3.9, 0.2, 1)
-    path = tmp_path / "mine.toml"
-    sim.scenes.quench(p0=4.0, e=0.1, n_cells=64).to_toml(path)
-    s = sim.scenes.resolve(path, p0=4.4, e=0.1, seed=3, n_cells=100)
-    assert s.n_cells == 100 and s.seed == 3
-    assert s.phases[-1].effect("quench").p0_final == pytest.approx(4.0)
-    with pytest.raises(sim.SceneError, match="cannot override"):
-        sim.scenes.resolve(path, v0=1.0)
-    with pytest.raises(sim.SceneError, match="valid scenes"):
-        sim.scenes.resolve("nonsense", p0=3.9)
-    with pytest.raises(FileNotFoundError):
-        sim.scenes.resolve(tmp_path / "nope.toml")

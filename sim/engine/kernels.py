@@ -1,11 +1,17 @@
-"""Numba kernels of the vertex model (private).
+"""Numba kernels of the vertex model: geometry, forces, T1s, crossing repair, integration (private).
 
-Everything here trusts its inputs; :mod:`sim._engine` validates and wraps. Conventions:
+Everything here trusts its inputs; :mod:`sim.engine.run` validates and wraps. Conventions:
 
-* ``pos`` (V, 2) float64, vertex positions wrapped into the box ``[0, Lx) x [0, Ly)``;
+* ``pos`` (V, 2) float64, vertex positions wrapped into ``[0, Lx) x [0, Ly)``;
 * ``cv`` (C, MAXN) int64, cell vertex loops in counter-clockwise order, ``cn`` (C,) their lengths;
 * ``vc`` (V, 3) int64, the three cells meeting at every vertex (vertices are always 3-fold);
-* ``box`` (2,) float64, current periodic box; differences use the minimum image.
+* ``box`` (3,) float64, the periodic box ``[Lx, Ly, xy]`` of :mod:`sim.box` (lattice vectors
+  ``(Lx, 0)`` and ``(xy, Ly)``); differences use the minimum image;
+* ``a0``, ``P0`` (C,) float64, every cell's target area and target perimeter.
+
+A running simulation is one :class:`State` record of arrays and one :class:`Core` record of
+constants; the step loop of each phase is generated from its effects by :mod:`sim.engine.compose`
+and calls :func:`core_step` (forces, T1s, repair, checks) and :func:`integrate` from here.
 
 Status codes returned by the step loops (``info = [status, step, cell]``):
 
@@ -16,8 +22,11 @@ could not be repaired, 5 too many crossing repairs in one step, 6 energy above `
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
-from .jit import njit
+
+from ..jit import njit
 
 OK = 0
 NONFINITE = 1
@@ -33,6 +42,39 @@ C_T1_REFUSED = 1
 C_REPAIR = 2
 C_REPAIR_STEPS = 3
 N_COUNTERS = 4
+
+
+class State(NamedTuple):
+    """The arrays of a running simulation (mutated in place by the kernels)."""
+
+    pos: np.ndarray       # (V, 2) vertex positions
+    cv: np.ndarray        # (C, MAXN) cell vertex loops
+    cn: np.ndarray        # (C,) loop lengths
+    vc: np.ndarray        # (V, 3) cells of every vertex
+    box: np.ndarray       # (3,) current box [Lx, Ly, xy]
+    box_ref: np.ndarray   # (3,) box at the start of the phase (deformations are relative to it)
+    a0: np.ndarray        # (C,) target areas
+    P0: np.ndarray        # (C,) target perimeters (current)
+    force: np.ndarray     # (V, 2) forces, then velocities, of the current step
+    area: np.ndarray      # (C,) areas of the current step
+    perim: np.ndarray     # (C,) perimeters of the current step
+    flags: np.ndarray     # (C,) uint8 check flags (see geometry_forces)
+    counters: np.ndarray  # (N_COUNTERS,) int64 event counts
+    info: np.ndarray      # (3,) int64 status, step, cell
+
+
+class Core(NamedTuple):
+    """Constants of a phase: time step, friction, moduli, T1 rule and the safety limits."""
+
+    dt: float
+    zeta: float
+    ka: float
+    kp: float
+    t1_threshold: float
+    t1_length: float
+    max_disp: float
+    e_limit: float
+    max_repairs: int
 
 
 @njit(cache=True, inline="always")
@@ -66,39 +108,66 @@ def _wrap(x, L):
     return x
 
 
-@njit(cache=True)
-def scale_factor(t, skind, se, sper):
-    """Stretch factor s(t) at integer phase step ``t`` (s(0) = 1)."""
-    if skind == 1:  # linear ramp to 1 + e over sper steps, then held
-        if t >= sper:
-            return 1.0 + se
-        return 1.0 + se * t / sper
-    if skind == 2:  # sinusoid between 1 and 1 + e, period sper steps
-        return 1.0 + 0.5 * se * (1.0 - np.cos(2.0 * np.pi * t / sper))
-    return 1.0
+@njit(cache=True, inline="always")
+def _mi2(dx, dy, Lx, Ly, xy):
+    """Minimum image of a difference vector in the box ``[Lx, Ly, xy]``: whole lattice vectors
+    ``(xy, Ly)`` first (they also shift x by the tilt), then whole ``(Lx, 0)``. The box comes as
+    scalars that callers read once (an array element would be reloaded after every store)."""
+    h = 0.5 * Ly
+    if dy > h:
+        dy -= Ly
+        dx -= xy
+        if dy > h:
+            n = np.floor(dy / Ly + 0.5)
+            dy -= Ly * n
+            dx -= xy * n
+    elif dy < -h:
+        dy += Ly
+        dx += xy
+        if dy < -h:
+            n = np.floor(dy / Ly + 0.5)
+            dy -= Ly * n
+            dx -= xy * n
+    return _mi(dx, Lx), dy
 
 
-@njit(cache=True)
-def p0_at(t, p0a, p0b, p0_ramp):
-    """Target shape index at integer phase step ``t``: ramp from p0a to p0b over p0_ramp steps."""
-    if p0_ramp <= 0:
-        return p0a
-    if t >= p0_ramp:
-        return p0b
-    return p0a + (p0b - p0a) * t / p0_ramp
+@njit(cache=True, inline="always")
+def _wrap2(x, y, Lx, Ly, xy):
+    """Point moved into ``[0, Lx) x [0, Ly)`` by lattice vectors of the box ``[Lx, Ly, xy]``."""
+    if y >= Ly:
+        y -= Ly
+        x -= xy
+        if y >= Ly:
+            n = np.floor(y / Ly)
+            y -= Ly * n
+            x -= xy * n
+    elif y < 0.0:
+        y += Ly
+        x += xy
+        if y < 0.0:
+            n = np.floor(y / Ly)
+            y -= Ly * n
+            x -= xy * n
+        if y >= Ly:  # y was a tiny negative number
+            y -= Ly
+            x -= xy
+    return _wrap(x, Lx), y
 
 
 @njit(cache=True)
 def geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags, thr):
     """Areas, perimeters, forces F = -grad E and the energy; flag cells for the checks.
 
+    ``a0`` and ``P0`` are (C,) arrays of every cell's target area and perimeter.
+
     ``flags[c]`` bit 0 is set when cell c is not strictly convex with winding one (it then
     needs the full self-intersection test), bit 1 when it has an edge shorter than ``thr``
     (a T1 candidate). Returns ``(energy, number of cells with a short edge)``.
     """
-    C = cn.shape[0]
     Lx = box[0]
     Ly = box[1]
+    xy = box[2]
+    C = cn.shape[0]
     thr2 = thr * thr
     force[:, :] = 0.0
     energy = 0.0
@@ -121,8 +190,7 @@ def geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags,
         signchanges = 0
         a = cv[c, n - 1]
         b = cv[c, 0]
-        lx = _mi(pos[b, 0] - pos[a, 0], Lx)   # edge n-1, the predecessor of edge 0
-        ly = _mi(pos[b, 1] - pos[a, 1], Ly)
+        lx, ly = _mi2(pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], Lx, Ly, xy)  # edge n-1, before edge 0
         pdx = lx
         pdy = ly
         prev_up = ly >= 0.0
@@ -130,8 +198,7 @@ def geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags,
             if k + 1 < n:
                 a = b
                 b = cv[c, k + 1]
-                ex = _mi(pos[b, 0] - pos[a, 0], Lx)
-                ey = _mi(pos[b, 1] - pos[a, 1], Ly)
+                ex, ey = _mi2(pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], Lx, Ly, xy)
             else:
                 ex = lx
                 ey = ly
@@ -164,8 +231,8 @@ def geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags,
             f |= 2
             nshort += 1
         flags[c] = f
-        dA = A - a0
-        dP = P - P0
+        dA = A - a0[c]
+        dP = P - P0[c]
         energy += ka * dA * dA + kp * dP * dP
         ca = ka * dA    # dA/dr carries a factor 1/2: 2 ka (A - a0) * 1/2
         cp = 2.0 * kp * dP
@@ -184,10 +251,11 @@ def geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags,
 def t1_flagged(pos, cv, cn, vc, box, thr, new_len, counters, flags):
     """T1 on every edge shorter than ``thr`` in the cells whose flag bit 1 (short edge) is set;
     each edge is visited once (in the cell where the smaller vertex index comes first)."""
-    C = cn.shape[0]
-    thr2 = thr * thr
     Lx = box[0]
     Ly = box[1]
+    xy = box[2]
+    C = cn.shape[0]
+    thr2 = thr * thr
     for c in range(C):
         if (flags[c] & 2) == 0:
             continue
@@ -197,8 +265,7 @@ def t1_flagged(pos, cv, cn, vc, box, thr, new_len, counters, flags):
             a = cv[c, k]
             b = cv[c, k + 1] if k + 1 < n else cv[c, 0]
             if a < b:
-                ex = _mi(pos[b, 0] - pos[a, 0], Lx)
-                ey = _mi(pos[b, 1] - pos[a, 1], Ly)
+                ex, ey = _mi2(pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], Lx, Ly, xy)
                 if ex * ex + ey * ey < thr2:
                     if t1(a, b, c, pos, cv, cn, vc, box, new_len):
                         counters[C_T1] += 1
@@ -209,7 +276,10 @@ def t1_flagged(pos, cv, cn, vc, box, thr, new_len, counters, flags):
 
 @njit(cache=True)
 def energy_only(pos, cv, cn, box, ka, kp, a0, P0):
-    """Total energy (used by tests for finite differences)."""
+    """Total energy with (C,) targets ``a0``, ``P0`` (used by tests for finite differences)."""
+    Lx = box[0]
+    Ly = box[1]
+    xy = box[2]
     C = cn.shape[0]
     e = 0.0
     for c in range(C):
@@ -221,14 +291,13 @@ def energy_only(pos, cv, cn, box, ka, kp, a0, P0):
         for k in range(n):
             a = cv[c, k]
             b = cv[c, k + 1] if k + 1 < n else cv[c, 0]
-            ex = _mi(pos[b, 0] - pos[a, 0], box[0])
-            ey = _mi(pos[b, 1] - pos[a, 1], box[1])
+            ex, ey = _mi2(pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], Lx, Ly, xy)
             A2 += X * ey - Y * ex
             X += ex
             Y += ey
             P += np.sqrt(ex * ex + ey * ey)
-        dA = 0.5 * A2 - a0
-        dP = P - P0
+        dA = 0.5 * A2 - a0[c]
+        dP = P - P0[c]
         e += ka * dA * dA + kp * dP * dP
     return e
 
@@ -269,6 +338,9 @@ def t1(i, j, A, pos, cv, cn, vc, box, new_len):
     (j) to A's side (i). Refused (returns False, nothing changed) when A or B has only three
     sides, C or D would overflow the row capacity, or the neighbourhood is degenerate.
     """
+    Lx = box[0]
+    Ly = box[1]
+    xy = box[2]
     maxn = cv.shape[1]
     B = -1
     C = -1
@@ -308,17 +380,18 @@ def t1(i, j, A, pos, cv, cn, vc, box, new_len):
     jd = _find(cv[D], cn[D], j)
     if ic < 0 or jd < 0:
         return False
-    Lx = box[0]
-    Ly = box[1]
     # geometry, relative to vertex i
-    ex = _mi(pos[j, 0] - pos[i, 0], Lx)
-    ey = _mi(pos[j, 1] - pos[i, 1], Ly)
+    ex, ey = _mi2(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], Lx, Ly, xy)
     mx = pos[i, 0] + 0.5 * ex
     my = pos[i, 1] + 0.5 * ey
-    ax = 0.5 * (_mi(pos[p, 0] - mx, Lx) + _mi(pos[q, 0] - mx, Lx))
-    ay = 0.5 * (_mi(pos[p, 1] - my, Ly) + _mi(pos[q, 1] - my, Ly))
-    bx = 0.5 * (_mi(pos[r, 0] - mx, Lx) + _mi(pos[s, 0] - mx, Lx))
-    by = 0.5 * (_mi(pos[r, 1] - my, Ly) + _mi(pos[s, 1] - my, Ly))
+    dpx, dpy = _mi2(pos[p, 0] - mx, pos[p, 1] - my, Lx, Ly, xy)
+    dqx, dqy = _mi2(pos[q, 0] - mx, pos[q, 1] - my, Lx, Ly, xy)
+    drx, dry = _mi2(pos[r, 0] - mx, pos[r, 1] - my, Lx, Ly, xy)
+    dsx, dsy = _mi2(pos[s, 0] - mx, pos[s, 1] - my, Lx, Ly, xy)
+    ax = 0.5 * (dpx + dqx)
+    ay = 0.5 * (dpy + dqy)
+    bx = 0.5 * (drx + dsx)
+    by = 0.5 * (dry + dsy)
     nx = ax - bx
     ny = ay - by
     nn = np.sqrt(nx * nx + ny * ny)
@@ -334,10 +407,8 @@ def t1(i, j, A, pos, cv, cn, vc, box, new_len):
     nx /= nn
     ny /= nn
     h = 0.5 * new_len
-    pos[i, 0] = _wrap(mx + h * nx, Lx)
-    pos[i, 1] = _wrap(my + h * ny, Ly)
-    pos[j, 0] = _wrap(mx - h * nx, Lx)
-    pos[j, 1] = _wrap(my - h * ny, Ly)
+    pos[i, 0], pos[i, 1] = _wrap2(mx + h * nx, my + h * ny, Lx, Ly, xy)
+    pos[j, 0], pos[j, 1] = _wrap2(mx - h * nx, my - h * ny, Lx, Ly, xy)
     # topology
     _remove_at(cv, cn, A, ja)
     _remove_at(cv, cn, B, ib)
@@ -362,16 +433,18 @@ def t1_pass(pos, cv, cn, vc, box, thr, new_len, counters):
 @njit(cache=True)
 def find_crossing(c, pos, cv, cn, box, X, Y):
     """First pair (k1, k2), k1 < k2, of non-adjacent edges of cell c that cross, else (-1, -1)."""
-    n = cn[c]
     Lx = box[0]
     Ly = box[1]
+    xy = box[2]
+    n = cn[c]
     X[0] = 0.0
     Y[0] = 0.0
     for k in range(n - 1):
         a = cv[c, k]
         b = cv[c, k + 1]
-        X[k + 1] = X[k] + _mi(pos[b, 0] - pos[a, 0], Lx)
-        Y[k + 1] = Y[k] + _mi(pos[b, 1] - pos[a, 1], Ly)
+        dx, dy = _mi2(pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], Lx, Ly, xy)
+        X[k + 1] = X[k] + dx
+        Y[k + 1] = Y[k] + dy
     for k1 in range(n):
         a1x = X[k1]
         a1y = Y[k1]
@@ -443,6 +516,9 @@ def _best_orientation(i, j, pos, cv, cn, vc, box, X, Y):
 @njit(cache=True)
 def repair_cell(c, pos, cv, cn, vc, box, new_len, X, Y, counters, max_attempts):
     """Untangle a self-intersecting cell by forced T1s. Returns True when c is simple after."""
+    Lx = box[0]
+    Ly = box[1]
+    xy = box[2]
     X2 = np.empty(X.shape[0])
     Y2 = np.empty(X.shape[0])
     for _ in range(max_attempts):
@@ -464,8 +540,7 @@ def repair_cell(c, pos, cv, cn, vc, box, new_len, X, Y, counters, max_attempts):
             e = (first + m) % n
             a = cv[c, e]
             b = cv[c, (e + 1) % n]
-            ex = _mi(pos[b, 0] - pos[a, 0], box[0])
-            ey = _mi(pos[b, 1] - pos[a, 1], box[1])
+            ex, ey = _mi2(pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], Lx, Ly, xy)
             l2 = ex * ex + ey * ey
             if l2 < bestl:
                 bestl = l2
@@ -502,6 +577,9 @@ def repair_cell(c, pos, cv, cn, vc, box, new_len, X, Y, counters, max_attempts):
 @njit(cache=True)
 def cell_area(c, pos, cv, cn, box):
     """Signed shoelace area of cell c (minimum-image loop)."""
+    Lx = box[0]
+    Ly = box[1]
+    xy = box[2]
     n = cn[c]
     X = 0.0
     Y = 0.0
@@ -509,8 +587,7 @@ def cell_area(c, pos, cv, cn, box):
     for k in range(n):
         a = cv[c, k]
         b = cv[c, k + 1] if k + 1 < n else cv[c, 0]
-        ex = _mi(pos[b, 0] - pos[a, 0], box[0])
-        ey = _mi(pos[b, 1] - pos[a, 1], box[1])
+        ex, ey = _mi2(pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], Lx, Ly, xy)
         A2 += X * ey - Y * ex
         X += ex
         Y += ey
@@ -525,9 +602,10 @@ def repair_inverted(c, pos, cv, cn, vc, box, new_len, X, Y, counters):
     triangle (or a cell none of whose edges may flip) is redrawn as a small regular
     counter-clockwise polygon of circumradius ``new_len`` about its vertex centroid, keeping
     its vertex order."""
-    n = cn[c]
     Lx = box[0]
     Ly = box[1]
+    xy = box[2]
+    n = cn[c]
     if n > 3:
         tried = np.zeros(n, dtype=np.uint8)
         for _ in range(n):
@@ -538,8 +616,7 @@ def repair_inverted(c, pos, cv, cn, vc, box, new_len, X, Y, counters):
                     continue
                 a = cv[c, e]
                 b = cv[c, (e + 1) % n]
-                ex = _mi(pos[b, 0] - pos[a, 0], Lx)
-                ey = _mi(pos[b, 1] - pos[a, 1], Ly)
+                ex, ey = _mi2(pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], Lx, Ly, xy)
                 l2 = ex * ex + ey * ey
                 if l2 < bestl:
                     bestl = l2
@@ -556,8 +633,9 @@ def repair_inverted(c, pos, cv, cn, vc, box, new_len, X, Y, counters):
     for k in range(n - 1):
         a = cv[c, k]
         b = cv[c, k + 1]
-        X[k + 1] = X[k] + _mi(pos[b, 0] - pos[a, 0], Lx)
-        Y[k + 1] = Y[k] + _mi(pos[b, 1] - pos[a, 1], Ly)
+        dx, dy = _mi2(pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], Lx, Ly, xy)
+        X[k + 1] = X[k] + dx
+        Y[k + 1] = Y[k] + dy
     gx = 0.0
     gy = 0.0
     for k in range(n):
@@ -572,8 +650,7 @@ def repair_inverted(c, pos, cv, cn, vc, box, new_len, X, Y, counters):
     for k in range(n):
         ang = phi + 2.0 * np.pi * k / n
         v = cv[c, k]
-        pos[v, 0] = _wrap(ox + gx + new_len * np.cos(ang), Lx)
-        pos[v, 1] = _wrap(oy + gy + new_len * np.sin(ang), Ly)
+        pos[v, 0], pos[v, 1] = _wrap2(ox + gx + new_len * np.cos(ang), oy + gy + new_len * np.sin(ang), Lx, Ly, xy)
     counters[C_REPAIR] += 1
     return True
 
@@ -685,6 +762,9 @@ def untangle(pos, cv, cn, vc, box, counters, rings, sweeps):
     ``sweeps`` times (Gauss-Seidel) to the mean of their three neighbours while the vertices
     around the patch stay fixed: a barycentric (Tutte) embedding, whose faces are convex when
     the patch boundary is. Topology is unchanged. Returns the number of bad cells found."""
+    Lx = box[0]
+    Ly = box[1]
+    xy = box[2]
     C = cn.shape[0]
     V = pos.shape[0]
     maxn = cv.shape[1]
@@ -733,8 +813,6 @@ def untangle(pos, cv, cn, vc, box, counters, rings, sweeps):
             nb[m, 1] = cv[c, (k + 1) % n]
             nb[m, 2] = _third_neighbour(v, nb[m, 0], nb[m, 1], cv, cn, vc)
             m += 1
-    Lx = box[0]
-    Ly = box[1]
     for _ in range(sweeps):
         for m in range(nreg):
             v = verts[m]
@@ -742,115 +820,91 @@ def untangle(pos, cv, cn, vc, box, counters, rings, sweeps):
             sy = 0.0
             for q in range(3):
                 w = nb[m, q]
-                sx += _mi(pos[w, 0] - pos[v, 0], Lx)
-                sy += _mi(pos[w, 1] - pos[v, 1], Ly)
-            pos[v, 0] = _wrap(pos[v, 0] + sx / 3.0, Lx)
-            pos[v, 1] = _wrap(pos[v, 1] + sy / 3.0, Ly)
+                ddx, ddy = _mi2(pos[w, 0] - pos[v, 0], pos[w, 1] - pos[v, 1], Lx, Ly, xy)
+                sx += ddx
+                sy += ddy
+            pos[v, 0], pos[v, 1] = _wrap2(pos[v, 0] + sx / 3.0, pos[v, 1] + sy / 3.0, Lx, Ly, xy)
     counters[C_REPAIR] += 1
     return nbad
 
 
 @njit(cache=True)
-def prepare_step(t, pos, cv, cn, vc, box, box_ref, force, area, perim, flags,
-                 ka, kp, a0, p0a, p0b, p0_ramp, skind, se, sper, t1_thr, t1_len,
-                 counters, info, max_repairs, e_limit):
-    """One step's work before integration: stretch, T1s, forces, crossing repair, checks.
+def core_step(t, s, c):
+    """One step's work before integration: forces, T1s, crossing repair, sanity checks.
 
-    Returns the energy (info[0] != 0 on failure)."""
-    # 1. stretch: scale coordinates and box to s(t + 1)
-    if skind != 0:
-        s_new = scale_factor(t + 1, skind, se, sper)
-        f = s_new * box_ref[0] / box[0]
-        if f != 1.0:
-            for v in range(pos.shape[0]):
-                pos[v, 0] *= f
-                pos[v, 1] *= f
-            box[0] = box_ref[0] * s_new
-            box[1] = box_ref[1] * s_new
-    P0 = p0_at(t + 1, p0a, p0b, p0_ramp) * np.sqrt(a0)
-    # 2. geometry and forces; flags mark T1 candidates and cells needing the crossing test
-    energy, nshort = geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim,
-                                     flags, t1_thr)
-    # 3. T1 transitions on edges shorter than the threshold (then recompute)
+    Fills ``s.force``, ``s.area``, ``s.perim``, ``s.flags``; returns the energy. On failure
+    ``s.info`` holds the status code, the step ``t`` and the cell (see the module docstring).
+    """
+    # 1. geometry and forces; flags mark T1 candidates and cells needing the crossing test
+    energy, nshort = geometry_forces(s.pos, s.cv, s.cn, s.box, c.ka, c.kp, s.a0, s.P0, s.force, s.area,
+                                     s.perim, s.flags, c.t1_threshold)
+    # 2. T1 transitions on edges shorter than the threshold (then recompute)
     if nshort > 0:
-        before = counters[C_T1]
-        t1_flagged(pos, cv, cn, vc, box, t1_thr, t1_len, counters, flags)
-        if counters[C_T1] != before:
-            energy, nshort = geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area,
-                                             perim, flags, t1_thr)
-    # 4. crossings: repair, then recompute (repairs are rare)
-    energy = repair_loop(pos, cv, cn, vc, box, force, area, perim, flags, ka, kp, a0, P0,
-                         t1_thr, t1_len, counters, info, max_repairs, energy)
+        before = s.counters[C_T1]
+        t1_flagged(s.pos, s.cv, s.cn, s.vc, s.box, c.t1_threshold, c.t1_length, s.counters, s.flags)
+        if s.counters[C_T1] != before:
+            energy, nshort = geometry_forces(s.pos, s.cv, s.cn, s.box, c.ka, c.kp, s.a0, s.P0, s.force,
+                                             s.area, s.perim, s.flags, c.t1_threshold)
+    # 3. crossings: repair, then recompute (repairs are rare)
+    energy = repair_loop(s.pos, s.cv, s.cn, s.vc, s.box, s.force, s.area, s.perim, s.flags, c.ka, c.kp,
+                         s.a0, s.P0, c.t1_threshold, c.t1_length, s.counters, s.info, c.max_repairs, energy)
+    info = s.info
     if info[0] != 0:
         info[1] = t
         return energy
-    # 5. sanity
+    # 4. sanity
     if not np.isfinite(energy):
         info[0] = NONFINITE
         info[1] = t
         return energy
-    if energy > e_limit:
+    if energy > c.e_limit:
         info[0] = ENERGY_BLOWUP
         info[1] = t
         return energy
-    if max_repairs < 0:
+    if c.max_repairs < 0:
         return energy
-    for c in range(cn.shape[0]):
-        if area[c] <= 0.0:
+    area = s.area
+    for cell in range(s.cn.shape[0]):
+        if area[cell] <= 0.0:
             info[0] = INVERTED
             info[1] = t
-            info[2] = c
+            info[2] = cell
             return energy
     return energy
 
 
 @njit(cache=True)
-def _integrate(pos, vel, box, dt, max_disp, info, t):
-    Lx = box[0]
-    Ly = box[1]
+def integrate(s, step, max_disp, t):
+    """Euler step ``pos += step * s.force`` (``s.force`` holds velocities or forces), wrapped;
+    a displacement above ``max_disp`` (or NaN) stops with STEP_TOO_LARGE (NONFINITE)."""
+    Lx = s.box[0]
+    Ly = s.box[1]
+    xy = s.box[2]
+    pos = s.pos
+    vel = s.force
+    info = s.info
     md2 = max_disp * max_disp
     for v in range(pos.shape[0]):
-        ux = dt * vel[v, 0]
-        uy = dt * vel[v, 1]
+        ux = step * vel[v, 0]
+        uy = step * vel[v, 1]
         d2 = ux * ux + uy * uy
         if not (d2 <= md2):  # also catches NaN
             info[0] = STEP_TOO_LARGE if np.isfinite(d2) else NONFINITE
             info[1] = t
             return
-        pos[v, 0] = _wrap(pos[v, 0] + ux, Lx)
-        pos[v, 1] = _wrap(pos[v, 1] + uy, Ly)
+        pos[v, 0], pos[v, 1] = _wrap2(pos[v, 0] + ux, pos[v, 1] + uy, Lx, Ly, xy)
 
 
 @njit(cache=True)
-def run_elastic(pos, cv, cn, vc, box, box_ref, t0, nsteps, dt, zeta,
-                ka, kp, a0, p0a, p0b, p0_ramp, skind, se, sper, t1_thr, t1_len,
-                max_disp, e_limit, max_repairs, counters, info):
-    """``nsteps`` overdamped Euler steps of the elastic model (no random numbers).
-
-    Steps are numbered ``t0 … t0 + nsteps - 1`` within the phase (for the schedules).
-    Returns the energy at the last step's force evaluation."""
-    V = pos.shape[0]
-    C = cn.shape[0]
-    force = np.empty((V, 2))
-    area = np.empty(C)
-    perim = np.empty(C)
-    flags = np.zeros(C, dtype=np.uint8)
-    inv = 1.0 / zeta
-    energy = 0.0
-    for t in range(t0, t0 + nsteps):
-        energy = prepare_step(t, pos, cv, cn, vc, box, box_ref, force, area, perim, flags,
-                              ka, kp, a0, p0a, p0b, p0_ramp, skind, se, sper, t1_thr, t1_len,
-                              counters, info, max_repairs, e_limit)
-        if info[0] != 0:
-            return energy
-        _integrate(pos, force, box, dt * inv, max_disp, info, t)
-        if info[0] != 0:
-            return energy
-    return energy
+def scale_rows(a, f):
+    """``a *= f`` for a (N, 2) array (forces to velocities: f = 1 / zeta)."""
+    for v in range(a.shape[0]):
+        a[v, 0] *= f
+        a[v, 1] *= f
 
 
 @njit(cache=True, inline="always")
-def _rotate(cx, cy, a):
+def rotate_unit(cx, cy, a):
     """Rotate the unit vector (cx, cy) by angle a (Taylor series for small a, error < 1e-10)."""
     if -0.3 < a < 0.3:
         a2 = a * a
@@ -867,81 +921,23 @@ def _rotate(cx, cy, a):
 
 
 @njit(cache=True)
-def run_active(pos, cv, cn, vc, box, box_ref, t0, nsteps, dt, zeta,
-               ka, kp, a0, p0a, p0b, p0_ramp, skind, se, sper, t1_thr, t1_len,
-               max_disp, e_limit, max_repairs, counters, info,
-               rng, pol, v0, dr, temperature):
-    """As :func:`run_elastic` plus self-propulsion and/or thermal noise.
-
-    Cell a carries a unit polarity ``pol[a] = (cos θ_a, sin θ_a)`` whose angle diffuses,
-    ``dθ = sqrt(2 Dr dt) ξ`` (one standard normal per cell and step); vertex i moves with
-    ``v0`` times the mean polarity vector of its three cells. Thermal noise adds
-    ``sqrt(2 T dt / zeta) ξ`` per coordinate."""
-    V = pos.shape[0]
-    C = cn.shape[0]
-    force = np.empty((V, 2))
-    area = np.empty(C)
-    perim = np.empty(C)
-    flags = np.zeros(C, dtype=np.uint8)
-    inv = 1.0 / zeta
-    sth = np.sqrt(2.0 * dr * dt)
-    snoise = np.sqrt(2.0 * temperature * dt * inv) / dt  # as a velocity, integrated with dt
-    third = v0 / 3.0
-    energy = 0.0
-    motile = v0 != 0.0
-    for t in range(t0, t0 + nsteps):
-        energy = prepare_step(t, pos, cv, cn, vc, box, box_ref, force, area, perim, flags,
-                              ka, kp, a0, p0a, p0b, p0_ramp, skind, se, sper, t1_thr, t1_len,
-                              counters, info, max_repairs, e_limit)
-        if info[0] != 0:
-            return energy
-        for v in range(V):
-            force[v, 0] *= inv
-            force[v, 1] *= inv
-        if motile:
-            for v in range(V):
-                a = vc[v, 0]
-                b = vc[v, 1]
-                d = vc[v, 2]
-                force[v, 0] += third * (pol[a, 0] + pol[b, 0] + pol[d, 0])
-                force[v, 1] += third * (pol[a, 1] + pol[b, 1] + pol[d, 1])
-            if dr != 0.0:
-                for c in range(C):
-                    pol[c, 0], pol[c, 1] = _rotate(pol[c, 0], pol[c, 1],
-                                                   sth * rng.standard_normal())
-        if temperature > 0.0:
-            for v in range(V):
-                force[v, 0] += snoise * rng.standard_normal()
-                force[v, 1] += snoise * rng.standard_normal()
-        _integrate(pos, force, box, dt, max_disp, info, t)
-        if info[0] != 0:
-            return energy
-    return energy
-
-
-@njit(cache=True)
-def finalize(pos, cv, cn, vc, box, ka, kp, a0, P0, t1_thr, t1_len, counters, info, max_repairs):
+def finalize(s, c):
     """Final T1 pass and crossing repair on the state that will be returned; energy out."""
-    V = pos.shape[0]
-    C = cn.shape[0]
-    force = np.empty((V, 2))
-    area = np.empty(C)
-    perim = np.empty(C)
-    flags = np.zeros(C, dtype=np.uint8)
-    t1_pass(pos, cv, cn, vc, box, t1_thr, t1_len, counters)
-    energy, nshort = geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags,
-                                     t1_thr)
-    energy = repair_loop(pos, cv, cn, vc, box, force, area, perim, flags, ka, kp, a0, P0,
-                         t1_thr, t1_len, counters, info, max_repairs, energy)
+    t1_pass(s.pos, s.cv, s.cn, s.vc, s.box, c.t1_threshold, c.t1_length, s.counters)
+    energy, nshort = geometry_forces(s.pos, s.cv, s.cn, s.box, c.ka, c.kp, s.a0, s.P0, s.force, s.area,
+                                     s.perim, s.flags, c.t1_threshold)
+    energy = repair_loop(s.pos, s.cv, s.cn, s.vc, s.box, s.force, s.area, s.perim, s.flags, c.ka, c.kp,
+                         s.a0, s.P0, c.t1_threshold, c.t1_length, s.counters, s.info, c.max_repairs, energy)
+    info = s.info
     if info[0] == 0:
         if not np.isfinite(energy):
             info[0] = NONFINITE
-        if max_repairs < 0:
+        if c.max_repairs < 0:
             return energy
-        for c in range(C):
-            if area[c] <= 0.0:
+        for cell in range(s.cn.shape[0]):
+            if s.area[cell] <= 0.0:
                 info[0] = INVERTED
-                info[2] = c
+                info[2] = cell
                 break
     return energy
 

@@ -1,0 +1,69 @@
+"""Effects a scene can switch on, one module each (see :mod:`sim.effects.base` for the protocol).
+
+Elasticity (the energy of the vertex model) is always on. Phase effects:
+
+* :class:`Motility` – self-propelled cell polarities with rotational diffusion;
+* :class:`Noise` – thermal (Brownian) noise on the vertices;
+* :class:`StaticStretch` – isotropic ramp of coordinates and box to ``1 + e``, then held;
+* :class:`CyclicStretch` – isotropic sinusoidal stretch between ``1`` and ``1 + e``;
+* :class:`CyclicSurrogate` – the static stretch ``sqrt(1 + e)`` a fast cyclic stretch is felt as;
+* :class:`Quench` – the target shape index lowered linearly to ``p0_final``, then held.
+
+A new effect is its own module plus one line in :data:`EFFECTS`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+
+from ..errors import SceneError
+from .base import Effect, Measured
+from .cyclic_stretch import CyclicStretch
+from .cyclic_surrogate import CyclicSurrogate
+from .motility import Motility
+from .noise import Noise
+from .quench import Quench
+from .static_stretch import StaticStretch
+
+#: Every effect, in the order their hooks run within a step (and draw random numbers).
+EFFECTS = (
+    StaticStretch,
+    CyclicStretch,
+    CyclicSurrogate,
+    Quench,
+    Motility,
+    Noise,
+)
+
+#: kind name -> effect class
+EFFECT_KINDS = {cls.kind: cls for cls in EFFECTS}
+#: position of each effect class in a step
+ORDER = {cls: i for i, cls in enumerate(EFFECTS)}
+
+__all__ = ["Effect", "Measured", "EFFECTS", "EFFECT_KINDS", "effect_from_dict", "effect_to_dict",
+           *(cls.__name__ for cls in EFFECTS)]
+
+
+def effect_to_dict(effect: Effect) -> dict:
+    """``{"kind": ..., field: value, ...}`` of an effect."""
+    return effect.to_dict()
+
+
+def effect_from_dict(d: dict) -> Effect:
+    """Inverse of :func:`effect_to_dict`; raises :class:`SceneError` on unknown kinds/keys."""
+    if not isinstance(d, dict):
+        raise SceneError(f"an effect must be a table with a 'kind', got {d!r}")
+    d = dict(d)
+    kind = d.pop("kind", None)
+    if kind not in EFFECT_KINDS:
+        raise SceneError(f"unknown effect kind {kind!r}; valid kinds: {', '.join(EFFECT_KINDS)}")
+    cls = EFFECT_KINDS[kind]
+    names = {f.name for f in fields(cls)}
+    extra = set(d) - names
+    if extra:
+        raise SceneError(f"effect {kind!r}: unknown parameter(s) {', '.join(sorted(extra))}; "
+                         f"valid: {', '.join(sorted(names))}")
+    try:
+        return cls(**d)
+    except TypeError as exc:
+        raise SceneError(f"effect {kind!r}: {exc}") from None

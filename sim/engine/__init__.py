@@ -1,0 +1,1 @@
+"""The simulation engine: numba kernels, the generated phase loops, and the driver."""
