@@ -20,7 +20,8 @@ from __future__ import annotations
 from ._version import __version__
 from . import effects, mechanics, scenes  # noqa: E402
 from .box import Box  # noqa: E402
-from .effects import CyclicStretch, CyclicSurrogate, Motility, Noise, Quench, StaticStretch  # noqa: E402
+from .effects import (AreaPolydispersity, CyclicStretch, CyclicSurrogate, Motility, Noise, Quench,  # noqa: E402
+                      ShapeDispersion, StaticStretch, TensionFluctuations)
 from .errors import SceneError, SimulationError  # noqa: E402
 from .scene import Phase, Scene  # noqa: E402
 from .tissue import Tissue  # noqa: E402
@@ -28,4 +29,4 @@ from ._simulate import simulate, trajectory  # noqa: E402
 
 __all__ = ["simulate", "trajectory", "Scene", "Phase", "Tissue", "Box", "scenes", "effects", "SceneError",
            "SimulationError", "mechanics", "Motility", "Noise", "StaticStretch", "CyclicStretch", "CyclicSurrogate",
-           "Quench", "__version__"]
+           "Quench", "AreaPolydispersity", "ShapeDispersion", "TensionFluctuations", "__version__"]

@@ -7,7 +7,13 @@ Elasticity (the energy of the vertex model) is always on. Phase effects:
 * :class:`StaticStretch` – isotropic ramp of coordinates and box to ``1 + e``, then held;
 * :class:`CyclicStretch` – isotropic sinusoidal stretch between ``1`` and ``1 + e``;
 * :class:`CyclicSurrogate` – the static stretch ``sqrt(1 + e)`` a fast cyclic stretch is felt as;
-* :class:`Quench` – the target shape index lowered linearly to ``p0_final``, then held.
+* :class:`Quench` – the target shape index lowered linearly to ``p0_final``, then held;
+* :class:`TensionFluctuations` – active noise on every junction's line tension.
+
+Tissue effects (listed in a scene's ``tissue``, acting in every phase):
+
+* :class:`AreaPolydispersity` – per-cell target areas (lognormal, CV ``cv``);
+* :class:`ShapeDispersion` – per-cell target shape indices (relative spread ``spread``).
 
 A new effect is its own module plus one line in :data:`EFFECTS`.
 """
@@ -17,20 +23,26 @@ from __future__ import annotations
 from dataclasses import fields
 
 from ..errors import SceneError
+from .area_polydispersity import AreaPolydispersity
 from .base import Effect, Measured
 from .cyclic_stretch import CyclicStretch
 from .cyclic_surrogate import CyclicSurrogate
 from .motility import Motility
 from .noise import Noise
 from .quench import Quench
+from .shape_dispersion import ShapeDispersion
 from .static_stretch import StaticStretch
+from .tension_fluctuations import TensionFluctuations
 
 #: Every effect, in the order their hooks run within a step (and draw random numbers).
 EFFECTS = (
+    AreaPolydispersity,
+    ShapeDispersion,
     StaticStretch,
     CyclicStretch,
     CyclicSurrogate,
     Quench,
+    TensionFluctuations,
     Motility,
     Noise,
 )
