@@ -8,7 +8,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..engine.kernels import _mi2
+from ..engine.kernels import MAXN, _mi2
 from ..jit import njit
 from .base import Effect, check_number
 
@@ -60,8 +60,6 @@ class TensionFluctuations(Effect):
 
     def setup(self, ctx) -> None:
         C = ctx.n_cells
-        from ..engine.run import MAXN
-
         ctx.run["tension"] = (np.full((C, MAXN), -1, np.int64), np.zeros((C, MAXN)), np.zeros((C, MAXN), np.int64),
                               np.zeros(1, np.int64))
 

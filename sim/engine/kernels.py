@@ -36,6 +36,9 @@ UNREPAIRABLE = 4
 TOO_MANY_REPAIRS = 5
 ENERGY_BLOWUP = 6
 
+#: capacity of a cell's vertex row (cells with more sides are refused)
+MAXN = 32
+
 # counters layout
 C_T1 = 0
 C_T1_REFUSED = 1

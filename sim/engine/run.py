@@ -19,7 +19,7 @@ from .compose import phase_kernel
 
 __all__ = ["Arrays", "PhaseContext", "run", "initial_arrays", "MAXN"]
 
-MAXN = 32                 # capacity of a cell's vertex row
+MAXN = K.MAXN             # capacity of a cell's vertex row
 CHUNK = 5000              # steps per kernel call (progress granularity)
 VORONOI_RELAX_STEPS = 500  # gentle elastic relaxation of a Voronoi start, at dt / 10
 MAX_DISP = 0.5            # largest allowed vertex displacement per step, in sqrt(a0)
