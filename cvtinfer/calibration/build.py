@@ -34,6 +34,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from cvtinfer.calibration.design import design_hash, grid_design
 from cvtinfer.calibration.executors import run_jobs
 from cvtinfer.calibration.grid import derive_seed, parse_grid
 from cvtinfer.calibration.jobs import labels, load_scene, make_jobs, protocol_hash, run_job, scene_at
@@ -62,6 +63,8 @@ def calibrate(
     resume: bool = False,
     progress: bool = True,
     overrides: Mapping[str, Any] | None = None,
+    design: Sequence[Any] | None = None,
+    design_info: Mapping[str, Any] | None = None,
     _job_fn: Callable[[Mapping[str, Any]], dict] = run_job,
     _stop_after: int | None = None,
 ) -> Path:
@@ -89,6 +92,11 @@ def calibrate(
         Show a progress bar with ETA on stderr.
     overrides : mapping, optional
         Keyword overrides of a built-in scene (``n_cells``, ``prep_motility_steps`` ...).
+    design : sequence of DesignPoint, optional
+        The tissues to build, instead of the grid ``p0 x e x seeds`` (e.g. a Sobol design with
+        nuisance, :func:`cvtinfer.calibration.design.sobol_design`).
+    design_info : mapping, optional
+        How the design was made (prior, ranges), recorded in the card.
 
     Returns
     -------
@@ -106,15 +114,22 @@ def calibrate(
     if out.suffix.lower() != ".csv":
         raise LibraryError(f"{out}: a library is written as CSV; give a path ending in .csv")
     template = load_scene(scene, **dict(overrides or {}))
-    p0s = parse_grid(p0, name="--p0")
-    es = parse_grid(e, name="--e")
-    if int(seeds) < 1:
-        raise LibraryError(f"--seeds must be at least 1, got {seeds}")
-    jobs = make_jobs(template, p0s, es, int(seeds), views=views)
+    if design is None:
+        p0s = parse_grid(p0, name="--p0")
+        es = parse_grid(e, name="--e")
+        if int(seeds) < 1:
+            raise LibraryError(f"--seeds must be at least 1, got {seeds}")
+        design = grid_design(p0s, es, int(seeds))
+        grid = {"p0": p0s.tolist(), "e": es.tolist(), "seeds": int(seeds)}
+    else:
+        design = list(design)
+        grid = {"design": design_hash(design), "n_tissues": len(design), **dict(design_info or {})}
+    jobs = make_jobs(template, design, views=views)
     header = {
         "format": JOURNAL_FORMAT, "scene": template.name, "protocol_hash": protocol_hash(template),
-        "p0": p0s.tolist(), "e": es.tolist(), "seeds": int(seeds), "views": [asdict(v) for v in views],
+        **grid, "views": [asdict(v) for v in views],
     }
+    header = json.loads(json.dumps(header))  # as it reads back from the journal (tuples become lists)
     jpath = journal_path(out)
     done: dict[tuple, dict] = {}
     if resume:
@@ -122,8 +137,7 @@ def calibrate(
         old, done = read_journal(jpath)
         if old is None and out.exists() and card_path(out).exists():
             card = json.loads(card_path(out).read_text())
-            if card.get("protocol_hash") == header["protocol_hash"] and card.get("grid") == {
-                    "p0": header["p0"], "e": header["e"], "seeds": header["seeds"]}:
+            if card.get("protocol_hash") == header["protocol_hash"] and card.get("grid") == grid:
                 return out  # finished earlier: nothing left to do
             raise LibraryError(f"{out}: exists and was built from a different grid or scene; "
                                f"rerun without --resume to rebuild it")
@@ -169,7 +183,7 @@ def calibrate(
         "name": out.stem, "scene": template.name, "protocol_hash": header["protocol_hash"],
         "area_pins_e": meaning.area_pins_e, "measured_phase": meaning.measured_phase,
         "grid_drivers": list(meaning.drivers),
-        "scene_template": template.to_dict(), "grid": {"p0": p0s.tolist(), "e": es.tolist(), "seeds": int(seeds)},
+        "scene_template": template.to_dict(), "grid": grid,
         "views": header["views"], "overrides": dict(overrides or {}), "n_tissues": len(jobs) - len(failed),
         "n_rows": len(table), "n_failed": len(failed), "failed": failed[:50],
         "failures": sorted({r["error"] for r in done.values() if r.get("error")})[:10],

@@ -75,34 +75,45 @@ def labels(scene) -> dict:
     return {"p0": float(scene.p0), "e": float(scene.e), "e_eff": float(m.e_eff), "p0_eff": float(m.p0_eff)}
 
 
-def make_jobs(template, p0s: Iterable[float], es: Iterable[float], seeds: int | Sequence[int],
-              *, views: Sequence[View] = DEFAULT_VIEWS) -> list[dict]:
-    """The job specs (plain dicts, picklable) of a grid, in canonical order (p0, e, seed)."""
+def make_jobs(template, design: Sequence, *, views: Sequence[View] = DEFAULT_VIEWS) -> list[dict]:
+    """The job specs (plain dicts, picklable) of a design, in its order.
+
+    Parameters
+    ----------
+    template : sim.Scene
+        The protocol.
+    design : sequence of DesignPoint
+        The tissues (:mod:`cvtinfer.calibration.design`).
+    views : sequence of View
+        How tissues without drawn microscope settings are measured.
+    """
+    from cvtinfer.calibration.nuisance import apply, views_for
+
     proto = protocol_hash(template)
-    seed_list = list(range(int(seeds))) if isinstance(seeds, (int, np.integer)) else [int(s) for s in seeds]
     jobs = []
-    for p0 in p0s:
-        for e in es:
-            for s in seed_list:
-                sim_seed = derive_seed(proto, p0, e, s)
-                jobs.append({
-                    "key": [round(float(p0), 10), round(float(e), 10), int(s)],
-                    "scene": scene_at(template, p0, e, sim_seed).to_dict(),
-                    "protocol": proto,
-                    "views": [asdict(v) for v in views],
-                    "measure_seed": derive_seed(proto + "/measure", p0, e, s),
-                })
+    for pt in design:
+        sim_seed = derive_seed(proto, pt.p0, pt.e, pt.replicate)
+        scene = apply(scene_at(template, pt.p0, pt.e, sim_seed), pt.nuisance)
+        nuisance = {k: v for k, v in pt.nuisance.items() if k != "views"}
+        jobs.append({
+            "key": list(pt.key),
+            "scene": scene.to_dict(),
+            "protocol": proto,
+            "views": [asdict(v) for v in views_for(pt.nuisance, views)],
+            "measure_seed": derive_seed(proto + "/measure", pt.p0, pt.e, pt.replicate),
+            "truth": {"p0": pt.p0, "e": pt.e, "seed": pt.replicate, **nuisance},
+        })
     return jobs
 
 
 def run_job(job: Mapping[str, Any]) -> dict:
-    """Simulate and measure one grid point (runs in a worker process).
+    """Simulate and measure one tissue of a design (runs in a worker process).
 
     Returns
     -------
     dict
-        ``{"key": [p0, e, seed], "rows": [...], "cpu_s": float}`` or, when the simulation or
-        a measurement fails, ``{"key": ..., "rows": [], "error": "..."}``.
+        ``{"key": [...], "rows": [...], "cpu_s": float}`` or, when the simulation or every
+        measurement fails, ``{"key": ..., "rows": [], "error": "..."}``.
     """
     import sim
 
@@ -111,18 +122,20 @@ def run_job(job: Mapping[str, Any]) -> dict:
     from cvtinfer.geometry.network import Network
 
     t0 = time.process_time()
-    p0, e, s = job["key"]
     scene = sim.Scene.from_dict(job["scene"])
     try:
         tissue = sim.simulate(scene)
         net = Network.from_tissue(tissue)
-        rows = measure_views(net, [View(**v) for v in job["views"]], job["measure_seed"])
+        rows = measure_views(net, [View(**{**v, "extra": tuple(map(tuple, v.get("extra", ())))}) for v in job["views"]],
+                             job["measure_seed"])
     except (sim.SimulationError, CvtinferError) as exc:
         return {"key": job["key"], "rows": [], "error": f"{type(exc).__name__}: {exc}",
                 "cpu_s": time.process_time() - t0}
-    truth = labels(scene)
-    base = {"p0": p0, "e": e, "seed": s, "e_eff": truth["e_eff"], "p0_eff": truth["p0_eff"],
-            "sim_seed": scene.seed, "n_cells_sim": scene.n_cells}
+    if not rows:
+        return {"key": job["key"], "rows": [], "error": "no view of the tissue could be segmented",
+                "cpu_s": time.process_time() - t0}
+    truth = {**job["truth"], **labels(scene)}
+    base = {**truth, "start": scene.start, "sim_seed": scene.seed, "n_cells_sim": scene.n_cells}
     tail = {"version": __version__, "sim_version": sim.__version__, "scene_hash": scene.hash(),
             "protocol_hash": job["protocol"]}
     out = [{**base, **r, **tail} for r in rows]

@@ -27,6 +27,9 @@ class View:
         Gaussian blur (optical point spread) in pixels.
     junction_width_px : float
         Junction line width in pixels.
+    extra : tuple of (str, float)
+        Further keyword arguments of :func:`cvtinfer.front.render.render_network`
+        (``illumination``, ``background``, ``intensity_cv`` ...), as sorted pairs.
     """
 
     name: str
@@ -34,6 +37,15 @@ class View:
     snr: float = 10.0
     blur_px: float = 1.0
     junction_width_px: float = 1.5
+    extra: tuple = ()
+
+    def __post_init__(self):
+        object.__setattr__(self, "extra", tuple(sorted((str(k), float(v)) for k, v in self.extra)))
+
+    def settings(self) -> dict:
+        """The render settings of an image view (the row's microscope columns)."""
+        return {"cell_diameter_px": self.cell_diameter_px, "snr": self.snr, "blur_px": self.blur_px,
+                "junction_width_px": self.junction_width_px, **dict(self.extra)}
 
     @property
     def exact(self) -> bool:
@@ -50,22 +62,30 @@ DEFAULT_VIEWS = (
 
 
 def measure_views(net, views: Sequence[View], measure_seed: int) -> list[dict]:
-    """Observables of one tissue in every view; image views go through the front end like a user's image."""
+    """Observables of one tissue in every view; image views go through the front end like a user's image.
+
+    An image view whose rendering cannot be segmented into cells (an extreme draw of the
+    microscope: tiny cells at low SNR) gives no row; the others are kept.
+    """
+    from cvtinfer.errors import CvtinferError
     from cvtinfer.observables.summary import measure
 
     rows = []
     for i, v in enumerate(views):
         if v.exact:
             obs = measure(net)
+            settings = {"cell_diameter_px": 0.0, "snr": math.inf}
         else:
             from cvtinfer.front.measurement import measure_image
             from cvtinfer.front.render import render_network
 
-            rendered = render_network(net, cell_diameter_px=v.cell_diameter_px, junction_width_px=v.junction_width_px,
-                                      blur_px=v.blur_px, snr=v.snr, seed=(measure_seed + i) % (2**63))
-            obs = measure_image(rendered.image, kind="raw").observables
-        row = {"view": v.name, "cell_diameter_px": 0.0 if v.exact else v.cell_diameter_px,
-               "snr": math.inf if v.exact else v.snr}
+            settings = v.settings()
+            rendered = render_network(net, **settings, seed=(measure_seed + i) % (2**63))
+            try:
+                obs = measure_image(rendered.image, kind="raw").observables
+            except CvtinferError:
+                continue
+        row = {"view": v.name, **settings}
         row.update({k: _plain(val) for k, val in obs.items()})
         rows.append(row)
     return rows

@@ -136,10 +136,10 @@ def _tension_state(t, sigma=0.3, tau=1.0, dt=0.01):
 
 
 def _junction_tensions(r, C):
-    """{(a, b): λ} for every junction, from the smaller cell's table."""
+    """{(a, b): λ} for every junction seen in the last step (from the smaller cell's table)."""
     out = {}
     for a in range(C):
-        for m in range(r.nb.shape[1]):
+        for m in range(r.used[a]):
             b = r.nb[a, m]
             if b > a and r.seen[a, m] == r.clock[0]:
                 out[(a, int(b))] = r.lam[a, m]
