@@ -97,7 +97,8 @@ def evaluate(lib, holdout: pd.DataFrame) -> pd.DataFrame:
 
 def summary(pred: pd.DataFrame) -> pd.DataFrame:
     """MAE, coverage, phase accuracy (solid/fluid) plus bias of e and p0_eff."""
-    from cvtinfer.inference.model import P_RIGIDITY, summarize_errors
+    from cvtinfer.inference.model import P_RIGIDITY
+    from cvtinfer.inference.validation import summarize_errors
 
     s = summarize_errors(pred)
     solid = pred["p0_eff"] < P_RIGIDITY

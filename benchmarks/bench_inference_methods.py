@@ -35,7 +35,8 @@ def main(argv=None):
     ap.add_argument("--methods", default=",".join(f"{m}:{k}" for m, k in CANDIDATES))
     a = ap.parse_args(argv)
 
-    from cvtinfer.inference.model import calibrate_intervals, cross_validate, select_features, summarize_errors
+    from cvtinfer.inference.features import select_features
+    from cvtinfer.inference.validation import calibrate_intervals, cross_validate, summarize_errors
     from cvtinfer.inference.library import Library
 
     base = Library.read(a.library)

@@ -14,10 +14,9 @@ import pandas as pd
 import pytest
 
 from cvtinfer.errors import LibraryError
-from cvtinfer.inference.model import (
-    P_RIGIDITY, Standardizer, calibrate_intervals, cross_validate, fit_model, select_features,
-    summarize_errors,
-)
+from cvtinfer.inference.features import Standardizer, select_features
+from cvtinfer.inference.model import P_RIGIDITY, fit_model
+from cvtinfer.inference.validation import calibrate_intervals, cross_validate, summarize_errors
 
 
 def synthetic_table(seeds=4, *, rng=0, e_informative=True):
@@ -113,15 +112,14 @@ def test_conditioning_on_e_pins_p0():
 def test_domain_flags_far_and_missing_observables():
     t = synthetic_table(seeds=2)
     m = fit_model(t, method="knn", features=["mean_p", "var_p", "p6"], k=8)
-    ok, why = m.domain({"mean_p": 3.9, "var_p": 0.005, "p6": 0.7}, nn_distance=0.01)
+    ok, why = m.domain({"mean_p": 3.9, "var_p": 0.005, "p6": 0.7})
     assert ok and why is None
-    ok, why = m.domain({"mean_p": 5.5, "var_p": 0.005, "p6": 0.7}, nn_distance=0.01)
+    ok, why = m.domain({"mean_p": 5.5, "var_p": 0.005, "p6": 0.7})
     assert not ok and "mean_p" in why and "outside" in why
-    ok, why = m.domain({"mean_p": 3.9, "var_p": float("nan"), "p6": 0.7}, nn_distance=0.01)
+    ok, why = m.domain({"mean_p": 3.9, "var_p": float("nan"), "p6": 0.7})
     assert not ok and "var_p is missing" in why
-    far = 10 * m.calibration["distance_q99"]
-    ok, why = m.domain({"mean_p": 3.9, "var_p": 0.005, "p6": 0.7}, nn_distance=far)
-    assert not ok and "nearest library tissue" in why
+    ok, why = m.domain({"mean_p": 3.9, "var_p": "not a number", "p6": 0.7})
+    assert not ok and "var_p is missing" in why
 
 
 def test_calibration_is_json_and_reused_without_refitting():

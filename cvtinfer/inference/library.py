@@ -22,7 +22,7 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -34,8 +34,6 @@ __all__ = ["Library", "cache_dir", "shipped_card", "scene_cache_path", "DEFAULT_
 
 #: Grid of a library built on demand for a scene TOML (see ``docs/library.md``).
 DEFAULT_GRID = {"p0": "3.7:4.7:0.1", "e": "0:0.5:0.1", "seeds": 2}
-#: Interval width, as a fraction of the library's range, below which a quantity counts as identified.
-IDENTIFIED_WIDTH = 0.4
 
 
 def cache_dir() -> Path:
@@ -249,18 +247,42 @@ class Library:
             suffix = "_e_known" if condition_on_e else ""
             settings = self._fit_settings(condition_on_e)
             table = self.training_table
+            calibration = inf.get("calibration" + suffix)
+            if calibration is None:  # a card that was never finalised: calibrate now (slow, once)
+                from cvtinfer.inference.validation import calibrate_intervals
+
+                calibration = calibrate_intervals(table, **settings)
             trees = self._stored_trees(table, settings) if settings["method"] != "knn" else None
-            model = fit_model(table, **settings, calibration=inf.get("calibration" + suffix),
-                              weights=inf.get("weights" + suffix), trees=trees)
+            model = fit_model(table, **settings, calibration=calibration, weights=inf.get("weights" + suffix),
+                              trees=trees)
             if trees is None and model.trees():
                 self._store_trees(table, settings, model.trees())
             self._models[condition_on_e] = model
         return self._models[condition_on_e]
 
+    @property
+    def targets(self) -> tuple:
+        """The quantities this library infers (the card's, default e, p0, p0_eff)."""
+        from cvtinfer.inference.model import TARGETS
+
+        return tuple(self.card.get("inference", {}).get("targets") or TARGETS)
+
     def _fit_settings(self, condition_on_e: bool) -> dict:
         inf = self.card.get("inference", {})
-        return dict(method=inf.get("method", "knn"), k=int(inf.get("k", 10)),
+        return dict(method=inf.get("method", "knn"), k=int(inf.get("k", 10)), targets=self.targets,
                     features=_features(inf, condition_on_e), condition_on_e=condition_on_e)
+
+    def adequacy(self):
+        """The :class:`~cvtinfer.inference.adequacy.Adequacy` test of this library (built once)."""
+        from cvtinfer.inference.adequacy import Adequacy
+
+        if "adequacy" not in self._models:
+            model = self.model()
+            inf = self.card.get("inference", {})
+            self._models["adequacy"] = Adequacy.fit(self.training_table, model.features, targets=model.targets,
+                                                    k=int(inf.get("adequacy", {}).get("k", 10)),
+                                                    calibration=inf.get("adequacy"))
+        return self._models["adequacy"]
 
     def _tree_files(self, table, settings) -> tuple[str, list[Path]]:
         from cvtinfer.inference.store import fingerprint, tree_cache_dir
@@ -289,43 +311,34 @@ class Library:
         except OSError:  # an unwritable cache only costs the next process a refit
             pass
 
-    def finalize_card(self, *, method: str | None = None, k: int | None = None) -> dict:
-        """Fit, calibrate the intervals and cross-validate; store all of it in the card.
+    def finalize_card(self, *, method: str | None = None, k: int | None = None,
+                      targets: Sequence[str] | None = None) -> dict:
+        """Fit, calibrate the intervals and the adequacy test, cross-validate; store it in the card.
+
+        Parameters
+        ----------
+        method, k : optional
+            Regression method and neighbours (default: the card's, else ``"knn"``, 10).
+        targets : sequence of str, optional
+            Quantities to infer; default e, p0, p0_eff, plus ``sigma_area`` / ``sigma_p0`` where
+            the library varies them.
 
         Returns
         -------
         dict
-            The card's ``inference`` block (method, k, features, calibrations, CV accuracy).
+            The card's ``inference`` block (method, k, targets, features, calibrations, weights,
+            adequacy thresholds, CV accuracy).
         """
-        from cvtinfer.inference.model import calibrate_intervals, cross_validate, select_features, summarize_errors
+        from cvtinfer.inference.finalize import finalize
 
-        inf = dict(self.card.get("inference", {}))
-        inf["method"] = method or inf.get("method", "knn")
-        inf["k"] = int(k or inf.get("k", 10))
-        table = self.training_table
-        feats = select_features(table.columns, table=table)
-        inf["features"] = feats
-        inf["calibration"] = calibrate_intervals(table, method=inf["method"], features=feats, k=inf["k"])
-        inf["calibration_e_known"] = calibrate_intervals(table, method=inf["method"], features=[*feats, "e_known"],
-                                                         k=inf["k"], condition_on_e=True)
-        inf.pop("weights", None)
-        inf.pop("weights_e_known", None)
-        self.card["inference"] = inf
-        self._models.clear()
-        inf["weights"] = {t: list(map(float, w)) for t, w in self.model().weights.items()}
-        inf["weights_e_known"] = {t: list(map(float, w)) for t, w in self.model(condition_on_e=True).weights.items()}
-        cv = cross_validate(table, method=inf["method"], features=feats, k=inf["k"], calibration=inf["calibration"])
-        summary = summarize_errors(cv)
-        inf["cv"] = {idx: {c: _finite(v) for c, v in row.items()} for idx, row in summary.to_dict("index").items()}
-        inf["cv_protocol"] = "GroupKFold by seed (all views of a tissue in one fold), image views only"
-        self.card["inference"] = inf
-        self._models.clear()
-        return inf
+        self.card["inference"] = finalize(self, method=method, k=k, targets=targets)
+        return self.card["inference"]
 
     # -- inference --------------------------------------------------------------------------
     def infer(self, observables: Mapping[str, Any], *, reference_area: float | None = None,
               pixel_size: float | None = None) -> dict:
-        """Infer e, p0, p0_eff and the phase from one image's observables.
+        """Infer e, p0, p0_eff (and the library's other targets) and the phase from one image's
+        observables, with 90 % intervals and whether the model can back the answer.
 
         Parameters
         ----------
@@ -341,42 +354,16 @@ class Library:
         Returns
         -------
         dict
-            ``scene, library, e, p0, p0_eff`` (each ``{"value", "low", "high"}``, 90 % interval),
-            ``phase`` ("solid" | "fluid"), ``p_solid``, ``in_distribution``,
-            ``why_out_of_distribution``, ``identifiable`` (per quantity, with a note) and
-            ``e_source`` ("geometry" | "reference_area").
+            See :func:`cvtinfer.inference.answer.infer`.
 
         Raises
         ------
         InputError
             If ``reference_area`` is not positive or the observables lack the mean cell area it needs.
         """
-        obs = dict(observables)
-        e_pinned = None
-        if reference_area is not None:
-            e_pinned = self._stretch_from_area(obs, reference_area, pixel_size)
-            model = self.model(condition_on_e=True)
-            obs["e_known"] = e_pinned[0]
-        else:
-            model = self.model()
-        pred = model.predict(obs).iloc[0]
-        in_dist, why = model.domain(obs, nn_distance=float(pred["nn_distance"]))
-        n = obs.get("n_cells")
-        if n is not None and np.isfinite(float(n)) and float(n) < 30:
-            in_dist = False
-            why = "; ".join(filter(None, [f"only {int(n)} interior cells (need >= 30)", why]))
-        res: dict[str, Any] = {"scene": self.card.get("scene"), "library": self.name}
-        for t in ("e", "p0", "p0_eff"):
-            res[t] = {"value": float(pred[t]), "low": float(pred[f"{t}_low"]), "high": float(pred[f"{t}_high"])}
-        if e_pinned is not None:
-            res["e"] = {"value": e_pinned[0], "low": e_pinned[1], "high": e_pinned[2]}
-        res["phase"] = str(pred["phase"])
-        res["p_solid"] = float(pred["p_solid"])
-        res["in_distribution"] = bool(in_dist)
-        res["why_out_of_distribution"] = why
-        res["identifiable"] = self._identifiable(res, model, pinned=e_pinned is not None)
-        res["e_source"] = "reference_area" if e_pinned is not None else "geometry"
-        return res
+        from cvtinfer.inference.answer import infer
+
+        return infer(self, observables, reference_area=reference_area, pixel_size=pixel_size)
 
     @property
     def area_pins_e(self) -> bool:
@@ -394,64 +381,6 @@ class Library:
             except (sim.SceneError, TypeError, ValueError):
                 return False
         return False
-
-    def _stretch_from_area(self, obs: dict, reference_area: float, pixel_size: float | None):
-        ref = float(reference_area)
-        if not (math.isfinite(ref) and ref > 0):
-            raise InputError(f"reference_area must be a positive area in µm², got {reference_area!r}")
-        if not self.area_pins_e:
-            raise InputError(
-                f"in scene {self.card.get('scene')!r} the imaged tissue is not stretched by the applied e "
-                f"(e.g. cyclic stretch ends unstretched, a quench does not stretch), so a reference area "
-                f"does not pin e; omit --reference-area"
-            )
-        area = obs.get("mean_area")
-        if area is None or not math.isfinite(float(area)):
-            raise InputError("the observables carry no finite 'mean_area' (mean interior cell area), "
-                             "which --reference-area needs")
-        if pixel_size is None:
-            raise InputError("--reference-area needs --pixel-size (µm per pixel) to convert the image's cell areas")
-        px = float(pixel_size)
-        if not (math.isfinite(px) and px > 0):
-            raise InputError(f"pixel_size must be positive (µm per pixel), got {pixel_size!r}")
-        a = float(area) * px * px
-        n = max(float(obs.get("n_cells", 1) or 1), 1.0)
-        cv = float(obs.get("area_cv", 0.0) or 0.0)
-        rel = 1.645 * cv / math.sqrt(n)  # 90 % of the sampling error of the mean area
-        value = math.sqrt(a / ref) - 1.0
-        return value, math.sqrt(a * max(1.0 - rel, 1e-6) / ref) - 1.0, math.sqrt(a * (1.0 + rel) / ref) - 1.0
-
-    def _identifiable(self, res: dict, model, *, pinned: bool) -> dict:
-        out: dict[str, Any] = {}
-        notes = []
-        for t in ("e", "p0", "p0_eff"):
-            lo, hi = model.ranges[t]
-            span = (hi - lo) or 1.0
-            width = res[t]["high"] - res[t]["low"]
-            out[t] = bool(width <= IDENTIFIED_WIDTH * span)
-            if not out[t]:
-                notes.append(f"{t}: the 90 % interval spans {100 * width / span:.0f} % of the library's range")
-        if pinned:
-            out["e"] = True
-            notes.append("e: pinned by the reference area")
-        out["phase"] = bool(res["p_solid"] <= 0.1 or res["p_solid"] >= 0.9)
-        if not out["phase"]:
-            notes.append(f"phase: p_solid = {res['p_solid']:.2f}, near the transition")
-        # The classifier and the p0_eff regression are fitted separately; where they disagree
-        # about which side of 3.81 the tissue lies, or p0_eff's interval straddles it, the phase
-        # is not settled by the image, whatever p_solid says.
-        from cvtinfer.inference.model import P_RIGIDITY
-
-        pe = res["p0_eff"]
-        straddles = pe["low"] < P_RIGIDITY < pe["high"]
-        disagrees = (pe["value"] < P_RIGIDITY) != (res["phase"] == "solid")
-        if out["phase"] and (straddles or disagrees):
-            out["phase"] = False
-            why = "disagrees with" if disagrees else "straddles"
-            notes.append(f"phase: p0_eff = {pe['value']:.3f} [{pe['low']:.3f}, {pe['high']:.3f}] {why} "
-                         f"the transition at {P_RIGIDITY}")
-        out["note"] = "; ".join(notes) if notes else "all quantities identified by the image's geometry"
-        return out
 
 
 def scene_cache_path(scene) -> Path:
@@ -482,8 +411,3 @@ def _features(inf: Mapping[str, Any], condition_on_e: bool):
     if feats is None:
         return None
     return [*feats, "e_known"] if condition_on_e else list(feats)
-
-
-def _finite(v):
-    v = float(v)
-    return v if math.isfinite(v) else None

@@ -1,145 +1,49 @@
-"""The fitted inference model: observables -> e, p0, p0_eff, phase, with 90 % intervals.
-
-A model is always refitted from a library table (nothing is unpickled); what takes time to
-compute -- the conformal calibration of the intervals, which needs cross-validated
-predictions -- is a handful of numbers that the model card stores and :func:`fit_model`
-accepts back.
+"""The fitted inference model: observables -> targets (e, p0, p0_eff, ...) and phase, with 90 % intervals.
 
 The pieces, in the order the data flows:
 
-1. **Features.** Dimensionless, scale-free observables only (:func:`select_features`): the mean,
-   variance and quantiles of the shape index, the full side-number distribution P(n), Δ_CVT and
-   its quantiles, E_q and its steepness, area dispersion, neighbour correlations. Anything that
-   carries a length (mean area in pixels) is excluded, because an image's pixel size is unknown.
-2. **Standardisation.** Centre by the library median and scale by the library standard deviation
-   (:class:`Standardizer`); constant or non-finite columns are dropped.
-3. **Regressors.** One per target (``e``, ``p0``, ``p0_eff``); ``method`` picks distance-weighted
-   k nearest neighbours (``"knn"``), histogram gradient boosting (``"gbr"``) or extremely randomised
-   trees (``"trees"``). The benchmark ``benchmarks/accuracy_vs_cost.py`` chooses among them.
-4. **Intervals.** Normalised split-conformal: the score ``|y - ŷ| / σ(x)``, where ``σ(x)`` is the
-   spread of the target over the ``k`` nearest library tissues in feature space, is calibrated on
-   out-of-fold predictions (grouped by seed) and its 90 % quantile scales every interval. Where the
-   observables do not determine a quantity (``e`` in a stretched solid) the neighbours disagree,
-   ``σ`` is large and the interval says so.
-5. **Phase.** ``p_solid`` is a classifier's probability that ``p0_eff < 3.81``.
-6. **Domain.** :meth:`FittedModel.domain` flags observables far from the library.
+1. **Features** (:mod:`cvtinfer.inference.features`): scale-free observables, standardised by the
+   library's median and standard deviation.
+2. **Regressors**, one per target (``e``, ``p0``, ``p0_eff`` by default; a library may add others,
+   e.g. the variability ``sigma_area``, ``sigma_p0``): ``method`` picks distance-weighted k
+   nearest neighbours (``"knn"``), histogram gradient boosting (``"gbr"``) or extremely randomised
+   trees (``"trees"``). Fitted trees are exported to arrays (:mod:`cvtinfer.inference.trees`) and
+   stored, so no process refits them.
+3. **Intervals**: normalised split-conformal. The score ``|y - ŷ| / σ(x)``, where ``σ(x)`` is the
+   spread of the target over the ``k`` nearest library tissues in an importance-weighted feature
+   metric, is calibrated on out-of-fold predictions (:mod:`cvtinfer.inference.validation`) and its
+   90 % quantile scales every interval. Where the observables do not determine a quantity the
+   neighbours disagree, ``σ`` is large and the interval says so.
+4. **Phase**: ``p_solid`` is a classifier's probability that ``p0_eff < 3.81``.
+5. **Domain**: :meth:`FittedModel.domain` flags observables outside the library's ranges; the joint
+   test of whether the library can reproduce an image at all is :mod:`cvtinfer.inference.adequacy`.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
 
 from cvtinfer.errors import LibraryError
+from cvtinfer.inference.features import Standardizer, select_features, table_matrix
 
-__all__ = [
-    "P_RIGIDITY",
-    "TARGETS",
-    "METHODS",
-    "select_features",
-    "Standardizer",
-    "FittedModel",
-    "fit_model",
-    "cross_validate",
-    "calibrate_intervals",
-    "feature_weights",
-    "summarize_errors",
-]
+__all__ = ["P_RIGIDITY", "TARGETS", "METHODS", "COVERAGE", "FittedModel", "fit_model", "feature_weights",
+           "UNCALIBRATED"]
 
 #: Rigidity transition of the vertex model: solid when p0_eff < P_RIGIDITY.
 P_RIGIDITY = 3.81
-#: Quantities inferred, in this order.
+#: Quantities inferred by default, in this order.
 TARGETS = ("e", "p0", "p0_eff")
 #: Regression methods :func:`fit_model` offers.
 METHODS = ("knn", "gbr", "trees")
 #: Nominal coverage of the intervals.
 COVERAGE = 0.90
-
-# Scale-free observables, in order of preference; any column of the table whose name is here
-# (or matches a prefix below) is a candidate feature.
-_FEATURES = (
-    "mean_p", "var_p", "p6", "delta_cvt", "eq", "area_cv", "mean_n", "mu2", "frac_4fold", "eq_steepness",
-    "eq_voronoi", "p_nn_corr", "n_nn_corr", "aw_a",
-)
-_FEATURE_PREFIXES = ("pn_", "p_q", "dcvt_q", "corr_", "nn_", "neighbour_", "neighbor_")
-# Never features: bookkeeping, truth, and anything carrying a length.
-_NOT_FEATURES = {
-    "n_cells", "n_border", "n_cells_sim", "p0", "e", "e_eff", "p0_eff", "seed", "sim_seed",
-    "mean_area", "median_area", "area_mean", "cell_diameter_px", "snr", "blur_px", "view",
-}
-
-
-def select_features(columns: Iterable[str], *, table: pd.DataFrame | None = None) -> list[str]:
-    """Pick the scale-free observable columns used as features.
-
-    Parameters
-    ----------
-    columns : iterable of str
-        Candidate column names (e.g. a library table's columns).
-    table : pandas.DataFrame, optional
-        If given, drop columns that are constant or not finite everywhere in it.
-
-    Returns
-    -------
-    list of str
-        Feature names, in a stable order.
-
-    Examples
-    --------
-    >>> select_features(["p0", "mean_p", "pn_5", "pn_6", "mean_area", "var_p"])
-    ['mean_p', 'var_p', 'pn_5', 'pn_6']
-    """
-    cols = list(columns)
-    chosen = [c for c in _FEATURES if c in cols]
-    chosen += sorted(
-        (c for c in cols if c.startswith(_FEATURE_PREFIXES) and c not in chosen and c not in _NOT_FEATURES),
-        key=_natural_key,
-    )
-    if table is not None:
-        keep = []
-        for c in chosen:
-            v = pd.to_numeric(table[c], errors="coerce").to_numpy(dtype=float)
-            if np.isfinite(v).mean() > 0.95 and np.nanstd(v) > 1e-12:
-                keep.append(c)
-        chosen = keep
-    return chosen
-
-
-def _natural_key(name: str) -> tuple:
-    head, _, tail = name.rpartition("_")
-    return (head, int(tail)) if tail.isdigit() else (name, -1)
-
-
-@dataclass(frozen=True)
-class Standardizer:
-    """Centre on the median, scale by the standard deviation; NaN becomes the centre.
-
-    Parameters
-    ----------
-    center, scale : (F,) ndarray of float
-        Per-feature location and scale (``scale > 0``).
-    """
-
-    center: np.ndarray
-    scale: np.ndarray
-
-    @classmethod
-    def fit(cls, X: np.ndarray) -> "Standardizer":
-        """Fit on a (N, F) array (non-finite entries ignored)."""
-        X = np.asarray(X, dtype=float)
-        center = np.nanmedian(X, axis=0)
-        scale = np.nanstd(X, axis=0)
-        scale = np.where(np.isfinite(scale) & (scale > 1e-12), scale, 1.0)
-        return cls(center=center, scale=scale)
-
-    def transform(self, X: np.ndarray) -> np.ndarray:
-        """Standardise a (N, F) array; non-finite entries map to 0 (the library median)."""
-        Z = (np.asarray(X, dtype=float) - self.center) / self.scale
-        return np.where(np.isfinite(Z), Z, 0.0)
+#: Interval settings before conformal calibration (Gaussian-like: 1.645 normaliser widths).
+UNCALIBRATED = {"q": {}, "sigma_floor": {}}
 
 
 class _Index:
@@ -153,13 +57,14 @@ class _Index:
 
     def query(self, Z: np.ndarray, k: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Distances and indices, both (N, k), nearest first."""
+        Z = np.atleast_2d(Z)
         k = self.k if k is None else min(int(k), self.tree.n)
-        dist, idx = self.tree.query(np.atleast_2d(Z), k=k)
-        return dist.reshape(len(np.atleast_2d(Z)), k), idx.reshape(len(np.atleast_2d(Z)), k)
+        dist, idx = self.tree.query(Z, k=k)
+        return dist.reshape(len(Z), k), idx.reshape(len(Z), k)
 
 
-def _neighbours(Zlib: np.ndarray, Z: np.ndarray, k: int, *, exclude_self: bool = False):
-    """Indices (N, k) and distances of the k nearest library rows to each row of Z."""
+def neighbours(Zlib: np.ndarray, Z: np.ndarray, k: int, *, exclude_self: bool = False):
+    """Distances and indices (N, k) of the k nearest library rows to each row of Z."""
     dist, idx = _Index(Zlib, k + int(exclude_self)).query(Z)
     if exclude_self:
         dist, idx = dist[:, 1:], idx[:, 1:]
@@ -210,6 +115,8 @@ class FittedModel:
     ----------
     features : list of str
         Feature columns, in order (the last may be ``"e_known"`` for a model conditioned on e).
+    targets : tuple of str
+        The quantities inferred.
     method : str
         Regression method.
     k : int
@@ -237,6 +144,7 @@ class FittedModel:
     """
 
     features: list[str]
+    targets: tuple
     method: str
     k: int
     standardizer: Standardizer
@@ -259,27 +167,29 @@ class FittedModel:
         return self._index[key].query(Z if w is None else Z * w)
 
     def trees(self) -> dict[str, Any]:
-        """The fitted tree ensembles by name (``"e"``, ``"p0"``, ``"p0_eff"``, ``"solid"``)."""
+        """The fitted tree ensembles by name (the targets, and ``"solid"``)."""
         out = dict(self.regressors)
         if self.classifier is not None:
             out["solid"] = self.classifier
         return out
 
     # -- prediction -------------------------------------------------------------------------
-    def _matrix(self, rows: pd.DataFrame | Mapping[str, Any]) -> np.ndarray:
+    def matrix(self, rows: pd.DataFrame | Mapping[str, Any]) -> np.ndarray:
+        """(N, F) feature array of observation rows (a mapping is one row)."""
         if isinstance(rows, Mapping):
             rows = pd.DataFrame([dict(rows)])
-        X = np.empty((len(rows), len(self.features)))
-        for j, f in enumerate(self.features):
-            X[:, j] = pd.to_numeric(rows[f], errors="coerce") if f in rows else np.nan
-        return X
+        return table_matrix(rows, self.features)
+
+    def standardized(self, rows: pd.DataFrame | Mapping[str, Any]) -> np.ndarray:
+        """(N, F) standardised features of observation rows."""
+        return self.standardizer.transform(self.matrix(rows))
 
     def predict_points(self, rows: pd.DataFrame | Mapping[str, Any]) -> dict[str, np.ndarray]:
         """Point predictions, normalisers and p_solid for every row (arrays of length N)."""
-        Z = self.standardizer.transform(self._matrix(rows))
+        Z = self.standardized(rows)
         dist, idx = self._nn("plain", Z)
         out: dict[str, np.ndarray] = {"nn_distance": dist[:, 0]}
-        for t in TARGETS:
+        for t in self.targets:
             if t in self.weights:
                 dist, idx = self._nn(t, Z)
             mean, sd = _weighted_spread(self.Y[t], idx, dist)
@@ -300,14 +210,14 @@ class FittedModel:
         Returns
         -------
         pandas.DataFrame
-            Columns ``<t>``, ``<t>_low``, ``<t>_high`` for t in e, p0, p0_eff, and ``p_solid``,
+            Columns ``<t>``, ``<t>_low``, ``<t>_high`` for every target, and ``p_solid``,
             ``phase``, ``nn_distance``.
         """
         pts = self.predict_points(rows)
         df = pd.DataFrame({"nn_distance": pts["nn_distance"], "p_solid": pts["p_solid"]})
         q = self.calibration.get("q", {})
         floor = self.calibration.get("sigma_floor", {})
-        for t in TARGETS:
+        for t in self.targets:
             lo_r, hi_r = self.ranges[t]
             half = q.get(t, 1.645) * (pts[f"{t}_sigma"] + floor.get(t, 0.0))
             df[t] = np.clip(pts[t], lo_r, hi_r)
@@ -317,20 +227,22 @@ class FittedModel:
         return df
 
     # -- domain -----------------------------------------------------------------------------
-    def domain(self, row: Mapping[str, Any], *, nn_distance: float | None = None) -> tuple[bool, str | None]:
-        """Whether one observation lies within the library, and if not, why.
+    def domain(self, row: Mapping[str, Any]) -> tuple[bool, str | None]:
+        """Whether every feature of one observation is present and within the library's range.
 
-        Out of distribution when a feature is missing or not finite, lies outside the library's
-        range widened by a quarter of that range on each side, or when the distance to the
-        nearest library tissue exceeds twice the library's own 99th-percentile nearest-neighbour
-        distance.
+        Out of range means outside the library's range widened by a quarter of that range on each
+        side. This is the coarse per-feature check; the joint one is
+        :class:`cvtinfer.inference.adequacy.Adequacy`.
         """
         reasons = []
         for f in self.features:
             if f == "e_known":
                 continue
             v = row.get(f)
-            v = float(v) if v is not None else math.nan
+            try:
+                v = float(v) if v is not None else math.nan
+            except (TypeError, ValueError):
+                v = math.nan
             if not math.isfinite(v):
                 reasons.append(f"{f} is missing")
                 continue
@@ -338,17 +250,7 @@ class FittedModel:
             pad = 0.25 * (hi - lo)
             if v < lo - pad or v > hi + pad:
                 reasons.append(f"{f} = {v:.4g} outside the library's range [{lo:.4g}, {hi:.4g}]")
-        limit = self.calibration.get("distance_q99")
-        if nn_distance is not None and limit and nn_distance > 2.0 * limit:
-            reasons.append(
-                f"observables are {nn_distance:.2f} standardised units from the nearest library tissue "
-                f"(library tissues are within {limit:.2f} of each other)"
-            )
         return (not reasons), ("; ".join(reasons[:4]) if reasons else None)
-
-
-def _table_matrix(table: pd.DataFrame, features: Sequence[str]) -> np.ndarray:
-    return np.column_stack([pd.to_numeric(table[f], errors="coerce").to_numpy(float) for f in features])
 
 
 def fit_model(
@@ -356,6 +258,7 @@ def fit_model(
     *,
     method: str = "knn",
     features: Sequence[str] | None = None,
+    targets: Sequence[str] = TARGETS,
     k: int = 10,
     calibration: Mapping[str, Any] | None = None,
     condition_on_e: bool = False,
@@ -368,17 +271,20 @@ def fit_model(
     Parameters
     ----------
     table : pandas.DataFrame
-        One row per measured tissue, with columns ``e``, ``p0``, ``p0_eff``, ``seed`` and the
+        One row per measured tissue, with the target columns, ``p0_eff``, ``seed`` and the
         observables.
     method : {"knn", "gbr", "trees"}
         Regressor for the point predictions.
     features : sequence of str, optional
         Feature columns; default :func:`select_features` on the table.
+    targets : sequence of str
+        The quantities to infer (columns of the table), default ``("e", "p0", "p0_eff")``.
     k : int
         Neighbours for the kNN regressor and the interval normaliser.
     calibration : mapping, optional
-        Conformal calibration from a model card; if absent it is computed here by grouped
-        cross-validation (slower: one refit per fold).
+        Conformal calibration (from a model card, or
+        :func:`cvtinfer.inference.validation.calibrate_intervals`); without it the intervals are
+        the uncalibrated ±1.645 normaliser widths.
     condition_on_e : bool
         Add the true ``e`` as a feature (column ``e_known``): the model used when a reference area
         pins the stretch.
@@ -389,8 +295,8 @@ def fit_model(
         from a model card). ``None`` computes them (:func:`feature_weights`); ``False`` uses
         the plain standardised metric.
     trees : mapping of name -> TreeEnsemble, optional
-        Already fitted regressors (``"e"``, ``"p0"``, ``"p0_eff"``) and classifier (``"solid"``),
-        e.g. read back from a library's stored model file: nothing is fitted then.
+        Already fitted regressors (one per target) and classifier (``"solid"``), e.g. read back
+        from a library's stored model file: nothing is fitted then.
 
     Returns
     -------
@@ -401,9 +307,12 @@ def fit_model(
     LibraryError
         If the table lacks targets, has too few rows or no usable features.
     """
-    missing = [c for c in (*TARGETS, "seed") if c not in table]
+    targets = tuple(targets)
+    missing = [c for c in (*targets, "p0_eff", "seed") if c not in table]
     if missing:
-        raise LibraryError(f"library table lacks column(s) {', '.join(missing)}")
+        raise LibraryError(f"library table lacks column(s) {', '.join(dict.fromkeys(missing))}")
+    if method not in METHODS:
+        raise LibraryError(f"unknown inference method {method!r}; expected one of {', '.join(METHODS)}")
     table = table.reset_index(drop=True)
     if condition_on_e:
         table = table.assign(e_known=table["e"].to_numpy(float))
@@ -416,7 +325,7 @@ def fit_model(
         raise LibraryError("library table has no usable observable columns")
     if len(table) < max(2 * k, 20):
         raise LibraryError(f"library has {len(table)} rows; need at least {max(2 * k, 20)} to fit a model")
-    X = _table_matrix(table, features)
+    X = table_matrix(table, features)
     std = Standardizer.fit(X)
     Z = std.transform(X)
     if condition_on_e:
@@ -425,30 +334,30 @@ def fit_model(
         Z[:, j] *= 5.0
         std = Standardizer(center=std.center, scale=std.scale.copy())
         std.scale[j] /= 5.0
-    Y = {t: table[t].to_numpy(float) for t in TARGETS}
-    solid = Y["p0_eff"] < P_RIGIDITY
-    if method not in METHODS:
-        raise LibraryError(f"unknown inference method {method!r}; expected one of {', '.join(METHODS)}")
+    Y = {t: table[t].to_numpy(float) for t in targets}
+    bad = [t for t, y in Y.items() if not np.isfinite(y).all()]
+    if bad:
+        raise LibraryError(f"library targets must be finite; {', '.join(bad)} is not")
+    solid = table["p0_eff"].to_numpy(float) < P_RIGIDITY
     if weights is None:
         weights = feature_weights(Z, Y, seed=seed)
-    weights = {t: np.asarray(w, dtype=float) for t, w in (weights or {}).items()}
+    weights = {t: np.asarray(w, dtype=float) for t, w in (weights or {}).items() if t in targets}
     if any(w.shape != (len(features),) for w in weights.values()):
         raise LibraryError(f"feature weights must have one entry per feature ({len(features)})")
     if method == "knn":
         regressors, classifier = {}, None
     elif trees is not None:
-        regressors = {t: trees[t] for t in TARGETS}
+        regressors = {t: trees[t] for t in targets}
         classifier = trees.get("solid")
         if any(tr.n_features != len(features) for tr in trees.values()):
             raise LibraryError(f"stored trees expect another number of features than {len(features)}")
     else:
         regressors, classifier = _fit_trees(Z, Y, solid, method=method, seed=seed)
     if calibration is None:
-        calibration = calibrate_intervals(table, method=method, features=features, k=k,
-                                          condition_on_e=condition_on_e, seed=seed)
+        calibration = UNCALIBRATED
     return FittedModel(
-        features=features, method=method, k=int(k), standardizer=std, Z=Z, Y=Y, solid=solid.astype(float),
-        ranges={t: (float(Y[t].min()), float(Y[t].max())) for t in TARGETS},
+        features=features, targets=targets, method=method, k=int(k), standardizer=std, Z=Z, Y=Y,
+        solid=solid.astype(float), ranges={t: (float(Y[t].min()), float(Y[t].max())) for t in targets},
         calibration=dict(calibration),
         feature_ranges={f: (float(np.nanmin(X[:, j])), float(np.nanmax(X[:, j]))) for j, f in enumerate(features)},
         weights=weights, regressors=regressors, classifier=classifier,
@@ -466,7 +375,7 @@ def _fit_trees(Z: np.ndarray, Y: Mapping[str, np.ndarray], solid: np.ndarray, *,
     from cvtinfer.inference.trees import export_estimator
 
     with threadpool_limits(limits=1):
-        regressors = {t: export_estimator(_make_regressor(method, seed).fit(Z, Y[t])) for t in TARGETS}
+        regressors = {t: export_estimator(_make_regressor(method, seed).fit(Z, y)) for t, y in Y.items()}
         classifier = None
         if 0 < solid.sum() < len(solid):
             classifier = export_estimator(_make_classifier(method, seed).fit(Z, solid))
@@ -490,149 +399,15 @@ def feature_weights(Z: np.ndarray, Y: Mapping[str, np.ndarray], *, seed: int = 0
     dict of target -> list of float (JSON-serialisable)
     """
     from sklearn.ensemble import ExtraTreesRegressor
+    from threadpoolctl import threadpool_limits
 
     out = {}
     F = Z.shape[1]
-    for t in TARGETS:
-        et = ExtraTreesRegressor(n_estimators=25, min_samples_leaf=5, max_features=0.5, n_jobs=1,
-                                 random_state=seed).fit(Z, Y[t])
-        imp = np.clip(et.feature_importances_, 0.0, None)
-        imp = imp / imp.sum() if imp.sum() > 0 else np.full(F, 1.0 / F)
-        out[t] = np.sqrt(F * imp).round(6).tolist()
+    with threadpool_limits(limits=1):
+        for t, y in Y.items():
+            et = ExtraTreesRegressor(n_estimators=25, min_samples_leaf=5, max_features=0.5, n_jobs=1,
+                                     random_state=seed).fit(Z, y)
+            imp = np.clip(et.feature_importances_, 0.0, None)
+            imp = imp / imp.sum() if imp.sum() > 0 else np.full(F, 1.0 / F)
+            out[t] = np.sqrt(F * imp).round(6).tolist()
     return out
-
-
-def _groups(table: pd.DataFrame) -> np.ndarray:
-    return table["seed"].to_numpy()
-
-
-def cross_validate(
-    table: pd.DataFrame,
-    *,
-    method: str = "knn",
-    features: Sequence[str] | None = None,
-    k: int = 10,
-    condition_on_e: bool = False,
-    n_folds: int = 4,
-    seed: int = 0,
-    calibration: Mapping[str, Any] | None = None,
-) -> pd.DataFrame:
-    """Out-of-fold predictions, grouped by seed (every view of a tissue stays in one fold).
-
-    Returns
-    -------
-    pandas.DataFrame
-        The table's truth columns (``p0``, ``e``, ``p0_eff``, ``seed``) and, per target, the
-        out-of-fold point ``<t>_pred`` and normaliser ``<t>_sigma``; also ``p_solid`` and, when
-        ``calibration`` is given, interval columns ``<t>_low``/``<t>_high``.
-    """
-    from sklearn.model_selection import GroupKFold
-
-    table = table.reset_index(drop=True)
-    groups = _groups(table)
-    n_groups = len(np.unique(groups))
-    if n_groups < 2:
-        raise LibraryError("cross-validation grouped by seed needs at least two seeds")
-    folds = GroupKFold(n_splits=min(n_folds, n_groups))
-    out = table[[c for c in ("p0", "e", "p0_eff", "seed", "view") if c in table]].copy()
-    dummy = {"q": {t: 1.0 for t in TARGETS}, "sigma_floor": {t: 0.0 for t in TARGETS}}
-    cols: dict[str, np.ndarray] = {}
-    for train, test in folds.split(table, groups=groups):
-        m = fit_model(table.iloc[train], method=method, features=features, k=k,
-                      calibration=calibration or dummy, condition_on_e=condition_on_e, seed=seed)
-        test_rows = table.iloc[test]
-        if condition_on_e:
-            test_rows = test_rows.assign(e_known=test_rows["e"].to_numpy(float))
-        pts = m.predict_points(test_rows)
-        pred = m.predict(test_rows) if calibration is not None else None
-        for name, v in pts.items():
-            cols.setdefault(name, np.full(len(table), np.nan))[test] = v
-        if pred is not None:
-            for t in TARGETS:
-                for s in ("low", "high"):
-                    cols.setdefault(f"{t}_{s}", np.full(len(table), np.nan))[test] = pred[f"{t}_{s}"]
-    for t in TARGETS:
-        out[f"{t}_pred"] = cols[t]
-        out[f"{t}_sigma"] = cols[f"{t}_sigma"]
-        if f"{t}_low" in cols:
-            out[f"{t}_low"] = cols[f"{t}_low"]
-            out[f"{t}_high"] = cols[f"{t}_high"]
-    out["p_solid"] = cols["p_solid"]
-    out["nn_distance"] = cols["nn_distance"]
-    return out
-
-
-def calibrate_intervals(
-    table: pd.DataFrame,
-    *,
-    method: str = "knn",
-    features: Sequence[str] | None = None,
-    k: int = 10,
-    condition_on_e: bool = False,
-    seed: int = 0,
-) -> dict[str, Any]:
-    """Conformal calibration of the 90 % intervals from grouped out-of-fold predictions.
-
-    Returns
-    -------
-    dict
-        ``{"q": {t: ...}, "sigma_floor": {t: ...}, "distance_q99": ...}`` (JSON-serialisable).
-    """
-    oof = cross_validate(table, method=method, features=features, k=k, condition_on_e=condition_on_e, seed=seed)
-    q, floor = {}, {}
-    for t in TARGETS:
-        resid = np.abs(oof[t] - oof[f"{t}_pred"]).to_numpy()
-        sigma = oof[f"{t}_sigma"].to_numpy()
-        span = float(np.ptp(table[t].to_numpy(float))) or 1.0
-        floor[t] = max(float(np.median(sigma)) * 0.1, 1e-3 * span)
-        score = resid / (sigma + floor[t])
-        n = np.isfinite(score).sum()
-        level = min(1.0, math.ceil((n + 1) * COVERAGE) / max(n, 1))
-        q[t] = float(np.quantile(score[np.isfinite(score)], level))
-    # nearest-neighbour distances inside the library, leaving each tissue's own seed out
-    if features is None:
-        features = select_features(table.columns, table=table)
-    feats = [f for f in features if f != "e_known"]
-    X = _table_matrix(table.reset_index(drop=True), feats)
-    Z = Standardizer.fit(X).transform(X)
-    dist, _ = _neighbours(Z, Z, 1, exclude_self=True)
-    return {"q": q, "sigma_floor": floor, "distance_q99": float(np.quantile(dist[:, 0], 0.99))}
-
-
-def summarize_errors(pred: pd.DataFrame, *, truth: pd.DataFrame | None = None) -> pd.DataFrame:
-    """MAE, phase accuracy and interval coverage, overall and for solid/fluid separately.
-
-    Parameters
-    ----------
-    pred : pandas.DataFrame
-        Predictions with columns ``<t>_pred`` (or ``<t>``), optionally ``<t>_low``/``<t>_high``,
-        and ``p_solid``; truth columns ``e``, ``p0``, ``p0_eff`` unless ``truth`` is given.
-    truth : pandas.DataFrame, optional
-        Truth columns, row-aligned with ``pred``.
-
-    Returns
-    -------
-    pandas.DataFrame
-        Index ``all``, ``solid``, ``fluid`` (true phase); columns ``n``, ``mae_<t>``,
-        ``cover_<t>``, ``phase_acc``.
-    """
-    truth = pred if truth is None else truth.reset_index(drop=True)
-    pred = pred.reset_index(drop=True)
-    true_solid = truth["p0_eff"].to_numpy(float) < P_RIGIDITY
-    rows = {}
-    for name, mask in (("all", np.ones_like(true_solid)), ("solid", true_solid), ("fluid", ~true_solid)):
-        r: dict[str, float] = {"n": int(mask.sum())}
-        for t in TARGETS:
-            col = f"{t}_pred" if f"{t}_pred" in pred else t
-            err = np.abs(pred[col].to_numpy(float) - truth[t].to_numpy(float))[mask]
-            r[f"mae_{t}"] = float(err.mean()) if mask.any() else math.nan
-            if f"{t}_low" in pred:
-                y = truth[t].to_numpy(float)[mask]
-                lo = pred[f"{t}_low"].to_numpy(float)[mask] - 1e-9
-                hi = pred[f"{t}_high"].to_numpy(float)[mask] + 1e-9
-                r[f"cover_{t}"] = float(((y >= lo) & (y <= hi)).mean()) if mask.any() else math.nan
-                r[f"width_{t}"] = float((hi - lo).mean()) if mask.any() else math.nan
-        ps = pred["p_solid"].to_numpy(float)[mask]
-        r["phase_acc"] = float(((ps >= 0.5) == true_solid[mask]).mean()) if mask.any() else math.nan
-        rows[name] = r
-    return pd.DataFrame.from_dict(rows, orient="index")

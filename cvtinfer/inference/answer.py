@@ -1,0 +1,153 @@
+"""One image's answer: the inferred quantities, whether they are identified, and whether the
+model can back them at all.
+
+:func:`infer` is what :meth:`cvtinfer.inference.library.Library.infer` returns. An answer is
+*confident* only when the image is among the library's tissues (:mod:`~cvtinfer.inference.adequacy`:
+joint distance and posterior predictive check), has enough cells, and every feature is in range.
+An answer that is not confident keeps its point values but reports the library's whole range as
+its interval (``model_interval`` keeps what the model said): it must not look confident.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping
+
+import numpy as np
+
+from cvtinfer.errors import InputError
+from cvtinfer.inference.model import P_RIGIDITY
+
+__all__ = ["infer", "stretch_from_area", "IDENTIFIED_WIDTH", "MIN_CELLS"]
+
+#: Interval width, as a fraction of the library's range, below which a quantity counts as identified.
+IDENTIFIED_WIDTH = 0.4
+#: Fewest interior cells an image needs for a confident answer.
+MIN_CELLS = 30
+#: Optional targets a library may carry and an answer reports (with the defaults e, p0, p0_eff).
+EXTRA_TARGETS = ("sigma_area", "sigma_p0", "shear_modulus")
+
+
+def infer(lib, observables: Mapping[str, Any], *, reference_area: float | None = None,
+          pixel_size: float | None = None) -> dict:
+    """The answer of library ``lib`` for one image's observables (see the module docstring).
+
+    Returns
+    -------
+    dict
+        ``scene, library``, every target (``e, p0, p0_eff`` and any the library adds, each
+        ``{"value", "low", "high"}``, 90 % interval), ``phase``, ``p_solid``, ``in_distribution``,
+        ``why_out_of_distribution``, ``adequacy`` (:meth:`Adequacy.assess`), ``confident``,
+        ``identifiable`` (per quantity, with a note) and ``e_source``.
+    """
+    obs = dict(observables)
+    e_pinned = None
+    if reference_area is not None:
+        e_pinned = stretch_from_area(lib, obs, reference_area, pixel_size)
+        model = lib.model(condition_on_e=True)
+        obs["e_known"] = e_pinned[0]
+    else:
+        model = lib.model()
+    pred = model.predict(obs).iloc[0]
+    res: dict[str, Any] = {"scene": lib.card.get("scene"), "library": lib.name}
+    for t in model.targets:
+        res[t] = {"value": float(pred[t]), "low": float(pred[f"{t}_low"]), "high": float(pred[f"{t}_high"])}
+    if e_pinned is not None:
+        res["e"] = {"value": e_pinned[0], "low": e_pinned[1], "high": e_pinned[2]}
+    res["phase"] = str(pred["phase"])
+    res["p_solid"] = float(pred["p_solid"])
+
+    in_range, why = model.domain(obs)
+    reasons = [why] if why else []
+    n = obs.get("n_cells")
+    few = n is not None and np.isfinite(float(n)) and float(n) < MIN_CELLS
+    if few:
+        reasons.insert(0, f"only {int(n)} interior cells (need >= {MIN_CELLS})")
+    adequacy = lib.adequacy().assess(obs, {t: res[t] for t in model.targets})
+    far = adequacy["distance"] > adequacy["distance_threshold"]
+    if far:
+        reasons.append(f"its observables combine as no library tissue's do (distance {adequacy['distance']:.2f}, "
+                       f"library tissues within {adequacy['distance_threshold']:.2f})")
+    res["in_distribution"] = bool(in_range and not few and not far)
+    res["why_out_of_distribution"] = "; ".join(reasons) if reasons else None
+    res["adequacy"] = adequacy
+    res["confident"] = bool(res["in_distribution"] and adequacy["ok"])
+    if not res["confident"]:
+        for t in model.targets:
+            if t == "e" and e_pinned is not None:
+                continue
+            lo, hi = model.ranges[t]
+            res[t]["model_interval"] = [res[t]["low"], res[t]["high"]]
+            res[t]["low"], res[t]["high"] = min(lo, res[t]["value"]), max(hi, res[t]["value"])
+    res["identifiable"] = _identifiable(res, model, pinned=e_pinned is not None)
+    res["e_source"] = "reference_area" if e_pinned is not None else "geometry"
+    return res
+
+
+def stretch_from_area(lib, obs: Mapping[str, Any], reference_area: float, pixel_size: float | None):
+    """``(e, low, high)`` from the image's mean cell area and a control's (``e = sqrt(A / A_ref) - 1``).
+
+    Raises
+    ------
+    InputError
+        If the scene's images are not taken at the applied stretch, or an input is missing or
+        not positive.
+    """
+    ref = float(reference_area)
+    if not (math.isfinite(ref) and ref > 0):
+        raise InputError(f"reference_area must be a positive area in µm², got {reference_area!r}")
+    if not lib.area_pins_e:
+        raise InputError(
+            f"in scene {lib.card.get('scene')!r} the imaged tissue is not stretched by the applied e "
+            f"(e.g. cyclic stretch ends unstretched, a quench does not stretch), so a reference area "
+            f"does not pin e; omit --reference-area"
+        )
+    area = obs.get("mean_area")
+    if area is None or not math.isfinite(float(area)):
+        raise InputError("the observables carry no finite 'mean_area' (mean interior cell area), "
+                         "which --reference-area needs")
+    if pixel_size is None:
+        raise InputError("--reference-area needs --pixel-size (µm per pixel) to convert the image's cell areas")
+    px = float(pixel_size)
+    if not (math.isfinite(px) and px > 0):
+        raise InputError(f"pixel_size must be positive (µm per pixel), got {pixel_size!r}")
+    a = float(area) * px * px
+    n = max(float(obs.get("n_cells", 1) or 1), 1.0)
+    cv = float(obs.get("area_cv", 0.0) or 0.0)
+    rel = 1.645 * cv / math.sqrt(n)  # 90 % of the sampling error of the mean area
+    value = math.sqrt(a / ref) - 1.0
+    return value, math.sqrt(a * max(1.0 - rel, 1e-6) / ref) - 1.0, math.sqrt(a * (1.0 + rel) / ref) - 1.0
+
+
+def _identifiable(res: dict, model, *, pinned: bool) -> dict:
+    out: dict[str, Any] = {}
+    notes = []
+    if not res["confident"]:
+        notes.append("not backed by the model (" + (res["why_out_of_distribution"] or res["adequacy"]["verdict"])
+                     + "): intervals are the library's whole range")
+    for t in model.targets:
+        lo, hi = model.ranges[t]
+        span = (hi - lo) or 1.0
+        width = res[t]["high"] - res[t]["low"]
+        out[t] = bool(width <= IDENTIFIED_WIDTH * span)
+        if not out[t] and res["confident"]:
+            notes.append(f"{t}: the 90 % interval spans {100 * width / span:.0f} % of the library's range")
+    if pinned:
+        out["e"] = True
+        notes.append("e: pinned by the reference area")
+    out["phase"] = bool(res["confident"] and (res["p_solid"] <= 0.1 or res["p_solid"] >= 0.9))
+    if res["confident"] and not out["phase"]:
+        notes.append(f"phase: p_solid = {res['p_solid']:.2f}, near the transition")
+    # The classifier and the p0_eff regression are fitted separately; where they disagree
+    # about which side of 3.81 the tissue lies, or p0_eff's interval straddles it, the phase
+    # is not settled by the image, whatever p_solid says.
+    pe = res["p0_eff"]
+    straddles = pe["low"] < P_RIGIDITY < pe["high"]
+    disagrees = (pe["value"] < P_RIGIDITY) != (res["phase"] == "solid")
+    if out["phase"] and (straddles or disagrees):
+        out["phase"] = False
+        why = "disagrees with" if disagrees else "straddles"
+        notes.append(f"phase: p0_eff = {pe['value']:.3f} [{pe['low']:.3f}, {pe['high']:.3f}] {why} "
+                     f"the transition at {P_RIGIDITY}")
+    out["note"] = "; ".join(notes) if notes else "all quantities identified by the image's geometry"
+    return out

@@ -1,0 +1,126 @@
+"""Which observables the inference uses, and their standardisation.
+
+Features are dimensionless, scale-free observables only: the mean, variance and quantiles of the
+shape index, the full side-number distribution P(n), Δ_CVT and its quantiles, E_q and its
+steepness, area dispersion, neighbour correlations. Anything that carries a length (a mean area
+in pixels) or describes how the tissue was made or imaged (truth, nuisance, microscope settings)
+is excluded, because an image does not know it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterable
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["select_features", "Standardizer", "NOT_FEATURES", "table_matrix"]
+
+# Scale-free observables, in order of preference; any column of the table whose name is here
+# (or matches a prefix below) is a candidate feature.
+_FEATURES = (
+    "mean_p", "var_p", "p6", "delta_cvt", "eq", "area_cv", "mean_n", "mu2", "frac_4fold", "eq_steepness",
+    "eq_voronoi", "p_nn_corr", "n_nn_corr", "aw_a",
+)
+_FEATURE_PREFIXES = ("pn_", "p_q", "dcvt_q", "corr_", "nn_", "neighbour_", "neighbor_")
+# Never features: bookkeeping, truth, and anything carrying a length.
+NOT_FEATURES = {
+    "n_cells", "n_border", "n_cells_sim", "p0", "e", "e_eff", "p0_eff", "seed", "sim_seed",
+    "mean_area", "median_area", "area_mean", "cell_diameter_px", "snr", "blur_px", "view",
+    # nuisance of the library's tissues and of its microscope views
+    "start", "motility_v0", "prep_scale", "sigma_area", "sigma_p0", "tension_sigma",
+    "junction_width_px", "illumination", "background", "intensity_cv",
+}
+
+
+def select_features(columns: Iterable[str], *, table: pd.DataFrame | None = None) -> list[str]:
+    """Pick the scale-free observable columns used as features.
+
+    Parameters
+    ----------
+    columns : iterable of str
+        Candidate column names (e.g. a library table's columns).
+    table : pandas.DataFrame, optional
+        If given, drop columns that are constant or not finite everywhere in it.
+
+    Returns
+    -------
+    list of str
+        Feature names, in a stable order.
+
+    Examples
+    --------
+    >>> select_features(["p0", "mean_p", "pn_5", "pn_6", "mean_area", "var_p"])
+    ['mean_p', 'var_p', 'pn_5', 'pn_6']
+    """
+    cols = list(columns)
+    chosen = [c for c in _FEATURES if c in cols]
+    chosen += sorted(
+        (c for c in cols if c.startswith(_FEATURE_PREFIXES) and c not in chosen and c not in NOT_FEATURES),
+        key=_natural_key,
+    )
+    if table is not None:
+        keep = []
+        for c in chosen:
+            v = pd.to_numeric(table[c], errors="coerce").to_numpy(dtype=float)
+            if np.isfinite(v).mean() > 0.95 and np.nanstd(v) > 1e-12:
+                keep.append(c)
+        chosen = keep
+    return chosen
+
+
+def _natural_key(name: str) -> tuple:
+    head, _, tail = name.rpartition("_")
+    return (head, int(tail)) if tail.isdigit() else (name, -1)
+
+
+@dataclass(frozen=True)
+class Standardizer:
+    """Centre on the median, scale by the standard deviation; NaN becomes the centre.
+
+    Parameters
+    ----------
+    center, scale : (F,) ndarray of float
+        Per-feature location and scale (``scale > 0``).
+    """
+
+    center: np.ndarray
+    scale: np.ndarray
+
+    @classmethod
+    def fit(cls, X: np.ndarray) -> "Standardizer":
+        """Fit on a (N, F) array (non-finite entries ignored)."""
+        X = np.asarray(X, dtype=float)
+        center = np.nanmedian(X, axis=0)
+        scale = np.nanstd(X, axis=0)
+        scale = np.where(np.isfinite(scale) & (scale > 1e-12), scale, 1.0)
+        return cls(center=center, scale=scale)
+
+    def transform(self, X: np.ndarray) -> np.ndarray:
+        """Standardise a (N, F) array; non-finite entries map to 0 (the library median)."""
+        Z = (np.asarray(X, dtype=float) - self.center) / self.scale
+        return np.where(np.isfinite(Z), Z, 0.0)
+
+
+class _Index:
+    """Exact k-nearest-neighbour queries on a fixed set of rows (a k-d tree; milliseconds to build)."""
+
+    def __init__(self, rows: np.ndarray, k: int):
+        from scipy.spatial import cKDTree
+
+        self.k = min(int(k), len(rows))
+        self.tree = cKDTree(np.ascontiguousarray(rows, dtype=np.float64))
+
+    def query(self, Z: np.ndarray, k: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Distances and indices, both (N, k), nearest first."""
+        k = self.k if k is None else min(int(k), self.tree.n)
+        dist, idx = self.tree.query(np.atleast_2d(Z), k=k)
+        return dist.reshape(len(np.atleast_2d(Z)), k), idx.reshape(len(np.atleast_2d(Z)), k)
+
+
+def table_matrix(table: pd.DataFrame, features: Iterable[str]) -> np.ndarray:
+    """(N, F) float array of the feature columns (non-numeric entries become NaN; absent columns NaN)."""
+    cols = [pd.to_numeric(table[f], errors="coerce").to_numpy(float) if f in table else np.full(len(table), np.nan)
+            for f in features]
+    return np.column_stack(cols) if cols else np.empty((len(table), 0))

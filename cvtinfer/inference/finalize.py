@@ -1,0 +1,70 @@
+"""Finishing a library: everything the model card stores so that no later process recomputes it.
+
+:func:`finalize` chooses the features and targets, calibrates the intervals (conformal, from
+grouped out-of-fold predictions), stores the neighbour-metric weights, calibrates the adequacy
+test on held-out library tissues and records the cross-validated accuracy. The fitted trees are
+written beside the library by :meth:`~cvtinfer.inference.library.Library.save`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+import numpy as np
+
+from cvtinfer.inference.features import select_features
+from cvtinfer.inference.model import TARGETS
+
+__all__ = ["finalize", "default_targets", "INFERENCE_FORMAT"]
+
+#: Version of the card's ``inference`` block (2: targets, adequacy).
+INFERENCE_FORMAT = 2
+#: Targets a library adds when it varies them across its tissues.
+OPTIONAL_TARGETS = ("sigma_area", "sigma_p0")
+
+
+def default_targets(table) -> tuple:
+    """e, p0, p0_eff, plus each optional target the table varies (``sigma_area``, ``sigma_p0``)."""
+    extra = [t for t in OPTIONAL_TARGETS if t in table and np.nanstd(table[t].to_numpy(float)) > 1e-9]
+    return (*TARGETS, *extra)
+
+
+def finalize(lib, *, method: str | None = None, k: int | None = None, targets: Sequence[str] | None = None) -> dict:
+    """The ``inference`` block of ``lib``'s card (see the module docstring)."""
+    from cvtinfer.inference.adequacy import Adequacy
+    from cvtinfer.inference.validation import calibrate_intervals, cross_validate, summarize_errors
+
+    inf = dict(lib.card.get("inference", {}))
+    inf["format"] = INFERENCE_FORMAT
+    inf["method"] = method or inf.get("method", "knn")
+    inf["k"] = int(k or inf.get("k", 10))
+    table = lib.training_table
+    inf["targets"] = list(targets or default_targets(table))
+    feats = select_features(table.columns, table=table)
+    inf["features"] = feats
+    common = dict(method=inf["method"], k=inf["k"], targets=inf["targets"])
+    inf["calibration"] = calibrate_intervals(table, features=feats, **common)
+    inf["calibration_e_known"] = calibrate_intervals(table, features=[*feats, "e_known"], condition_on_e=True,
+                                                     **common)
+    for key in ("weights", "weights_e_known", "adequacy"):
+        inf.pop(key, None)
+    lib.card["inference"] = inf
+    lib._models.clear()
+    inf["weights"] = {t: list(map(float, w)) for t, w in lib.model().weights.items()}
+    inf["weights_e_known"] = {t: list(map(float, w)) for t, w in lib.model(condition_on_e=True).weights.items()}
+    cv = cross_validate(table, features=feats, calibration=inf["calibration"], **common)
+    summary = summarize_errors(cv, targets=inf["targets"])
+    inf["cv"] = {idx: {c: _finite(v) for c, v in row.items()} for idx, row in summary.to_dict("index").items()}
+    inf["cv_protocol"] = "GroupKFold by seed (all views of a tissue in one fold), image views only"
+    model = lib.model()
+    adequacy = Adequacy.fit(table, model.features, targets=model.targets, k=10)
+    inf["adequacy"] = adequacy.calibrate(table, cv)
+    lib.card["inference"] = inf
+    lib._models.clear()
+    return inf
+
+
+def _finite(v):
+    v = float(v)
+    return v if math.isfinite(v) else None

@@ -1,0 +1,164 @@
+"""Out-of-fold validation: cross-validated predictions, the conformal calibration of the
+intervals, and error summaries (solid / fluid).
+
+Folds are grouped by ``seed`` (a tissue's replicate number), so every view of one tissue lies in
+one fold and a tissue is never predicted from its own other images.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from cvtinfer.errors import LibraryError
+from cvtinfer.inference.features import Standardizer, select_features, table_matrix
+from cvtinfer.inference.model import COVERAGE, P_RIGIDITY, TARGETS, fit_model, neighbours
+
+__all__ = ["cross_validate", "calibrate_intervals", "summarize_errors", "fold_groups"]
+
+
+def fold_groups(table: pd.DataFrame) -> np.ndarray:
+    """The fold groups of a table's rows (its ``seed`` column)."""
+    return table["seed"].to_numpy()
+
+
+def cross_validate(
+    table: pd.DataFrame,
+    *,
+    method: str = "knn",
+    features: Sequence[str] | None = None,
+    targets: Sequence[str] = TARGETS,
+    k: int = 10,
+    condition_on_e: bool = False,
+    n_folds: int = 4,
+    seed: int = 0,
+    calibration: Mapping[str, Any] | None = None,
+) -> pd.DataFrame:
+    """Out-of-fold predictions, grouped by seed (every view of a tissue stays in one fold).
+
+    Returns
+    -------
+    pandas.DataFrame
+        The table's truth columns (``p0``, ``e``, ``p0_eff``, ``seed``, the targets) and, per
+        target, the out-of-fold point ``<t>_pred`` and normaliser ``<t>_sigma``; also ``p_solid``,
+        ``nn_distance`` and, when ``calibration`` is given, interval columns ``<t>_low``/``<t>_high``.
+    """
+    targets = tuple(targets)
+    from sklearn.model_selection import GroupKFold
+
+    table = table.reset_index(drop=True)
+    groups = fold_groups(table)
+    n_groups = len(np.unique(groups))
+    if n_groups < 2:
+        raise LibraryError("cross-validation grouped by seed needs at least two seeds")
+    folds = GroupKFold(n_splits=min(n_folds, n_groups))
+    out = table[list(dict.fromkeys(c for c in ("p0", "e", "p0_eff", "seed", "view", *targets) if c in table))].copy()
+    dummy = {"q": {t: 1.0 for t in targets}, "sigma_floor": {t: 0.0 for t in targets}}
+    cols: dict[str, np.ndarray] = {}
+    for train, test in folds.split(table, groups=groups):
+        m = fit_model(table.iloc[train], method=method, features=features, targets=targets, k=k,
+                      calibration=calibration or dummy, condition_on_e=condition_on_e, seed=seed)
+        test_rows = table.iloc[test]
+        if condition_on_e:
+            test_rows = test_rows.assign(e_known=test_rows["e"].to_numpy(float))
+        pts = m.predict_points(test_rows)
+        pred = m.predict(test_rows) if calibration is not None else None
+        for name, v in pts.items():
+            cols.setdefault(name, np.full(len(table), np.nan))[test] = v
+        if pred is not None:
+            for t in targets:
+                for s in ("low", "high"):
+                    cols.setdefault(f"{t}_{s}", np.full(len(table), np.nan))[test] = pred[f"{t}_{s}"]
+    for t in targets:
+        out[f"{t}_pred"] = cols[t]
+        out[f"{t}_sigma"] = cols[f"{t}_sigma"]
+        if f"{t}_low" in cols:
+            out[f"{t}_low"] = cols[f"{t}_low"]
+            out[f"{t}_high"] = cols[f"{t}_high"]
+    out["p_solid"] = cols["p_solid"]
+    out["nn_distance"] = cols["nn_distance"]
+    return out
+
+
+def calibrate_intervals(
+    table: pd.DataFrame,
+    *,
+    method: str = "knn",
+    features: Sequence[str] | None = None,
+    targets: Sequence[str] = TARGETS,
+    k: int = 10,
+    condition_on_e: bool = False,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """Conformal calibration of the 90 % intervals from grouped out-of-fold predictions.
+
+    Returns
+    -------
+    dict
+        ``{"q": {t: ...}, "sigma_floor": {t: ...}, "distance_q99": ...}`` (JSON-serialisable).
+    """
+    targets = tuple(targets)
+    oof = cross_validate(table, method=method, features=features, targets=targets, k=k,
+                         condition_on_e=condition_on_e, seed=seed)
+    q, floor = {}, {}
+    for t in targets:
+        resid = np.abs(oof[t] - oof[f"{t}_pred"]).to_numpy()
+        sigma = oof[f"{t}_sigma"].to_numpy()
+        span = float(np.ptp(table[t].to_numpy(float))) or 1.0
+        floor[t] = max(float(np.median(sigma)) * 0.1, 1e-3 * span)
+        score = resid / (sigma + floor[t])
+        n = np.isfinite(score).sum()
+        level = min(1.0, math.ceil((n + 1) * COVERAGE) / max(n, 1))
+        q[t] = float(np.quantile(score[np.isfinite(score)], level))
+    # nearest-neighbour distances inside the library, leaving each tissue's own seed out
+    if features is None:
+        features = select_features(table.columns, table=table)
+    feats = [f for f in features if f != "e_known"]
+    X = table_matrix(table.reset_index(drop=True), feats)
+    Z = Standardizer.fit(X).transform(X)
+    dist, _ = neighbours(Z, Z, 1, exclude_self=True)
+    return {"q": q, "sigma_floor": floor, "distance_q99": float(np.quantile(dist[:, 0], 0.99))}
+
+
+def summarize_errors(pred: pd.DataFrame, *, truth: pd.DataFrame | None = None,
+                     targets: Sequence[str] = TARGETS) -> pd.DataFrame:
+    """MAE, phase accuracy and interval coverage, overall and for solid/fluid separately.
+
+    Parameters
+    ----------
+    pred : pandas.DataFrame
+        Predictions with columns ``<t>_pred`` (or ``<t>``), optionally ``<t>_low``/``<t>_high``,
+        and ``p_solid``; truth columns ``e``, ``p0``, ``p0_eff`` unless ``truth`` is given.
+    truth : pandas.DataFrame, optional
+        Truth columns, row-aligned with ``pred``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Index ``all``, ``solid``, ``fluid`` (true phase); columns ``n``, ``mae_<t>``,
+        ``cover_<t>``, ``phase_acc``.
+    """
+    targets = tuple(targets)
+    truth = pred if truth is None else truth.reset_index(drop=True)
+    pred = pred.reset_index(drop=True)
+    true_solid = truth["p0_eff"].to_numpy(float) < P_RIGIDITY
+    rows = {}
+    for name, mask in (("all", np.ones_like(true_solid)), ("solid", true_solid), ("fluid", ~true_solid)):
+        r: dict[str, float] = {"n": int(mask.sum())}
+        for t in targets:
+            col = f"{t}_pred" if f"{t}_pred" in pred else t
+            err = np.abs(pred[col].to_numpy(float) - truth[t].to_numpy(float))[mask]
+            r[f"mae_{t}"] = float(err.mean()) if mask.any() else math.nan
+            if f"{t}_low" in pred:
+                y = truth[t].to_numpy(float)[mask]
+                lo = pred[f"{t}_low"].to_numpy(float)[mask] - 1e-9
+                hi = pred[f"{t}_high"].to_numpy(float)[mask] + 1e-9
+                r[f"cover_{t}"] = float(((y >= lo) & (y <= hi)).mean()) if mask.any() else math.nan
+                r[f"width_{t}"] = float((hi - lo).mean()) if mask.any() else math.nan
+        ps = pred["p_solid"].to_numpy(float)[mask]
+        r["phase_acc"] = float(((ps >= 0.5) == true_solid[mask]).mean()) if mask.any() else math.nan
+        rows[name] = r
+    return pd.DataFrame.from_dict(rows, orient="index")
