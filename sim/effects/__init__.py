@@ -52,7 +52,23 @@ EFFECT_KINDS = {cls.kind: cls for cls in EFFECTS}
 #: position of each effect class in a step
 ORDER = {cls: i for i, cls in enumerate(EFFECTS)}
 
-__all__ = ["Effect", "Measured", "EFFECTS", "EFFECT_KINDS", "effect_from_dict", "effect_to_dict",
+
+def register(cls: type) -> type:
+    """Register an effect defined outside this package (e.g. in a user's module or a benchmark),
+    after the built-in ones; usable as a class decorator. Its module must be importable by name
+    (the generated step loops import its hooks)."""
+    global EFFECTS
+    if not (isinstance(cls, type) and issubclass(cls, Effect) and cls.kind):
+        raise SceneError(f"{cls!r} is not an effect class with a kind (see sim.effects.base)")
+    if EFFECT_KINDS.get(cls.kind, cls) is not cls:
+        raise SceneError(f"an effect of kind {cls.kind!r} is registered already")
+    if cls not in ORDER:
+        EFFECTS = EFFECTS + (cls,)
+        EFFECT_KINDS[cls.kind] = cls
+        ORDER[cls] = len(ORDER)
+    return cls
+
+__all__ = ["Effect", "Measured", "EFFECTS", "EFFECT_KINDS", "effect_from_dict", "effect_to_dict", "register",
            *(cls.__name__ for cls in EFFECTS)]
 
 

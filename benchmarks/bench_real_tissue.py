@@ -1,0 +1,125 @@
+"""How a library does on tissues it was not built from (issue 11's targets), side by side.
+
+For each library given (a shipped name or a CSV) and each held-out set of
+``benchmarks/heldout_tissues.py``, every tissue's observables are inferred as a user's image
+would be, and the table printed and written to ``benchmarks/results/realtissue/``:
+
+* in-model sets (``homogeneous``, ``heterogeneous``): MAE of e in the solid and of p0_eff in the
+  fluid, phase accuracy, 90 % interval coverage per stratum (phase x start x variability x blur),
+  and the fraction the adequacy test flags (should be <= 5 %);
+* out-of-model sets (``mixed_types``, ``anisotropic``, ``noise``): the fraction flagged (the
+  answer is not confident; should be >= 90 %).
+
+Run: ``python benchmarks/bench_real_tissue.py static benchmarks/results/realtissue/static_nuisance.csv``
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from cvtinfer.inference.model import P_RIGIDITY
+
+OUT = Path(__file__).resolve().parent / "results" / "realtissue"
+IN_MODEL = ("homogeneous", "heterogeneous")
+OUT_OF_MODEL = ("mixed_types", "anisotropic", "noise")
+
+
+def load_library(name: str):
+    from cvtinfer.inference.library import Library
+
+    return Library.load(name)
+
+
+def answers(lib, held: pd.DataFrame) -> pd.DataFrame:
+    """One row per held-out tissue: truth, the answer's values, intervals and flags."""
+    rows = []
+    for r in held.to_dict("records"):
+        if isinstance(r.get("error"), str):
+            rows.append({**{k: r.get(k) for k in ("set", "i", "p0", "e", "p0_eff")}, "measured": False,
+                         "confident": False})
+            continue
+        a = lib.infer(r)
+        out = {k: r.get(k) for k in ("set", "i", "p0", "e", "p0_eff", "sigma_area", "sigma_p0", "start", "prep",
+                                       "render_blur_px", "render_cell_diameter_px")}
+        out.update(measured=True, confident=a["confident"], in_distribution=a["in_distribution"],
+                   adequate=a["adequacy"]["ok"], verdict=a["adequacy"]["verdict"], p_solid=a["p_solid"])
+        for t in ("e", "p0", "p0_eff", "sigma_area", "sigma_p0"):
+            if t in a:
+                band = a[t].get("model_interval", [a[t]["low"], a[t]["high"]])
+                out.update({f"{t}_pred": a[t]["value"], f"{t}_low": a[t]["low"], f"{t}_high": a[t]["high"],
+                            f"{t}_mlow": band[0], f"{t}_mhigh": band[1]})
+        rows.append(out)
+    return pd.DataFrame(rows)
+
+
+def _cover(df, t, model=False):
+    lo, hi = (f"{t}_mlow", f"{t}_mhigh") if model else (f"{t}_low", f"{t}_high")
+    if lo not in df or df[t].isna().all():
+        return math.nan
+    ok = df[t].notna()
+    return float(((df.loc[ok, t] >= df.loc[ok, lo] - 1e-9) & (df.loc[ok, t] <= df.loc[ok, hi] + 1e-9)).mean())
+
+
+def summary(ans: pd.DataFrame) -> pd.DataFrame:
+    """Per set (and per stratum of the in-model sets) the issue's figures."""
+    out = []
+    for s, df in ans.groupby("set", sort=False):
+        m = df[df["measured"]]
+        rec = {"set": s, "stratum": "all", "n": len(df), "measured": len(m),
+               "flagged": float((~df["confident"].astype(bool)).mean())}
+        if s in IN_MODEL and len(m):
+            solid = m["p0_eff"] < P_RIGIDITY
+            rec.update(
+                mae_e_solid=float((m.loc[solid, "e_pred"] - m.loc[solid, "e"]).abs().mean()),
+                mae_p0eff_fluid=float((m.loc[~solid, "p0_eff_pred"] - m.loc[~solid, "p0_eff"]).abs().mean()),
+                phase_acc=float(((m["p_solid"] >= 0.5) == solid).mean()),
+                cover_e=_cover(m, "e"), cover_p0=_cover(m, "p0"), cover_p0_eff=_cover(m, "p0_eff"),
+                model_cover_e=_cover(m, "e", True), model_cover_p0_eff=_cover(m, "p0_eff", True),
+            )
+            if "sigma_area_pred" in m and m["sigma_area"].notna().any():
+                rec["mae_sigma_area"] = float((m["sigma_area_pred"] - m["sigma_area"]).abs().mean())
+        out.append(rec)
+        if s in IN_MODEL and len(m):
+            strata = pd.DataFrame({"phase": np.where(m["p0_eff"] < P_RIGIDITY, "solid", "fluid"),
+                                   "start": m.get("start", "honeycomb"),
+                                   "variability": np.where(m.get("sigma_area", 0).fillna(0) > 0.01, "hetero", "homo"),
+                                   "blur": np.where(m["render_blur_px"] > 1.6, "blur>1.6", "blur<=1.6")}, index=m.index)
+            for key, g in m.groupby([strata[c] for c in strata.columns]):
+                out.append({"set": s, "stratum": " ".join(key), "n": len(g), "measured": len(g),
+                            "flagged": float((~g["confident"].astype(bool)).mean()),
+                            "cover_e": _cover(g, "e"), "cover_p0_eff": _cover(g, "p0_eff"),
+                            "model_cover_e": _cover(g, "e", True), "model_cover_p0_eff": _cover(g, "p0_eff", True)})
+    return pd.DataFrame(out)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("libraries", nargs="+")
+    ap.add_argument("--sets", default=",".join(IN_MODEL + OUT_OF_MODEL))
+    args = ap.parse_args(argv)
+    pd.set_option("display.width", 200)
+    for name in args.libraries:
+        lib = load_library(name)
+        frames = []
+        for s in args.sets.split(","):
+            path = OUT / f"heldout_{s}.csv"
+            if not path.exists():
+                print(f"missing {path}: run benchmarks/heldout_tissues.py first")
+                continue
+            frames.append(answers(lib, pd.read_csv(path)))
+        ans = pd.concat(frames, ignore_index=True)
+        tag = Path(name).stem
+        ans.to_csv(OUT / f"answers_{tag}.csv", index=False)
+        s = summary(ans)
+        s.to_csv(OUT / f"summary_{tag}.csv", index=False)
+        print(f"\n== library {name}")
+        print(s.round(3).to_string(index=False))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,173 @@
+"""Held-out tissues for the real-tissue benchmark (issue 11): made the way no library is.
+
+Every set is simulated with seeds and preparations a library never uses, rendered with random
+microscope settings, segmented and measured exactly like a user's image, and cached as a table of
+observables with the truth (``benchmarks/results/realtissue/heldout_<set>.csv``):
+
+``homogeneous``
+    the paper's world: static stretch, honeycomb start, uniform cells (the 0.1 benchmark's kind);
+``heterogeneous``
+    per-cell target areas (CV 0.15–0.45) and per-cell p0 (spread 0–6 %), honeycomb or random
+    start, a preparation by thermal noise instead of motility for half of them, blur up to 2.2 px;
+``mixed_types``
+    out of the model: two cell populations of very different size (target areas 1 : 4, each half
+    the cells) — a bimodal tissue no vertex model with one cell type makes;
+``anisotropic``
+    out of the model: a tissue stretched 1.35 x 0.8 along the image axes (an affine map of the
+    final periodic network before rendering);
+``noise``
+    out of the model: images that are not tissue (pure noise, smooth noise, random blobs).
+
+Run: ``python benchmarks/heldout_tissues.py [--sets homogeneous,heterogeneous,...] [--n 120]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+import sim
+from sim.effects.base import Effect, check_number
+
+OUT = Path(__file__).resolve().parent / "results" / "realtissue"
+SETS = ("homogeneous", "heterogeneous", "mixed_types", "anisotropic", "noise")
+
+
+@sim.effects.register
+@dataclass(frozen=True)
+class TwoCellTypes(Effect):
+    """Held-out only: half the cells (at random) have a target area ``ratio`` times the others'."""
+
+    ratio: float = 4.0
+    kind = "heldout_two_cell_types"
+    scope = "tissue"
+
+    def __post_init__(self):
+        check_number("TwoCellTypes", "ratio", self.ratio, lo=1.0)
+
+    def initial_targets(self, ctx) -> None:
+        rng = ctx.substream(self.kind)
+        big = rng.permutation(ctx.n_cells) < ctx.n_cells // 2
+        w = np.where(big, self.ratio, 1.0)
+        ctx.a0[:] = ctx.a0 * w / w.mean()
+
+
+def _microscope(rng, blur_hi=2.2) -> dict:
+    return {"cell_diameter_px": float(np.exp(rng.uniform(np.log(16), np.log(40)))),
+            "blur_px": float(rng.uniform(0.8, blur_hi)), "junction_width_px": float(rng.uniform(1.2, 3.0)),
+            "snr": float(np.exp(rng.uniform(np.log(4), np.log(20)))), "illumination": float(rng.uniform(0, 0.4)),
+            "background": float(rng.uniform(0.05, 0.3)), "intensity_cv": float(rng.uniform(0.1, 0.45))}
+
+
+def _scene(kind: str, i: int, rng) -> tuple[sim.Scene, dict]:
+    p0 = float(rng.uniform(3.7, 4.8))
+    e = float(rng.uniform(0.0, 0.5))
+    seed = 10_000_019 + 7919 * i + 104_729 * SETS.index(kind)
+    truth = {"p0": p0, "e": e, "seed": seed, "sigma_area": 0.0, "sigma_p0": 0.0, "start": "honeycomb",
+             "prep": "motility"}
+    s = sim.scenes.static(p0=p0, e=e, seed=seed)
+    if kind in ("heterogeneous", "mixed_types"):
+        start = "voronoi" if rng.random() < 0.5 else "honeycomb"
+        sa = float(rng.uniform(0.15, 0.45))
+        sp = float(rng.uniform(0.0, 0.06))
+        tissue = (sim.AreaPolydispersity(sa), sim.ShapeDispersion(sp)) if kind == "heterogeneous" else (
+            TwoCellTypes(4.0), sim.ShapeDispersion(sp))
+        s = s.replace(start=start, tissue=tissue)
+        truth.update(sigma_area=sa if kind == "heterogeneous" else math.nan, sigma_p0=sp, start=start)
+        if rng.random() < 0.5:  # a preparation the libraries never use: thermal noise, no motility
+            prep = (sim.Phase("prep_noise", 4000, 1.0, (sim.Noise(0.003),)), sim.Phase("prep_relax", 2000, 1.0))
+            s = s.replace(phases=prep + s.phases[2:])
+            truth["prep"] = "noise"
+    m = s.meaning()
+    truth.update(e_eff=m.e_eff, p0_eff=m.p0_eff)
+    return s, truth
+
+
+def _noise_image(i: int, rng) -> np.ndarray:
+    from scipy import ndimage as ndi
+
+    shape = (int(rng.integers(300, 700)), int(rng.integers(300, 700)))
+    kind = i % 3
+    img = rng.normal(size=shape)
+    if kind == 1:
+        img = ndi.gaussian_filter(img, rng.uniform(2, 8))
+    elif kind == 2:
+        img = (ndi.gaussian_filter(rng.random(shape), 6) > 0.5).astype(float) + 0.3 * rng.normal(size=shape)
+    return (img * float(10 ** rng.uniform(-2, 4))).astype(np.float32)
+
+
+def one(args) -> dict:
+    """Simulate (or make), render and measure held-out tissue ``i`` of set ``kind``."""
+    kind, i = args
+    from cvtinfer.errors import CvtinferError
+    from cvtinfer.front.measurement import measure_image
+    from cvtinfer.front.render import render_network
+    from cvtinfer.geometry.network import Network
+
+    rng = np.random.default_rng([SETS.index(kind), i, 20261215])
+    t0 = time.process_time()
+    try:
+        if kind == "noise":
+            truth = {"p0": math.nan, "e": math.nan, "seed": i, "p0_eff": math.nan, "e_eff": math.nan}
+            image = _noise_image(i, rng)
+            micro = {}
+        else:
+            scene, truth = _scene(kind, i, rng)
+            net = Network.from_tissue(sim.simulate(scene))
+            if kind == "anisotropic":
+                net = _stretched(net, 1.35, 0.8)
+            micro = _microscope(rng)
+            image = render_network(net, **micro, seed=int(rng.integers(2**31))).image
+        obs = measure_image(image, kind="raw").observables
+    except (CvtinferError, sim.SimulationError, ValueError) as exc:
+        return {"set": kind, "i": i, "error": f"{type(exc).__name__}: {exc}"[:300]}
+    return {"set": kind, "i": i, **truth, **{f"render_{k}": v for k, v in micro.items()}, **obs,
+            "cpu_s": time.process_time() - t0}
+
+
+def _stretched(net, sx: float, sy: float):
+    """The periodic network stretched by ``sx`` along x and ``sy`` along y (vertices and box)."""
+    from cvtinfer.geometry.network import Network
+
+    f = np.array([sx, sy])
+    return Network(net.vertices * f, net.cell_vertices, net.cell_offsets, box=np.asarray(net.box)[:2] * f)
+
+
+def make(kind: str, n: int, workers: int) -> pd.DataFrame:
+    path = OUT / f"heldout_{kind}.csv"
+    if path.exists():
+        old = pd.read_csv(path)
+        if len(old) >= n:
+            return old
+    with ProcessPoolExecutor(workers) as pool:
+        rows = list(pool.map(one, [(kind, i) for i in range(n)]))
+    df = pd.DataFrame(rows)
+    OUT.mkdir(parents=True, exist_ok=True)
+    df.to_csv(path, index=False)
+    return df
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sets", default=",".join(SETS))
+    ap.add_argument("--n", type=int, default=120)
+    ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    args = ap.parse_args(argv)
+    for kind in args.sets.split(","):
+        t0 = time.time()
+        df = make(kind, args.n if kind != "noise" else min(args.n, 60), args.workers)
+        n_err = int(df["error"].notna().sum()) if "error" in df else 0
+        print(f"{kind:14s} {len(df)} tissues ({n_err} not measurable) in {time.time() - t0:.0f} s", flush=True)
+
+
+if __name__ == "__main__":
+    main()
