@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import Voronoi
 
-from cvtinfer.observables.cvt import voronoi_network, voronoi_of_centroids
+from cvtinfer.geometry.voronoi import voronoi_tessellation, voronoi_of_centroids
 from cvtinfer.geometry.network import Network
 from cvtinfer.observables.summary import measure
 
@@ -54,12 +54,12 @@ def periodic_tissue(use_sim: bool) -> tuple[Network, str]:
         t = sim.simulate(sim.scenes.static(p0=3.9, e=0.2, seed=1, n_cells=256))
         return Network.from_tissue(t), "sim static p0=3.9 e=0.2 (256 cells)"
     pts, box = lloyd_points(256, 3, seed=1, periodic=True)
-    return voronoi_network(pts, box=box), "periodic Voronoi, 3 Lloyd steps (256 cells)"
+    return voronoi_tessellation(pts, box=box), "periodic Voronoi, 3 Lloyd steps (256 cells)"
 
 
 def open_network() -> tuple[Network, str]:
     pts, _ = lloyd_points(10_000, 2, seed=2, periodic=True)  # disordered but cell-like
-    return voronoi_network(pts), "open Voronoi window, 2 Lloyd steps (10 000 generators)"
+    return voronoi_tessellation(pts), "open Voronoi window, 2 Lloyd steps (10 000 generators)"
 
 
 def label_network() -> tuple[Network, str] | None:

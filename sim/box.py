@@ -97,6 +97,12 @@ class Box:
         d[..., 0] -= np.floor(d[..., 0] / self.lx + 0.5) * self.lx
         return d
 
+    def fractional(self, d: np.ndarray) -> np.ndarray:
+        """Lattice coordinates ``(i, j)`` of vector(s) ``d`` (..., 2): ``d = i a + j b``."""
+        d = np.asarray(d, dtype=np.float64)
+        j = d[..., 1] / self.ly
+        return np.stack([(d[..., 0] - j * self.xy) / self.lx, j], axis=-1)
+
     def wrap(self, x: np.ndarray) -> np.ndarray:
         """Point(s) ``x`` (..., 2) moved into ``[0, lx) x [0, ly)`` by lattice vectors.
 
@@ -138,6 +144,10 @@ class FreeSpace:
     def minimum_image(self, d: np.ndarray) -> np.ndarray:
         """``d`` itself (as float64)."""
         return np.array(d, dtype=np.float64, copy=True)
+
+    def fractional(self, d: np.ndarray) -> np.ndarray:
+        """Zero lattice coordinates (there is no lattice)."""
+        return np.zeros(np.shape(d), dtype=np.float64)
 
     def wrap(self, x: np.ndarray) -> np.ndarray:
         """``x`` itself (as float64)."""

@@ -5,16 +5,11 @@ import pytest
 from scipy.spatial import Voronoi
 from test_observables import honeycomb, honeycomb_polygons, polygon_centroid, scipy_periodic_voronoi
 
-from cvtinfer.observables.cvt import (
-    delta_cvt,
-    eq_steepness,
-    quantizer_energy,
-    voronoi_network,
-    voronoi_of_centroids,
-    voronoi_quantizer_energy,
-)
 from cvtinfer.errors import InputError
 from cvtinfer.geometry.network import Network
+from cvtinfer.geometry.voronoi import voronoi_of_centroids, voronoi_tessellation
+from cvtinfer.observables.cvt import delta_cvt
+from cvtinfer.observables.quantizer import eq_steepness, quantizer_energy, voronoi_quantizer_energy
 from cvtinfer.observables.summary import cell_table, measure
 
 
@@ -67,11 +62,11 @@ def test_open_region_moments_match_scipy_and_hull_regions_are_unbounded():
         assert area[i] == pytest.approx(A, rel=1e-9) and polar[i] == pytest.approx(J, rel=1e-9)
 
 
-def test_voronoi_network_reproduces_scipy_polygons():
+def test_voronoi_tessellation_reproduces_scipy_polygons():
     rng = np.random.default_rng(2)
     L = 6.0
     pts = rng.uniform(0, L, (36, 2))
-    net = voronoi_network(pts, box=[L, L])
+    net = voronoi_tessellation(pts, box=[L, L])
     ref = scipy_periodic_voronoi(pts, np.array([L, L]))
     np.testing.assert_allclose(net.cell_area(), [poly_moments(v, v[0])[0] for v in ref], rtol=1e-10)
     assert net.n_vertices - net.n_edges + net.n_cells == 0  # a torus
@@ -332,7 +327,7 @@ def reference_delta_cvt(net):
 @pytest.mark.parametrize("seed", [11, 23, 37])
 def test_all_three_rules_against_the_reference_on_a_poisson_voronoi_window(seed):
     rng = np.random.default_rng(seed)
-    net = voronoi_network(rng.uniform(0, 12, (144, 2)))  # far from a CVT: swaps and fallbacks occur
+    net = voronoi_tessellation(rng.uniform(0, 12, (144, 2)))  # far from a CVT: swaps and fallbacks occur
     res = delta_cvt(net, used=~np.asarray(cell_table(net).border))
     assert res.n_swapped > 0 and res.n_fallback > 0
     ref = reference_delta_cvt(net)
@@ -341,7 +336,8 @@ def test_all_three_rules_against_the_reference_on_a_poisson_voronoi_window(seed)
 
 
 def test_moving_the_tiling_with_its_generators_equals_a_fresh_diagram():
-    from cvtinfer.observables.cvt import _perturbed_polar, auto_pairs
+    from cvtinfer.geometry.voronoi import perturbed_polar
+    from cvtinfer.observables.quantizer import auto_pairs
 
     rng = np.random.default_rng(8)
     L = 8.0
@@ -350,5 +346,5 @@ def test_moving_the_tiling_with_its_generators_equals_a_fresh_diagram():
     for s in (0.01, 0.3):
         d = rng.normal(scale=s, size=pts.shape)
         fresh = voronoi_of_centroids(pts + d, box=[L, L]).region_moments()[2]
-        np.testing.assert_allclose(_perturbed_polar(vor, d), fresh, rtol=1e-10)
+        np.testing.assert_allclose(perturbed_polar(vor, d), fresh, rtol=1e-10)
     assert [auto_pairs(n) for n in (10, 64, 256, 300, 10_000)] == [16, 16, 4, 4, 1]

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from cvtinfer.observables.cvt import voronoi_network
+from cvtinfer.geometry.voronoi import voronoi_tessellation
 from cvtinfer.geometry.network import Network
 from cvtinfer.observables.summary import measure
 
@@ -18,9 +18,9 @@ def tissue(seed, n, periodic):
     L = np.sqrt(n)
     pts = rng.uniform(0, L, (n, 2))
     for _ in range(2):  # two Lloyd steps: less extreme than Poisson-Voronoi, still disordered
-        net = voronoi_network(pts, box=[L, L])
+        net = voronoi_tessellation(pts, box=[L, L])
         pts = np.asarray(net.cell_centroid())
-    return voronoi_network(pts, box=[L, L] if periodic else None)
+    return voronoi_tessellation(pts, box=[L, L] if periodic else None)
 
 
 def same(a, b, skip=(), rtol=1e-8):

@@ -17,7 +17,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import sim
-from cvtinfer.observables.cvt import voronoi_network
+from cvtinfer.geometry.voronoi import voronoi_tessellation
 from cvtinfer.errors import NetworkError
 from cvtinfer.geometry.network import Network
 from cvtinfer.observables.summary import cell_table, measure
@@ -96,9 +96,9 @@ def periodic_tissue(seed, n, lloyd=1):
     rng = np.random.default_rng(seed)
     L = np.sqrt(n)
     pts = rng.uniform(0, L, (n, 2))
-    net = voronoi_network(pts, box=[L, L])
+    net = voronoi_tessellation(pts, box=[L, L])
     for _ in range(lloyd):
-        net = voronoi_network(np.asarray(net.cell_centroid()), box=[L, L])
+        net = voronoi_tessellation(np.asarray(net.cell_centroid()), box=[L, L])
     return net
 
 

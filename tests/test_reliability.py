@@ -144,11 +144,11 @@ WRITER = textwrap.dedent('''
     import numpy as np, pandas as pd, sim, cvtinfer
     from cvtinfer.calibration.build import write_card
     from cvtinfer.geometry.network import Network
-    from cvtinfer.observables.cvt import voronoi_network
+    from cvtinfer.geometry.voronoi import voronoi_tessellation
     out = Path(sys.argv[1])
     tissues = [sim.simulate(sim.scenes.none(p0=p0, seed=1, n_cells=100, prep_motility_steps=0,
                                             prep_relax_steps=0)) for p0 in (3.8, 4.2)]
-    nets = [voronoi_network(np.random.default_rng(s).uniform(0, 20, (400, 2)), box=[20, 20]) for s in (1, 2)]
+    nets = [voronoi_tessellation(np.random.default_rng(s).uniform(0, 20, (400, 2)), box=[20, 20]) for s in (1, 2)]
     results = [cvtinfer.analyze(n, infer=False) for n in nets]
     scenes = [sim.scenes.static(p0=p0, e=0.1) for p0 in (3.8, 4.2)]
     tables = [pd.DataFrame({"x": np.arange(20000) * (k + 1)}) for k in (0, 1)]

@@ -8,7 +8,7 @@ Paper claims checked (numbers printed and written to ``fig1_summary.csv``):
 * S1: P(6) decreases with increasing p0.
 
 Insets: VM networks (black) and the Voronoi tessellation of their centroids (red,
-:func:`cvtinfer.observables.cvt.voronoi_network`) at a few p0.
+:func:`cvtinfer.geometry.voronoi.voronoi_tessellation`) at a few p0.
 
 Run: ``python benchmarks/paper/fig1_unstretched.py [--quick] [--workers 2]``
 """
@@ -124,13 +124,13 @@ def main(argv=None) -> int:
         if not path.exists():
             ax.set_axis_off()
             continue
-        from cvtinfer.observables.cvt import voronoi_network
+        from cvtinfer.geometry.voronoi import voronoi_tessellation
         from cvtinfer.geometry.network import Network
         if next((r for r in rows if abs(r["p0"] - ip0) < 1e-9 and r["seed"] == seed), None) is None:
             ax.set_axis_off()
             continue
         net = Network.load(path)
-        draw_network(ax, voronoi_network(net.cell_centroid(), box=net.box), color="r", lw=0.5)
+        draw_network(ax, voronoi_tessellation(net.cell_centroid(), box=net.box), color="r", lw=0.5)
         draw_network(ax, net, color="k", lw=0.5)
         r = next(r for r in rows if abs(r["p0"] - ip0) < 1e-9 and r["seed"] == seed)
         ax.set_title(f"p0 = {ip0:.2f}\nΔ_CVT = {r['delta_cvt']:.3f}", fontsize=8)

@@ -7,7 +7,7 @@ averaged over 100 repeats; "as isotropy decreases, measured by P(6), the local s
 E_q increases". Unstretched solid tissues are shown alongside (the main text says they sit in
 shallower minima).
 
-Uses :func:`cvtinfer.observables.cvt.eq_steepness` (antithetic pairs: 50 pairs = 100 Voronoi diagrams,
+Uses :func:`cvtinfer.observables.quantizer.eq_steepness` (antithetic pairs: 50 pairs = 100 Voronoi diagrams,
 ``--quick``: 10 pairs) on the centroids of the kept network files of the cyclic and
 unstretched sweeps. Results cached in ``figS2_eq_steepness.csv``.
 
@@ -29,7 +29,7 @@ SIGMAS = (0.02, 0.05, 0.1)
 
 def main(argv=None) -> int:
     args = parser(__doc__.splitlines()[0]).parse_args(argv)
-    from cvtinfer.observables.cvt import eq_steepness
+    from cvtinfer.observables.quantizer import eq_steepness
     from cvtinfer.geometry.network import Network
 
     cyc = ok(run_sweep(sweeps.csv_path("cyclic", args.quick), sweeps.cyclic_points(args.quick),

@@ -174,11 +174,11 @@ def measure_image(
     if cell_diameter is not None:
         info["cell_diameter_px"] = float(cell_diameter)
 
-    from cvtinfer.observables.summary import cell_table, measure
+    from cvtinfer.observables.summary import measure_network
 
     try:
-        observables = dict(measure(net))
-        cells = cell_table(net)
+        observables, cells = measure_network(net)
+        observables = dict(observables)
     except CvtinferError as exc:
         raise _with_path(exc, where) from None
     if int(observables.get("n_cells", 0) or 0) == 0:

@@ -43,23 +43,13 @@ import numpy as np
 
 from cvtinfer.io.atomic import atomic_path
 from cvtinfer.errors import InputError, NetworkError
+from cvtinfer.geometry.polygon import polygon_moments, polygon_perimeter, ring_coordinates, segment_sum
+from sim.box import as_space
 
 __all__ = ["Network", "load_network"]
 
 _REQUIRED = ("vertices", "cell_vertices", "cell_offsets")
 _OPTIONAL = ("box", "border", "meta")
-
-
-def _segment_sum(values: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    """Sum ``values`` (M, ...) over the segments given by ``offsets`` (C+1,).
-
-    Per-segment sums (``reduceat``; every cell has >= 3 entries), not differences of one global
-    cumulative sum, which lose every digit of a tiny cell next to large ones (a cell of area
-    1e-18 among unit cells came out as 0, or negative and was then reversed).
-    """
-    if offsets.size < 2:
-        return np.zeros((0,) + values.shape[1:])
-    return np.add.reduceat(values, offsets[:-1], axis=0)
 
 
 class Network:
@@ -129,8 +119,8 @@ class Network:
             )
         if box is not None:
             box = np.array(box, dtype=np.float64).reshape(-1)
-            if box.shape != (2,) or not np.all(np.isfinite(box)) or np.any(box <= 0):
-                raise NetworkError(f"box must be two positive finite lengths (Lx, Ly), got {box.tolist()}")
+            if box.shape not in ((2,), (3,)) or not np.all(np.isfinite(box)) or np.any(box[:2] <= 0):
+                raise NetworkError(f"box must be (Lx, Ly) or (Lx, Ly, xy), positive and finite, got {box.tolist()}")
         n_cells = sides.size
         if border is None:
             border = np.zeros(n_cells, dtype=bool)
@@ -157,8 +147,8 @@ class Network:
             # minimum-image edges must close every cell's loop; an edge longer than half the box
             # is aliased by a box vector and the loop sums to ±L (a 9-cell Voronoi torus did this
             # silently: wrong areas, "self-intersecting" cells; tests/test_properties.py)
-            gap = np.abs(_segment_sum(self.edge_vectors, self.cell_offsets)).max(axis=1)
-            if np.any(gap > 1e-6 * self.box.min()):
+            gap = np.abs(segment_sum(self.edge_vectors, self.cell_offsets)).max(axis=1)
+            if np.any(gap > 1e-6 * self.box[:2].min()):
                 bad = int(np.argmax(gap))
                 raise NetworkError(
                     f"cell {bad} does not close with minimum-image edges (gap {gap[bad]:.3g}): an edge or "
@@ -214,8 +204,9 @@ class Network:
         polygons : iterable of (k, 2) array_like
             Cell outlines; orientation is fixed to counter-clockwise. A closing vertex equal
             to the first one is dropped.
-        box : (2,) array_like, optional
-            Periodic box; vertices are wrapped into it before merging.
+        box : (2,) or (3,) array_like, optional
+            Periodic box (``(Lx, Ly)`` or tilted ``(Lx, Ly, xy)``); vertices are wrapped into it
+            before merging.
         border, meta
             As in :class:`Network`.
         tol : float, default 1e-9
@@ -225,8 +216,6 @@ class Network:
         -------
         Network
         """
-        from scipy.spatial import cKDTree
-
         polys = []
         for i, p in enumerate(polygons):
             p = np.asarray(p, dtype=np.float64)
@@ -238,13 +227,7 @@ class Network:
         if not polys:
             raise NetworkError("no polygons given")
         points = np.concatenate(polys)
-        if box is not None:
-            box_arr = np.asarray(box, dtype=np.float64)
-            points = np.mod(points, box_arr)
-            # Points within tol of the far box edge are the same as those at 0.
-            points[np.isclose(points, box_arr, atol=tol, rtol=0)] = 0.0
-        tree = cKDTree(points, boxsize=None if box is None else np.asarray(box, dtype=np.float64) + 0.0)
-        pairs = tree.query_pairs(tol, output_type="ndarray")
+        pairs = _close_pairs(points, box, tol)
         # Union-find over the close pairs gives one representative per merged vertex.
         parent = np.arange(len(points))
 
@@ -260,7 +243,7 @@ class Network:
                 parent[max(ra, rb)] = min(ra, rb)
         roots = np.array([find(i) for i in range(len(points))])
         uniq, inverse = np.unique(roots, return_inverse=True)
-        vertices = points[uniq]
+        vertices = points[uniq] if box is None else as_space(box).wrap(points[uniq])
         offsets = np.concatenate([[0], np.cumsum([len(p) for p in polys])])
         return cls(vertices, inverse.astype(np.int64), offsets, box=box, border=border, meta=meta)
 
@@ -398,12 +381,14 @@ class Network:
         return self.cell_vertices[self.cell_offsets[c] : self.cell_offsets[c + 1]]
 
     # ------------------------------------------------------------------ geometry
+    @cached_property
+    def space(self):
+        """The periodic :class:`sim.box.Box`, or :data:`sim.box.FREE` for an open network."""
+        return as_space(self.box)
+
     def minimum_image(self, d: np.ndarray) -> np.ndarray:
         """Map displacement vectors ``d`` (..., 2) to their minimum image (identity if open)."""
-        d = np.asarray(d, dtype=np.float64)
-        if self.box is None:
-            return d
-        return d - self.box * np.round(d / self.box)
+        return self.space.minimum_image(d)
 
     @cached_property
     def edge_vectors(self) -> np.ndarray:
@@ -414,13 +399,7 @@ class Network:
     @cached_property
     def _unwrapped(self) -> np.ndarray:
         """(M, 2) cell vertices relative to each cell's first vertex, unwrapped."""
-        d = self.edge_vectors
-        # Cumulative sum within each cell, shifted so the first vertex sits at the origin.
-        csum = np.cumsum(d, axis=0)
-        start = self.cell_offsets[:-1]
-        seg_base = np.concatenate([np.zeros((1, 2)), csum])[start]
-        rel = np.concatenate([np.zeros((1, 2)), csum[:-1]]) - np.repeat(seg_base, self.cell_sides, axis=0)
-        return rel
+        return ring_coordinates(self)
 
     def cell_coordinates(self, c: int) -> np.ndarray:
         """(k, 2) coordinates of cell ``c``, unwrapped into one image (first vertex as stored)."""
@@ -429,24 +408,14 @@ class Network:
 
     def cell_signed_area(self) -> np.ndarray:
         """(C,) float: shoelace area of every cell (positive for counter-clockwise loops)."""
-        r = self._unwrapped
-        rn = r[self.next_entry]
-        cross = r[:, 0] * rn[:, 1] - rn[:, 0] * r[:, 1]
-        return 0.5 * _segment_sum(cross, self.cell_offsets)
+        return polygon_moments(self._unwrapped, self.cell_offsets)[0]
 
     @cached_property
     def _cell_geometry(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         r = self._unwrapped
-        rn = r[self.next_entry]
-        cross = r[:, 0] * rn[:, 1] - rn[:, 0] * r[:, 1]
-        area = 0.5 * _segment_sum(cross, self.cell_offsets)
-        perim = _segment_sum(np.hypot(*self.edge_vectors.T), self.cell_offsets)
-        moment = _segment_sum((r + rn) * cross[:, None], self.cell_offsets)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            rel_centroid = moment / (6.0 * area[:, None])
-        centroid = rel_centroid + self.vertices[self.cell_vertices[self.cell_offsets[:-1]]]
-        if self.box is not None:
-            centroid = np.mod(centroid, self.box)
+        area, rel_centroid, _ = polygon_moments(r, self.cell_offsets)
+        perim = polygon_perimeter(r, self.cell_offsets)
+        centroid = self.space.wrap(rel_centroid + self.vertices[self.cell_vertices[self.cell_offsets[:-1]]])
         for a in (area, perim, centroid):
             a.setflags(write=False)
         return area, perim, centroid
@@ -527,7 +496,7 @@ class Network:
 
     # ------------------------------------------------------------------ misc
     def __repr__(self) -> str:
-        kind = f"periodic box {self.box[0]:g} x {self.box[1]:g}" if self.periodic else "open"
+        kind = f"periodic box {self.box[0]:g} x {self.box[1]:g}" + (f" tilt {self.box[2]:g}" if len(self.box) == 3 else "") if self.periodic else "open"
         return f"Network({self.n_cells} cells, {self.n_vertices} vertices, {kind})"
 
     def with_border(self, border: Any) -> "Network":
@@ -535,6 +504,27 @@ class Network:
         return Network(
             self.vertices, self.cell_vertices, self.cell_offsets, box=self.box, border=border, meta=self.meta
         )
+
+
+def _close_pairs(points: np.ndarray, box: Any, tol: float) -> np.ndarray:
+    """(K, 2) index pairs of points closer than ``tol`` (periodic images counted when ``box``)."""
+    from scipy.spatial import cKDTree
+
+    if box is None:
+        return cKDTree(points).query_pairs(tol, output_type="ndarray")
+    space = as_space(box)
+    pts = space.wrap(points)
+    # the wrapped points and their images near the rectangle's edges, in an open tree
+    images, owner = [pts], [np.arange(len(pts))]
+    for shift in space.images(1)[1:]:
+        q = pts + shift
+        near = np.all((q > -2 * tol) & (q < np.array([space.lx, space.ly]) + 2 * tol), axis=1)
+        images.append(q[near])
+        owner.append(np.flatnonzero(near))
+    owner = np.concatenate(owner)
+    pairs = owner[cKDTree(np.concatenate(images)).query_pairs(tol, output_type="ndarray")]
+    pairs = np.sort(pairs[pairs[:, 0] != pairs[:, 1]], axis=1)
+    return np.unique(pairs, axis=0) if len(pairs) else pairs.reshape(0, 2)
 
 
 def load_network(path: str | os.PathLike) -> Network:

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["ring_coordinates", "polygon_moments", "polygon_perimeter", "polygon_is_simple", "next_in_ring"]
+__all__ = ["ring_coordinates", "polygon_moments", "polygon_perimeter", "polygon_is_simple", "next_in_ring", "segment_sum"]
 
 
 def next_in_ring(offsets: np.ndarray) -> np.ndarray:
@@ -71,7 +71,7 @@ def ring_coordinates(net: Any) -> np.ndarray:
     return before - np.repeat(before[start], np.diff(offsets), axis=0)
 
 
-def _segment_sum(values: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+def segment_sum(values: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """Per-polygon sums (non-empty segments). ``reduceat``, not a global cumsum: a cumsum
     difference loses the digits of a tiny cell next to large ones."""
     return np.add.reduceat(values, offsets[:-1], axis=0)
@@ -111,9 +111,9 @@ def polygon_moments(coords: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray
     r = coords - first
     rn = r[next_in_ring(offsets)]
     cross = r[:, 0] * rn[:, 1] - rn[:, 0] * r[:, 1]
-    area = 0.5 * _segment_sum(cross, offsets)
-    moment = _segment_sum((r + rn) * cross[:, None], offsets) / 6.0
-    quad = _segment_sum((r * r + r * rn + rn * rn).sum(axis=1) * cross, offsets) / 12.0
+    area = 0.5 * segment_sum(cross, offsets)
+    moment = segment_sum((r + rn) * cross[:, None], offsets) / 6.0
+    quad = segment_sum((r * r + r * rn + rn * rn).sum(axis=1) * cross, offsets) / 12.0
     with np.errstate(divide="ignore", invalid="ignore"):
         rel = moment / area[:, None]
         polar = quad - area * (rel * rel).sum(axis=1)
@@ -128,7 +128,7 @@ def polygon_perimeter(coords: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     coords = np.asarray(coords, dtype=np.float64)
     offsets = np.asarray(offsets, dtype=np.int64)
     d = coords[next_in_ring(offsets)] - coords
-    return _segment_sum(np.hypot(d[:, 0], d[:, 1]), offsets)
+    return segment_sum(np.hypot(d[:, 0], d[:, 1]), offsets)
 
 
 def _pairs(k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -191,10 +191,10 @@ def polygon_is_simple(coords: np.ndarray, offsets: np.ndarray, *, rtol: float = 
     turn_dot = (ein * e).sum(axis=1)
     tol = rtol * np.repeat(diam2, n)
     spike = (np.abs(turn_cross) <= tol) & (turn_dot < 0)
-    simple = _segment_sum(spike.astype(np.float64), offsets) == 0
-    total_turn = _segment_sum(np.arctan2(turn_cross, turn_dot), offsets)
-    left = _segment_sum((turn_cross > tol).astype(np.float64), offsets) == n
-    right = _segment_sum((turn_cross < -tol).astype(np.float64), offsets) == n
+    simple = segment_sum(spike.astype(np.float64), offsets) == 0
+    total_turn = segment_sum(np.arctan2(turn_cross, turn_dot), offsets)
+    left = segment_sum((turn_cross > tol).astype(np.float64), offsets) == n
+    right = segment_sum((turn_cross < -tol).astype(np.float64), offsets) == n
     convex = (left | right) & (np.abs(np.abs(total_turn) - 2 * np.pi) < 1e-6)
     check = np.flatnonzero(simple & ~convex & (n > 3))
     for k in np.unique(n[check]):

@@ -25,10 +25,10 @@ vertex-model network every vertex is a corner and ``n_sides`` is the vertex coun
 Examples
 --------
 >>> import numpy as np
->>> from cvtinfer.observables.cvt import voronoi_network
+>>> from cvtinfer.geometry.voronoi import voronoi_tessellation
 >>> from cvtinfer.observables.summary import measure
 >>> g = np.stack(np.meshgrid(np.arange(6) + 0.5, np.arange(6) + 0.5), -1).reshape(-1, 2)
->>> obs = measure(voronoi_network(g, box=[6, 6]))     # a periodic square lattice
+>>> obs = measure(voronoi_tessellation(g, box=[6, 6]))     # a periodic square lattice
 >>> obs["n_cells"], obs["mean_p"], obs["pn_4"], round(obs["eq"], 6), obs["delta_cvt"] < 1e-12
 (36, 4.0, 1.0, 0.166667, True)
 """
@@ -41,11 +41,12 @@ from typing import Any
 
 import numpy as np
 
-from cvtinfer.observables.cvt import EQ_SIGMA, DeltaCVT, delta_cvt, eq_steepness
+from cvtinfer.observables.quantizer import EQ_SIGMA, eq_steepness
+from cvtinfer.observables.cvt import DeltaCVT, delta_cvt
 from cvtinfer.errors import InputError
 from cvtinfer.geometry.polygon import polygon_is_simple, polygon_moments, polygon_perimeter, ring_coordinates
 
-__all__ = ["measure", "cell_table", "vertex_table", "edge_table", "OBSERVABLES", "as_network"]
+__all__ = ["measure", "measure_network", "cell_table", "vertex_table", "edge_table", "OBSERVABLES", "as_network"]
 
 _QP = (10, 25, 50, 75, 90)
 _QD = (25, 50, 75)
@@ -154,8 +155,7 @@ def _cells(net: Any) -> _Cells:
     perimeter = polygon_perimeter(rel, offsets)
     first = np.asarray(net.vertices)[np.asarray(net.cell_vertices)[offsets[:-1]]]
     centroid = cen_rel + first
-    if net.periodic:
-        centroid = np.mod(centroid, np.asarray(net.box))
+    centroid = net.space.wrap(centroid)
     simple = polygon_is_simple(rel, offsets)
     # collapsed: all vertices of the cell (numerically) in one point
     lo = np.minimum.reduceat(rel, offsets[:-1], axis=0)
@@ -216,8 +216,8 @@ def measure(
         10 000-cell image). With False that key is absent; ``eq_curvature``, its exact small-σ
         limit over σ², is always there.
     sigma, pairs, seed
-        Noise (units of √Ā), antithetic pairs (default :func:`cvtinfer.observables.cvt.auto_pairs`) and
-        seed of ``eq_steepness``; see :func:`cvtinfer.observables.cvt.eq_steepness`. Change them only
+        Noise (units of √Ā), antithetic pairs (default :func:`cvtinfer.observables.quantizer.auto_pairs`) and
+        seed of ``eq_steepness``; see :func:`cvtinfer.observables.quantizer.eq_steepness`. Change them only
         together with the library you compare against.
 
     Returns
@@ -240,96 +240,118 @@ def measure(
     (``eq_steepness`` draws one noise vector per cell in cell order, so relabelling changes it
     only within its Monte-Carlo error).
     """
+    return measure_network(net, extended=extended, sigma=sigma, pairs=pairs, seed=seed, table=False)[0]
+
+
+def measure_network(net: Any, *, extended: bool = True, sigma: float = EQ_SIGMA, pairs: int | None = None,
+                    seed: int = 0, table: bool = True) -> tuple[dict, Any]:
+    """:func:`measure` and :func:`cell_table` from one computation (Δ_CVT computed once).
+
+    Returns
+    -------
+    observables : dict
+        As :func:`measure`.
+    cells : pandas.DataFrame or None
+        As :func:`cell_table` (None with ``table=False``).
+    """
     net = as_network(net)
     cells = _cells(net)
     u = cells.used
-    C = net.n_cells
-    n_used = int(u.sum())
-    if n_used == 0:
+    if not u.any():
         raise InputError(
-            f"no cell is usable for statistics: of {C} cells, {int(cells.border.sum())} are border cells "
+            f"no cell is usable for statistics: of {net.n_cells} cells, {int(cells.border.sum())} are border cells "
             f"(flagged or touching the outside), {int((~cells.simple).sum())} self-intersecting, "
             f"{int(cells.degenerate.sum())} of zero area"
         )
+    dc = _dcvt(net, cells)
+    out: dict[str, float | int] = {}
+    out.update(_shape_statistics(cells, dc))
+    out.update(_topology_statistics(net, cells))
+    out.update(_neighbour_correlations(net, cells))
+    out.update(_quantizer_statistics(net, dc, extended=extended, sigma=sigma, pairs=pairs, seed=seed))
+    out.update(_counts(net, cells, dc))
+    keys = [k for k in OBSERVABLES if extended or k not in _EXTENDED]
+    out = {k: out[k] for k in keys}
+    bad = [k for k, v in out.items() if not np.isfinite(v)]
+    if bad:  # pragma: no cover - a bug, not an input problem
+        raise RuntimeError(f"non-finite observables {bad}; please report this network")
+    return out, (_table(net, cells, dc.per_cell, dc.eligible) if table else None)
+
+
+def _shape_statistics(cells: _Cells, dc: DeltaCVT) -> dict:
+    """⟨p⟩, var(p), Δ_CVT, E_q, area CV and the quantiles of p and of the per-cell Δ_CVT."""
+    u = cells.used
     A = cells.area[u]
     p = cells.perimeter[u] / np.sqrt(A)
-    n = cells.n_sides[u]
-    dc = _dcvt(net, cells)
-    dvals = dc.per_cell[dc.eligible]
+    n_used = int(u.sum())
+    out = {"n_cells": n_used, "mean_p": float(p.mean()), "var_p": float(p.var()), "delta_cvt": dc.value,
+           "eq": float(cells.polar[u].sum() / (n_used * A.mean() ** 2)), "area_cv": float(A.std() / A.mean())}
+    for q, v in zip(_QP, np.percentile(p, _QP)):
+        out[f"p_q{q}"] = float(v)
+    for q, v in zip(_QD, np.percentile(dc.per_cell[dc.eligible], _QD)):
+        out[f"dcvt_q{q}"] = float(v)
+    return out
 
-    out: dict[str, float | int] = {
-        "n_cells": n_used,
-        "mean_p": float(p.mean()),
-        "var_p": float(p.var()),
-        "p6": float(np.mean(n == 6)),
-        "delta_cvt": dc.value,
-        "eq": float(cells.polar[u].sum() / (n_used * A.mean() ** 2)),
-    }
-    counts = np.bincount(np.clip(n, 3, 12), minlength=13)[3:] / n_used
+
+def _topology_statistics(net: Any, cells: _Cells) -> dict:
+    """P(6), the side-number distribution P(n), its mean and variance, the fraction of 4-fold vertices."""
+    u = cells.used
+    n = cells.n_sides[u]
+    out = {"p6": float(np.mean(n == 6))}
+    counts = np.bincount(np.clip(n, 3, 12), minlength=13)[3:] / n.size
     for k, f in zip(range(3, 13), counts):
         out[f"pn_{k}"] = float(f)
     out["mean_n"] = float(n.mean())
     out["mu2"] = float(n.var())
-    out["area_cv"] = float(A.std() / A.mean())
-
     cv = np.asarray(net.cell_vertices)
     nvc = np.asarray(net.vertex_n_cells)
     jmask = np.zeros(net.n_vertices, bool)
     jmask[cv[u[net.cell_of_entry]]] = True
     n3, n4 = int(np.sum(jmask & (nvc >= 3))), int(np.sum(jmask & (nvc >= 4)))
     out["frac_4fold"] = n4 / n3 if n3 else 0.0
+    return out
 
-    for q, v in zip(_QP, np.percentile(p, _QP)):
-        out[f"p_q{q}"] = float(v)
-    for q, v in zip(_QD, np.percentile(dvals, _QD)):
-        out[f"dcvt_q{q}"] = float(v)
 
+def _neighbour_correlations(net: Any, cells: _Cells) -> dict:
+    """Correlations of p and of n between neighbouring cells, and the Aboav-Weaire parameter."""
+    u = cells.used
+    C = net.n_cells
     ec = np.asarray(net.edge_cells)
     ec = ec[(ec[:, 1] >= 0) & (ec[:, 0] != ec[:, 1])]
     ec = ec[u[ec[:, 0]] & u[ec[:, 1]]]
     si = np.concatenate([ec[:, 0], ec[:, 1]])  # neighbours across every shared edge, both ways
     sj = np.concatenate([ec[:, 1], ec[:, 0]])
     pc = np.full(C, np.nan)
-    pc[u] = p
-    out["p_nn_corr"] = _corr(pc[si], pc[sj])
+    pc[u] = cells.perimeter[u] / np.sqrt(cells.area[u])
     nn = cells.n_sides.astype(np.float64)
-    out["n_nn_corr"] = _corr(nn[si], nn[sj])
     deg = np.bincount(si, minlength=C)
     have = deg > 0
     m = np.bincount(si, weights=nn[sj], minlength=C)[have] / deg[have]
     x = nn[have] - 6.0
     y = nn[have] * (m - 6.0)
     vx = x.var()
-    out["aw_a"] = float(-np.mean((x - x.mean()) * (y - y.mean())) / vx) if x.size > 1 and vx > 1e-12 else 0.0
+    aw = float(-np.mean((x - x.mean()) * (y - y.mean())) / vx) if x.size > 1 and vx > 1e-12 else 0.0
+    return {"p_nn_corr": _corr(pc[si], pc[sj]), "n_nn_corr": _corr(nn[si], nn[sj]), "aw_a": aw}
 
-    steep, curv, eqv = eq_steepness(
-        dc.voronoi.points,
-        box=net.box,
-        which=dc.eligible[dc.sites],
-        sigma=sigma,
-        pairs=pairs if extended else 0,
-        seed=seed,
-        vor=dc.voronoi,
-    )
-    out["eq_voronoi"] = eqv
-    out["eq_curvature"] = curv
+
+def _quantizer_statistics(net: Any, dc: DeltaCVT, *, extended: bool, sigma: float, pairs: int | None,
+                          seed: int) -> dict:
+    """The Voronoi quantizer energy of the centroids and its landscape's steepness (Fig. S2)."""
+    steep, curv, eqv = eq_steepness(dc.voronoi.points, box=dc.voronoi.space, which=dc.eligible[dc.sites], sigma=sigma,
+                                    pairs=pairs if extended else 0, seed=seed, vor=dc.voronoi)
+    out = {"eq_voronoi": eqv, "eq_curvature": curv}
     if extended:
         out["eq_steepness"] = steep
-
-    out["n_cells_total"] = C
-    out["n_border"] = int(cells.border.sum())
-    out["n_self_intersecting"] = int((~cells.simple).sum())
-    out["n_degenerate"] = int(cells.degenerate.sum())
-    out["n_dcvt_cells"] = int(dc.eligible.sum())
-    n_entries = max(dc.n_matched + dc.n_swapped + dc.n_fallback, 1)
-    out["dcvt_frac_swapped"] = dc.n_swapped / n_entries
-    out["dcvt_frac_fallback"] = dc.n_fallback / n_entries
-    keys = [k for k in OBSERVABLES if extended or k not in _EXTENDED]
-    out = {k: out[k] for k in keys}
-    bad = [k for k, v in out.items() if not np.isfinite(v)]
-    if bad:  # pragma: no cover - a bug, not an input problem
-        raise RuntimeError(f"non-finite observables {bad}; please report this network")
     return out
+
+
+def _counts(net: Any, cells: _Cells, dc: DeltaCVT) -> dict:
+    """How many cells were segmented, left out and why, and how Δ_CVT's entries were resolved."""
+    n_entries = max(dc.n_matched + dc.n_swapped + dc.n_fallback, 1)
+    return {"n_cells_total": net.n_cells, "n_border": int(cells.border.sum()),
+            "n_self_intersecting": int((~cells.simple).sum()), "n_degenerate": int(cells.degenerate.sum()),
+            "n_dcvt_cells": int(dc.eligible.sum()), "dcvt_frac_swapped": dc.n_swapped / n_entries,
+            "dcvt_frac_fallback": dc.n_fallback / n_entries}
 
 
 def cell_table(net: Any) -> Any:
@@ -349,16 +371,20 @@ def cell_table(net: Any) -> Any:
         cells, ``shape_index`` and ``eq_cell`` for zero-area cells, ``delta_cvt`` for cells
         not eligible. ``border`` includes cells with an edge facing the outside.
     """
-    import pandas as pd
-
     net = as_network(net)
     cells = _cells(net)
-    bad = ~cells.simple | cells.degenerate
     try:
         dc = _dcvt(net, cells)
         dcvt, elig = dc.per_cell, dc.eligible
     except InputError:
         dcvt, elig = np.full(net.n_cells, np.nan), np.zeros(net.n_cells, bool)
+    return _table(net, cells, dcvt, elig)
+
+
+def _table(net: Any, cells: _Cells, dcvt: np.ndarray, elig: np.ndarray) -> Any:
+    import pandas as pd
+
+    bad = ~cells.simple | cells.degenerate
     area = np.where(cells.simple, cells.area, np.nan)
     with np.errstate(divide="ignore", invalid="ignore"):
         shape = np.where(bad, np.nan, cells.perimeter / np.sqrt(np.abs(cells.area)))

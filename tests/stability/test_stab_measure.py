@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cvtinfer.observables.cvt import voronoi_network
+from cvtinfer.geometry.voronoi import voronoi_tessellation
 from cvtinfer.errors import InputError, NetworkError
 from cvtinfer.geometry.network import Network
 from cvtinfer.observables.summary import cell_table, measure
@@ -91,7 +91,7 @@ def jittered_voronoi(n_side=8, jitter=0.3, seed=0, extra=None):
     pts = g + rng.uniform(-jitter, jitter, g.shape)
     if extra is not None:
         pts = np.concatenate([pts, extra])
-    return voronoi_network(np.mod(pts, n_side), box=[n_side, n_side])
+    return voronoi_tessellation(np.mod(pts, n_side), box=[n_side, n_side])
 
 
 def insert_triangles(net: Network, vertices, t: float) -> Network:
@@ -152,7 +152,7 @@ def test_twelve_sided_regular_cell_exact():
     rng = np.random.default_rng(4)
     far = rng.uniform(0, 10, (400, 2))
     far = far[np.hypot(*(far - 5).T) > 2.3 * r][:60]
-    net = voronoi_network(np.concatenate([[[5.0, 5.0]], ring, far]), box=[10, 10])
+    net = voronoi_tessellation(np.concatenate([[[5.0, 5.0]], ring, far]), box=[10, 10])
     obs = measured_or_refused(net)
     assert obs is not None and obs["pn_12"] > 0
     c = net.meta["generator"].index(0)
@@ -230,7 +230,7 @@ def test_four_fold_vertices_from_collapsed_edges():
 
 def test_square_lattice_all_four_fold():
     g = np.stack(np.meshgrid(np.arange(6) + 0.5, np.arange(6) + 0.5), -1).reshape(-1, 2)
-    net = voronoi_network(g, box=[6, 6])
+    net = voronoi_tessellation(g, box=[6, 6])
     obs = measured_or_refused(net)
     assert obs["frac_4fold"] == 1.0 and obs["mean_p"] == pytest.approx(4.0, rel=1e-12)
     assert obs["delta_cvt"] < 1e-12
@@ -344,7 +344,7 @@ def test_cells_across_the_box_edges(shift):
 
 @pytest.mark.parametrize("scale,offset", [(1e-8, 0.0), (1e8, 0.0), (1.0, 1e7), (1e-4, 1e4)])
 def test_extreme_scale_and_offset_open_network(scale, offset):
-    net = voronoi_network(np.random.default_rng(8).uniform(0, 10, (150, 2)))
+    net = voronoi_tessellation(np.random.default_rng(8).uniform(0, 10, (150, 2)))
     big = Network(net.vertices * scale + offset, net.cell_vertices, net.cell_offsets, border=net.border)
     a = measure(net, extended=False)
     b = measured_or_refused(big)

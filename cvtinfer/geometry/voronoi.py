@@ -1,0 +1,420 @@
+"""The Voronoi diagram of generators (cell centroids), periodic or open: one builder for the package.
+
+:func:`voronoi_of_centroids` triangulates the generators (Qhull's Delaunay) and keeps the dual
+Voronoi diagram as a :class:`CentroidVoronoi`: its triangles, circumcentres (Voronoi vertices),
+exact region moments, and a lookup of triangles by their generators and relative images. In a
+periodic box (:class:`sim.box.Box`, rectangular or tilted) the generators are tiled with their
+lattice images until every triangle around an original generator is certified.
+:func:`voronoi_tessellation` turns the diagram into a :class:`~cvtinfer.geometry.network.Network`.
+Δ_CVT (:mod:`cvtinfer.observables.cvt`), the quantizer energies
+(:mod:`cvtinfer.observables.quantizer`) and the overlay all build on it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from cvtinfer.errors import InputError
+from sim.box import FREE, as_space
+
+__all__ = ["CentroidVoronoi", "voronoi_of_centroids", "voronoi_tessellation", "region_moments", "perturbed_polar",
+           "triangulate"]
+
+
+def _circumcentres(p: np.ndarray) -> np.ndarray:
+    """Circumcentres of triangles ``p`` (T, 3, 2); non-finite for collinear triangles."""
+    a = p[:, 0]
+    b = p[:, 1] - a
+    c = p[:, 2] - a
+    d = 2.0 * (b[:, 0] * c[:, 1] - b[:, 1] * c[:, 0])
+    b2 = (b * b).sum(axis=1)
+    c2 = (c * c).sum(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ux = (c[:, 1] * b2 - b[:, 1] * c2) / d
+        uy = (b[:, 0] * c2 - c[:, 0] * b2) / d
+    return a + np.stack([ux, uy], axis=1)
+
+
+def _tile(points: np.ndarray, space, margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """Points plus their periodic images within ``margin`` of the primary cell ``[0, Lx) x [0, Ly)``;
+    originals first. Images are ``points + i a + j b`` for the box's lattice vectors ``a``, ``b``."""
+    lx, ly, xy = space.lx, space.ly, space.xy
+    h = int(np.ceil(margin / min(lx, ly)))
+    hi = h + int(np.ceil(h * abs(xy) / lx))  # a tilted lattice needs more images along x
+    sx, sy = np.meshgrid(np.arange(-hi, hi + 1), np.arange(-h, h + 1), indexing="ij")
+    shifts = np.stack([sx.ravel(), sy.ravel()], axis=1)
+    shifts = shifts[np.argsort((shifts != 0).any(axis=1), kind="stable")]  # (0, 0) first
+    lattice = space.lattice
+    upper = np.array([lx, ly]) + margin
+    n = len(points)
+    out_p, out_id, out_s = [points], [np.arange(n)], [np.zeros((n, 2), np.int64)]
+    for s in shifts[1:]:
+        q = points + s @ lattice
+        keep = np.all((q >= -margin) & (q <= upper), axis=1)
+        idx = np.flatnonzero(keep)
+        out_p.append(q[idx])
+        out_id.append(idx)
+        out_s.append(np.broadcast_to(s, (idx.size, 2)))
+    return np.concatenate(out_p), np.concatenate(out_id), np.concatenate(out_s).astype(np.int64), max(h, hi)
+
+
+def triangulate(points: np.ndarray, what: str):
+    from scipy.spatial import Delaunay, QhullError
+
+    if len(points) < 3:
+        raise InputError(f"{what}: {len(points)} point(s); a Voronoi diagram needs at least three centroids")
+    try:
+        # Centred first: Qhull's tolerances scale with the coordinates' magnitude, so cells of
+        # size 1 at x ~ 1e7 (or 1e-3 at 1e4) were merged as "coincident" and dropped.
+        # Only the simplices / hull indices are used, which translation leaves unchanged.
+        return Delaunay(points - points.mean(axis=0))
+    except QhullError as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else "degenerate input"
+        raise InputError(
+            f"{what}: Qhull cannot triangulate the {len(points)} centroids (all collinear or coincident?): {first}"
+        ) from None
+
+
+@dataclass(frozen=True)
+class CentroidVoronoi:
+    """Delaunay triangulation of generators and its dual Voronoi diagram.
+
+    Attributes
+    ----------
+    points : (n, 2) ndarray
+        The generators (wrapped into the box when periodic).
+    space : sim.box.Box or sim.box.FreeSpace
+        The periodic box, or the open plane.
+    tiled : (P, 2) ndarray
+        Generators and the periodic images used; rows ``0..n-1`` are ``points``.
+    tiled_id : (P,) ndarray of int
+        Generator each tiled point is an image of.
+    tiled_shift : (P, 2) ndarray of int
+        Lattice shift of each tiled point (``tiled = points[tiled_id] + tiled_shift @ space.lattice``).
+    simplices : (T, 3) ndarray of int
+        Counter-clockwise triangles of tiled points, each with at least one original vertex.
+    circumcentres : (T, 2) ndarray
+        Voronoi vertices (circumcentres of ``simplices``), in tiled coordinates.
+    missing : (n,) ndarray of bool
+        Generators that are in no triangle (Qhull drops exact duplicates).
+    unbounded : (n,) ndarray of bool
+        Generators on the convex hull of an open diagram (unbounded Voronoi region).
+    """
+
+    points: np.ndarray
+    space: Any
+    tiled: np.ndarray
+    tiled_id: np.ndarray
+    tiled_shift: np.ndarray
+    simplices: np.ndarray
+    circumcentres: np.ndarray
+    missing: np.ndarray
+    unbounded: np.ndarray
+    _h: int = 0
+    _margin: float = float("inf")
+
+    @property
+    def n_points(self) -> int:
+        """Number of generators n."""
+        return int(self.points.shape[0])
+
+    # ---- canonical keys of triangles: (cell ids, relative image shifts), translation-free
+    def _code_base(self) -> tuple[int, int]:
+        h = max(self._h, 1)
+        return 2 * h + 1, 4 * h + 1
+
+    def triangle_keys(self, ids: np.ndarray, shifts: np.ndarray) -> np.ndarray:
+        """Canonical int64 keys of triangles given by generator ids (T, 3) and image shifts (T, 3, 2).
+
+        Two triangles get the same key iff they are the same generators in the same relative
+        images (i.e. the same Voronoi vertex up to a whole-box translation).
+        """
+        n = self.n_points
+        s, r = self._code_base()
+        h = (s - 1) // 2
+        if float(n) ** 3 * float(r) ** 4 >= 2.0**62:
+            raise InputError(f"{n} cells is beyond the {int((2.0**62 / r**4) ** (1 / 3))} that Δ_CVT keys support")
+        ids = np.asarray(ids, np.int64)
+        shifts = np.asarray(shifts, np.int64)
+        code = (ids * s + (shifts[..., 0] + h)) * s + (shifts[..., 1] + h)
+        code = np.sort(code, axis=1)
+        sid = code // (s * s)
+        sx = (code // s) % s - h
+        sy = code % s - h
+        rx = sx[:, 1:] - sx[:, :1] + 2 * h
+        ry = sy[:, 1:] - sy[:, :1] + 2 * h
+        rel = (rx * r + ry) * 1  # in [0, r²)
+        return ((sid[:, 0] * n + sid[:, 1]) * n + sid[:, 2]) * (r**4) + rel[:, 0] * (r * r) + rel[:, 1]
+
+    def _key_table(self) -> tuple[np.ndarray, np.ndarray]:
+        cached = self.__dict__.get("_keys")
+        if cached is None:
+            keys = self.triangle_keys(self.tiled_id[self.simplices], self.tiled_shift[self.simplices])
+            order = np.argsort(keys, kind="stable")
+            cached = (keys[order], order)
+            object.__setattr__(self, "_keys", cached)
+        return cached
+
+    def find_triangles(self, ids: np.ndarray, shifts: np.ndarray) -> np.ndarray:
+        """Index into :attr:`simplices` of each queried triangle, or -1 where it is not Delaunay.
+
+        Parameters
+        ----------
+        ids : (Q, 3) array of int
+            Generator ids.
+        shifts : (Q, 3, 2) array of int
+            Image of each generator (only differences matter).
+        """
+        skeys, order = self._key_table()
+        q = self.triangle_keys(ids, shifts)
+        pos = np.searchsorted(skeys, q)
+        pos = np.minimum(pos, skeys.size - 1)
+        t = np.where(skeys[pos] == q, order[pos], -1)
+        # a flat (collinear) triangle has no Voronoi vertex to offer
+        t[(t >= 0) & ~np.isfinite(self.circumcentres[np.maximum(t, 0), 0])] = -1
+        return t
+
+    def incident(self) -> tuple[np.ndarray, np.ndarray]:
+        """Triangles around every generator as CSR ``(triangle indices, offsets)`` (unordered)."""
+        cached = self.__dict__.get("_incident")
+        if cached is None:
+            flat = self.simplices.ravel()
+            tri = np.repeat(np.arange(self.simplices.shape[0]), 3)
+            own = flat < self.n_points
+            flat, tri = flat[own], tri[own]
+            order = np.argsort(flat, kind="stable")
+            offsets = np.searchsorted(flat[order], np.arange(self.n_points + 1))
+            cached = (tri[order], offsets)
+            object.__setattr__(self, "_incident", cached)
+        return cached
+
+    @property
+    def box(self) -> np.ndarray | None:
+        """The box as ``(Lx, Ly)`` or ``(Lx, Ly, xy)`` (None when open)."""
+        return self.space.to_array()
+
+    def minimum_image(self, d: np.ndarray) -> np.ndarray:
+        """Minimum-image displacement (identity when open)."""
+        return self.space.minimum_image(d)
+
+    def region_moments(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Area, centroid and polar moment about its generator of every Voronoi region.
+
+        Returns
+        -------
+        area : (n,) ndarray
+        centroid : (n, 2) ndarray
+            In the frame of :attr:`points` (may lie outside the box when periodic).
+        polar : (n,) ndarray
+            ``∫_{V_i} |x − x_i|² dx``.
+        Unbounded or missing regions are NaN.
+
+        Notes
+        -----
+        Each region is the union, over its Delaunay triangles ``(p, q, r)`` (ccw), of the
+        signed triangles ``(p, m_pq, c)`` and ``(p, c, m_pr)``, with ``c`` the circumcentre and
+        ``m`` edge midpoints: exact, also for obtuse triangles, without ordering the region.
+        """
+        return region_moments(self.tiled, self.simplices, self.circumcentres, self.n_points, self.missing | self.unbounded)
+
+    def hessian_trace(self) -> np.ndarray:
+        """Trace of the diagonal 2×2 Hessian block of the CVT energy at every generator.
+
+        ``tr ∂²E^V/∂x_i² = 4 A_i − 2 Σ_j ∫_{e_ij} |x − x_i|² / |x_j − x_i| ds`` (the boundary
+        term comes from the Voronoi edges moving with ``x_i``). For isotropic noise of variance
+        ``s²`` per coordinate, ``E[ΔE^V] = ½ s² Σ_i tr H_ii + O(s⁴)``.
+
+        Returns
+        -------
+        (n,) ndarray
+            NaN for unbounded or missing regions.
+        """
+        area, _, _, bnd = region_moments(
+            self.tiled, self.simplices, self.circumcentres, self.n_points, self.missing | self.unbounded, edges=True
+        )
+        return 4.0 * area - 2.0 * bnd
+
+    def region_polygons(self) -> list[np.ndarray]:
+        """Vertices (ccw) of every Voronoi region, in the frame of its generator (None if unbounded)."""
+        tri, off = self.incident()
+        out = []
+        for i in range(self.n_points):
+            if self.missing[i] or self.unbounded[i]:
+                out.append(None)
+                continue
+            cc = self.circumcentres[tri[off[i] : off[i + 1]]]
+            d = cc - self.points[i]
+            poly = cc[np.argsort(np.arctan2(d[:, 1], d[:, 0]))]
+            tol = 1e-12 * np.abs(d).max()
+            step = np.hypot(*(poly - np.roll(poly, 1, axis=0)).T)
+            poly = poly[step > tol] if np.any(step > tol) else poly[:1]
+            out.append(poly)
+        return out
+
+
+def region_moments(tiled, simplices, cc, n, bad, edges: bool = False):
+    """Area, centroid, polar moment (and, with ``edges``, Σ_j ∫_{e_ij} |x − x_i|² / d_ij ds) per region."""
+    own = simplices < n  # (T, 3): corners that are original generators
+    t_idx, k_idx = np.nonzero(own)
+    io = simplices[t_idx, k_idx]
+    a = tiled[io]
+    d1 = tiled[simplices[t_idx, (k_idx + 1) % 3]] - a
+    d2 = tiled[simplices[t_idx, (k_idx + 2) % 3]] - a
+    c = cc[t_idx] - a
+    m1, m2 = 0.5 * d1, 0.5 * d2
+    # the kite (x_i, m1, c, m2) as two signed triangles (0, u, v)
+    u = np.concatenate([m1, c])
+    v = np.concatenate([c, m2])
+    ii = np.concatenate([io, io])
+    ar = 0.5 * (u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
+    w = u + v
+    q = (u * u).sum(1) + (u * v).sum(1) + (v * v).sum(1)
+    area = np.bincount(ii, ar, minlength=n)
+    fx = np.bincount(ii, ar * w[:, 0], minlength=n)
+    fy = np.bincount(ii, ar * w[:, 1], minlength=n)
+    polar = np.bincount(ii, ar * q, minlength=n) / 6.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        centroid = tiled[:n] + np.stack([fx, fy], axis=1) / (3.0 * area[:, None])
+    out = [area, centroid, polar]
+    if edges:
+        # boundary pieces m1 -> c (on the bisector of edge 1) and c -> m2 (edge 2), signed
+        # along the counter-clockwise tangent of the region, weighted by 1 / |x_j - x_i|
+        dj = np.concatenate([d1, d2])
+        dl = np.hypot(dj[:, 0], dj[:, 1])
+        ell = ((v - u) * np.stack([-dj[:, 1], dj[:, 0]], axis=1)).sum(1) / dl
+        out.append(np.bincount(ii, ell * q / (3.0 * dl), minlength=n))
+    for arr in out:
+        arr[bad] = np.nan
+    return tuple(out)
+
+
+def voronoi_of_centroids(points: Any, *, box: Any = None, what: str = "network") -> CentroidVoronoi:
+    """Delaunay triangulation and Voronoi diagram of generators (cell centroids).
+
+    Parameters
+    ----------
+    points : (n, 2) array_like of float
+        Generators, e.g. ``net.cell_centroid()``.
+    box : (2,) or (3,) array_like, or sim.box.Box, optional
+        Periodic box: the generators are wrapped into it and tiled with their images until
+        every triangle around an original generator is certified (its circumcircle lies
+        inside the tiled region, so no missing image could fall in it).
+    what : str, default "network"
+        Names the input in error messages.
+
+    Returns
+    -------
+    CentroidVoronoi
+
+    Raises
+    ------
+    InputError
+        Fewer than three generators, or all collinear/coincident (Qhull cannot triangulate).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from cvtinfer.geometry.voronoi import voronoi_of_centroids
+    >>> g = np.stack(np.meshgrid(np.arange(4) + 0.5, np.arange(4) + 0.5), -1).reshape(-1, 2)
+    >>> vor = voronoi_of_centroids(g, box=[4, 4])
+    >>> area, centroid, polar = vor.region_moments()
+    >>> np.allclose(area, 1.0), np.allclose(polar, 1 / 6)
+    (True, True)
+    """
+    pts = np.array(points, dtype=np.float64, copy=True)
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        raise InputError(f"{what}: generators must have shape (n, 2), got {pts.shape}")
+    if not np.all(np.isfinite(pts)):
+        raise InputError(f"{what}: generators must be finite")
+    n = len(pts)
+    space = as_space(box)
+    if not space.periodic:
+        tri = triangulate(pts, what)
+        simp = np.ascontiguousarray(tri.simplices, dtype=np.int64)
+        simp = _ccw(pts, simp)
+        cc = _circumcentres(pts[simp])
+        missing = np.ones(n, bool)
+        missing[simp.ravel()] = False
+        unbounded = np.zeros(n, bool)
+        unbounded[tri.convex_hull.ravel()] = True
+        return CentroidVoronoi(pts, FREE, pts, np.arange(n), np.zeros((n, 2), np.int64), simp, cc, missing, unbounded, 0)
+    pts = space.wrap(pts)
+    upper = np.array([space.lx, space.ly])
+    pts[pts >= upper] = 0.0  # a rounding at the upper edge
+    margin = 2.0 * np.sqrt(space.area / max(n, 1))
+    for _ in range(8):
+        tiled, tid, tsh, h = _tile(pts, space, margin)
+        tri = triangulate(tiled, what)
+        simp = np.ascontiguousarray(tri.simplices, dtype=np.int64)
+        simp = simp[(simp < n).any(axis=1)]
+        simp = _ccw(tiled, simp)
+        cc = _circumcentres(tiled[simp])
+        rad = np.hypot(*(cc - tiled[simp[:, 0]]).T)
+        ok = np.all(np.isfinite(cc)) and np.all(cc - rad[:, None] >= -margin) and np.all(cc + rad[:, None] <= upper + margin)
+        if ok:
+            break
+        margin *= 2.0
+    else:  # pragma: no cover - only for pathological inputs
+        raise InputError(f"{what}: could not certify the periodic Delaunay triangulation of the centroids")
+    missing = np.ones(n, bool)
+    missing[simp[simp < n]] = False
+    return CentroidVoronoi(pts, space, tiled, tid, tsh, simp, cc, missing, np.zeros(n, bool), h, margin)
+
+
+def _ccw(p: np.ndarray, simp: np.ndarray) -> np.ndarray:
+    a, b, c = p[simp[:, 0]], p[simp[:, 1]], p[simp[:, 2]]
+    cw = ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])) < 0
+    simp = simp.copy()
+    simp[cw, 1], simp[cw, 2] = simp[cw, 2], simp[cw, 1].copy()
+    return simp
+
+
+def perturbed_polar(vor: CentroidVoronoi, delta: np.ndarray) -> np.ndarray:
+    """Polar moments of the Voronoi regions of ``vor.points + delta`` (NaN where unbounded).
+
+    Periodic: the same tiling is moved with its generators and re-certified, which saves
+    re-tiling; if the certificate fails the diagram is rebuilt from scratch.
+    """
+    n = vor.n_points
+    if not vor.space.periodic:
+        return voronoi_of_centroids(vor.points + delta).region_moments()[2]
+    tiled = vor.tiled + delta[vor.tiled_id]
+    tri = triangulate(tiled, "eq_steepness")
+    simp = np.ascontiguousarray(tri.simplices, dtype=np.int64)
+    simp = _ccw(tiled, simp[(simp < n).any(axis=1)])
+    cc = _circumcentres(tiled[simp])
+    rad = np.hypot(*(cc - tiled[simp[:, 0]]).T)
+    m = vor._margin - np.abs(delta).max()  # images of points moved by delta are all present within m
+    if not (np.all(np.isfinite(cc)) and np.all(cc - rad[:, None] >= -m) and np.all(cc + rad[:, None] <= np.array([vor.space.lx, vor.space.ly]) + m)):
+        return voronoi_of_centroids(vor.points + delta, box=vor.space).region_moments()[2]
+    missing = np.ones(n, bool)
+    missing[simp[simp < n]] = False
+    return region_moments(tiled, simp, cc, n, missing)[2]
+
+
+def voronoi_tessellation(points: Any, *, box: Any = None) -> Any:
+    """The Voronoi tessellation of generators as a :class:`~cvtinfer.geometry.network.Network`.
+
+    Parameters
+    ----------
+    points : (n, 2) array_like
+    box : (2,) or (3,) array_like, optional
+        Periodic box: one cell per generator, a periodic network.
+        Open: one cell per bounded region, in the order of the generators kept; cells next to
+        an unbounded region end up with free edges (border cells for the observables).
+
+    Returns
+    -------
+    Network
+        ``meta["generator"]`` lists, per cell, the index of its generator.
+    """
+    from cvtinfer.geometry.network import Network
+
+    vor = voronoi_of_centroids(points, box=box)
+    polys = vor.region_polygons()
+    keep = [i for i, p in enumerate(polys) if p is not None and len(p) >= 3]
+    tol = 1e-9 * np.sqrt(np.ptp(vor.points, axis=0).prod() / max(len(keep), 1))
+    return Network.from_polygons([polys[i] for i in keep], box=vor.box, meta={"generator": keep}, tol=tol)
