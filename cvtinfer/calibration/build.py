@@ -37,12 +37,12 @@ import numpy as np
 from cvtinfer.calibration.executors import run_jobs
 from cvtinfer.calibration.grid import derive_seed, parse_grid
 from cvtinfer.calibration.jobs import effective_stretch, load_scene, make_jobs, protocol_hash, run_job, scene_at
-from cvtinfer.calibration.journal import (JOURNAL_FORMAT, JOURNAL_SUFFIX, append_line, drop_torn_tail,
-                                          journal_path, read_journal)
+from cvtinfer.calibration.journal import JOURNAL_FORMAT, JOURNAL_SUFFIX, Journal, journal_path, read_journal
 from cvtinfer.calibration.views import DEFAULT_VIEWS, View
 from cvtinfer.errors import LibraryError
-from cvtinfer.inference.card import card_path, file_sha256, write_card
+from cvtinfer.inference.card import card_path, file_sha256, read_card, write_card
 from cvtinfer.io.atomic import atomic_path
+from cvtinfer.workload import check_grid_work
 
 __all__ = ["calibrate", "View", "DEFAULT_VIEWS", "parse_grid", "derive_seed", "load_scene", "protocol_hash",
            "effective_stretch", "make_jobs", "run_job", "read_journal", "journal_path", "JOURNAL_SUFFIX",
@@ -110,32 +110,21 @@ def calibrate(
     es = parse_grid(e, name="--e")
     if int(seeds) < 1:
         raise LibraryError(f"--seeds must be at least 1, got {seeds}")
+    check_grid_work(template, len(p0s) * len(es) * int(seeds), error=LibraryError)
     jobs = make_jobs(template, p0s, es, int(seeds), views=views)
-    header = {
-        "format": JOURNAL_FORMAT, "scene": template.name, "protocol_hash": protocol_hash(template),
-        "p0": p0s.tolist(), "e": es.tolist(), "seeds": int(seeds), "views": [asdict(v) for v in views],
-    }
-    jpath = journal_path(out)
+    header = run_header(template, p0s, es, int(seeds), views)
+    journal = Journal(journal_path(out), header)
     done: dict[tuple, dict] = {}
-    if resume:
-        drop_torn_tail(jpath)
-        old, done = read_journal(jpath)
-        if old is None and out.exists() and card_path(out).exists():
-            card = json.loads(card_path(out).read_text())
-            if card.get("protocol_hash") == header["protocol_hash"] and card.get("grid") == {
-                    "p0": header["p0"], "e": header["e"], "seeds": header["seeds"]}:
-                return out  # finished earlier: nothing left to do
-            raise LibraryError(f"{out}: exists and was built from a different grid or scene; "
-                               f"rerun without --resume to rebuild it")
-        if old is not None and old != header:
-            raise LibraryError(
-                f"{jpath}: journal is from a different grid or scene; rerun without --resume to start over"
-            )
-    else:
-        jpath.unlink(missing_ok=True)
-    if not jpath.exists():
-        jpath.parent.mkdir(parents=True, exist_ok=True)
-        append_line(jpath, {"header": header})
+    if resume and journal.exists():
+        done = journal.resume(tuple(j["key"]) for j in jobs)  # refuses a journal of another run
+    elif resume and out.exists() and card_path(out).exists():
+        if _finished_build(out, header):
+            return out  # finished earlier: nothing left to do
+        raise LibraryError(f"{out}: exists and was built from a different grid, scene or views; "
+                           f"rerun without --resume to rebuild it")
+    # a fresh journal is begun when the first job finishes, so a run that fails to start (a bad
+    # --scheduler, a pool that cannot spawn) leaves no journal behind
+    started = resume and journal.exists()
     todo = [j for j in jobs if tuple(j["key"]) not in done]
     if workers is None:
         workers = max(1, min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))
@@ -148,7 +137,10 @@ def calibrate(
     with bar:
         task = bar.add_task(template.name, total=len(jobs), completed=len(jobs) - len(todo))
         for n, res in enumerate(run_jobs(todo, workers, scheduler, _job_fn)):
-            append_line(jpath, res)
+            if not started:
+                journal.start()
+                started = True
+            journal.append(res)
             done[tuple(res["key"])] = res
             bar.advance(task)
             if _stop_after is not None and n + 1 >= _stop_after:
@@ -174,5 +166,26 @@ def calibrate(
         "csv_sha256": file_sha256(out), "version": str(table["version"].iloc[0]),
     }
     write_card(card_path(out), card)
-    jpath.unlink(missing_ok=True)
+    journal.path.unlink(missing_ok=True)
     return out
+
+
+def run_header(template, p0s, es, seeds: int, views: Sequence[View]) -> dict:
+    """What identifies a run in its journal: protocol, scene, grid, views and versions."""
+    import sim
+
+    from cvtinfer import __version__
+
+    return {
+        "format": JOURNAL_FORMAT, "scene": template.name, "protocol_hash": template.protocol_hash(),
+        "p0": [float(v) for v in p0s], "e": [float(v) for v in es], "seeds": int(seeds),
+        "views": [asdict(v) for v in views], "version": __version__, "sim_version": sim.__version__,
+    }
+
+
+def _finished_build(out: Path, header: Mapping[str, Any]) -> bool:
+    """True when ``out`` and its card are a finished build of exactly this run."""
+    card = read_card(card_path(out))
+    return (card.get("protocol_hash") == header["protocol_hash"] and card.get("scene") == header["scene"]
+            and card.get("grid") == {"p0": header["p0"], "e": header["e"], "seeds": header["seeds"]}
+            and card.get("views") == header["views"] and card.get("csv_sha256") == file_sha256(out))

@@ -1,5 +1,23 @@
 """The journal of a library being built: one line per finished job, appended in one write,
-so a killed run loses only the jobs in flight and ``--resume`` continues it."""
+so a killed run loses only the jobs in flight and ``--resume`` continues it.
+
+A journal belongs to one *run*: a scene's protocol (:meth:`sim.Scene.protocol_hash`), its name,
+the grid, the measurement views and the software versions, written as the header on the first
+line. The run's identity (a hash of that header) is written into every line, and every line
+carries a checksum of its own text. On resume a journal is used only if it proves that it
+belongs to this run:
+
+* its first line is an intact header equal to this run's header; otherwise the whole journal is
+  refused (:class:`~cvtinfer.errors.LibraryError`), never partly used -- one flipped bit in a
+  header once let the rows of a ``quench`` run into a ``static`` library;
+* an intact job line (checksum matches) of another run, of a grid point this run does not
+  have, or holding rows of another protocol, scene or view refuses the whole journal too;
+* a damaged job line (torn, not JSON, checksum wrong or missing) proves nothing and is not
+  used: its job is run again, so the resumed table is still byte-identical.
+
+The journal is created when the first job finishes (a run that fails to start, e.g. on a bad
+``--scheduler``, leaves none), as a temporary file renamed into place.
+"""
 
 from __future__ import annotations
 
@@ -7,12 +25,16 @@ import hashlib
 import json
 import os
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Iterable, Mapping
 
-__all__ = ["JOURNAL_SUFFIX", "JOURNAL_FORMAT", "journal_path", "append_line", "read_journal", "drop_torn_tail"]
+from cvtinfer.errors import CvtinferError, LibraryError
+from cvtinfer.io.atomic import atomic_path
+from cvtinfer.untrusted import loads_json
+
+__all__ = ["JOURNAL_SUFFIX", "JOURNAL_FORMAT", "Journal", "journal_path", "read_journal", "run_identity"]
 
 JOURNAL_SUFFIX = ".partial.jsonl"
-JOURNAL_FORMAT = 1
+JOURNAL_FORMAT = 2  # 2: run identity in every line, header required
 
 
 def journal_path(out: str | os.PathLike) -> Path:
@@ -21,58 +43,162 @@ def journal_path(out: str | os.PathLike) -> Path:
     return out.with_name(out.name + JOURNAL_SUFFIX)
 
 
+def run_identity(header: Mapping[str, Any]) -> str:
+    """The identity of a run: a hash of its header (protocol, scene, grid, views, versions)."""
+    return hashlib.sha256(json.dumps(header, sort_keys=True, allow_nan=False).encode()).hexdigest()[:16]
+
+
+def _identity_or_none(header: Mapping[str, Any]) -> str | None:
+    try:
+        return run_identity(header)
+    except (TypeError, ValueError):  # NaN or odd values: not a header this code wrote
+        return None
+
+
 def _line_check(record: Mapping[str, Any]) -> str:
     """Checksum of a journal record, over the exact JSON text it is written as."""
     return hashlib.sha256(json.dumps(record, allow_nan=True).encode()).hexdigest()[:16]
 
 
-def append_line(path: Path, record: Mapping[str, Any]) -> None:
+def _encode(record: Mapping[str, Any]) -> bytes:
     record = {**record, "check": _line_check(record)}  # a bit flip that still parses is caught
-    line = (json.dumps(record, allow_nan=True) + "\n").encode()  # key order = column order
-    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    return (json.dumps(record, allow_nan=True) + "\n").encode()  # key order = column order
+
+
+def _decode(raw: bytes) -> dict | None:
+    """An intact record (its checksum matches), or None for a damaged line."""
     try:
-        os.write(fd, line)  # one write of one line: a kill leaves it whole or absent
-        os.fsync(fd)
-    finally:
-        os.close(fd)
+        rec = loads_json(raw, what="journal line")
+    except CvtinferError:
+        return None
+    if not isinstance(rec, dict):
+        return None
+    check = rec.pop("check", None)
+    return rec if check is not None and check == _line_check(rec) else None
+
+
+class Journal:
+    """The journal of one run of :func:`~cvtinfer.calibration.build.calibrate`.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The journal file (:func:`journal_path` of the library).
+    header : mapping
+        What identifies the run: ``format``, ``scene``, ``protocol_hash``, ``p0``, ``e``,
+        ``seeds``, ``views`` (a list of view dicts) and the versions.
+    """
+
+    def __init__(self, path: str | os.PathLike, header: Mapping[str, Any]):
+        self.path = Path(path)
+        self.header = json.loads(json.dumps(dict(header)))  # as it reads back (tuples -> lists)
+        self.run = run_identity(self.header)
+        self.damaged = 0  # damaged job lines skipped by the last resume()
+
+    def exists(self) -> bool:
+        """True when a journal file is there."""
+        return self.path.exists()
+
+    def start(self) -> None:
+        """Begin a fresh journal holding only this run's header (replacing any journal there)."""
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_path(self.path) as tmp:
+            Path(tmp).write_bytes(_encode({"header": self.header, "run": self.run}))
+
+    def append(self, result: Mapping[str, Any]) -> None:
+        """Add one finished job (``{"key": [p0, e, seed], "rows": [...], ...}``), tied to this run."""
+        line = _encode({"run": self.run, **result})
+        fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
+        try:
+            os.write(fd, line)  # one write of one line: a kill leaves it whole or absent
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+    def resume(self, keys: Iterable[tuple]) -> dict[tuple, dict]:
+        """The finished jobs recorded for this run, by key.
+
+        Parameters
+        ----------
+        keys : iterable of tuple
+            The job keys of this run's grid.
+
+        Raises
+        ------
+        LibraryError
+            If the journal cannot prove it belongs to this run (see the module docstring).
+        """
+        keys = set(keys)
+        lines = self._take_over()
+        where = self.path
+        head = _decode(lines[0]) if lines else None
+        header = head.get("header") if head is not None else None
+        if not isinstance(header, dict) or head.get("run") != _identity_or_none(header):
+            raise LibraryError("its first line is not an intact journal header, so it cannot be tied to this "
+                               "run; rerun without --resume to start over", path=where)
+        if header != self.header:
+            diff = sorted(str(k) for k in set(header) | set(self.header) if header.get(k) != self.header.get(k))
+            raise LibraryError(f"journal is from a different grid, scene or software (it differs in "
+                               f"{', '.join(diff)}); rerun without --resume to start over", path=where)
+        done: dict[tuple, dict] = {}
+        self.damaged = 0
+        views = {v["name"] for v in self.header.get("views", ())}
+        for n, raw in enumerate(lines[1:], start=2):
+            rec = _decode(raw)
+            if rec is None:
+                self.damaged += 1
+                continue
+            problem = self._foreign(rec, keys, views)
+            if problem:
+                raise LibraryError(f"line {n} {problem}; the journal mixes runs and is not used; "
+                                   "rerun without --resume to start over", path=where)
+            done[tuple(rec["key"])] = rec
+        return done
+
+    def _take_over(self) -> list[bytes]:
+        """The journal's complete lines; a last line torn by a kill is cut off, so appends start clean."""
+        with open(self.path, "rb") as fh:
+            data = fh.read()
+        end = data.rfind(b"\n") + 1
+        if end < len(data):
+            with open(self.path, "r+b") as fh:
+                fh.truncate(end)
+        return data[:end].split(b"\n")[:-1]
+
+    def _foreign(self, rec: dict, keys: set, views: set) -> str | None:
+        """Why an intact record does not belong to this run (None when it does)."""
+        if rec.get("run") != self.run:
+            return f"belongs to another run ({str(rec.get('run'))[:16]!r}, this run is {self.run!r})"
+        key = rec.get("key")
+        if not isinstance(key, list) or tuple(key) not in keys:
+            return f"is grid point {key!r}, which this run's grid does not have"
+        rows = rec.get("rows")
+        if not isinstance(rows, list):
+            return "holds no list of rows"
+        for row in rows:
+            if not isinstance(row, dict) or row.get("protocol_hash") != self.header["protocol_hash"] \
+                    or row.get("scene") != self.header["scene"] or row.get("view") not in views:
+                return "holds a row of another protocol, scene or view"
+        return None
 
 
 def read_journal(path: str | os.PathLike) -> tuple[dict | None, dict[tuple, dict]]:
-    """Header and finished jobs (by key) of a journal.
+    """Header and intact job records (by key) of a journal, without checking which run they belong to.
 
-    A torn last line is ignored, and so is a line whose checksum does not match its content
-    (its job is simply run again on resume). Lines without a checksum are accepted.
+    For inspection and tests; :meth:`Journal.resume` is what ``--resume`` uses.
     """
     path = Path(path)
-    header, done = None, {}
     if not path.exists():
-        return header, done
+        return None, {}
     with open(path, "rb") as fh:
-        for raw in fh:
-            if not raw.endswith(b"\n"):
-                break  # torn by a kill
-            try:
-                rec = json.loads(raw)
-            except json.JSONDecodeError:
-                continue
-            if not isinstance(rec, dict):
-                continue
-            check = rec.pop("check", None)
-            if check is not None and check != _line_check(rec):
-                continue  # corrupted on disk: redo that job rather than trust it
-            if "header" in rec:
-                header = rec["header"]
-            elif "key" in rec:
-                done[tuple(rec["key"])] = rec
+        lines = fh.read().split(b"\n")[:-1]
+    header, done = None, {}
+    for raw in lines:
+        rec = _decode(raw)
+        if rec is None:
+            continue
+        if "header" in rec:
+            header = rec["header"]
+        elif "key" in rec:
+            done[tuple(rec["key"])] = rec
     return header, done
-
-
-def drop_torn_tail(path: Path) -> None:
-    """Cut a journal back to its last complete line (a kill may have torn the last write)."""
-    if not path.exists():
-        return
-    data = path.read_bytes()
-    end = data.rfind(b"\n") + 1
-    if end < len(data):
-        with open(path, "r+b") as fh:
-            fh.truncate(end)

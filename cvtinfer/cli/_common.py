@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import functools
-import sys
 from typing import Callable, TypeVar
 
 import typer
 
-from cvtinfer.errors import CvtinferError
+from cvtinfer.errors import CvtinferError, error_line, one_line
 from sim.errors import SceneError, SimulationError
 
 F = TypeVar("F", bound=Callable)
@@ -17,8 +16,8 @@ __all__ = ["friendly_errors", "fail"]
 
 
 def fail(message: str, code: int = 2) -> None:
-    """Print ``error: message`` on stderr and exit with ``code`` (no traceback)."""
-    typer.echo(f"error: {message}", err=True)
+    """Print ``error: message`` on stderr, as one line (:func:`cvtinfer.errors.one_line`), and exit."""
+    typer.echo(f"error: {one_line(message)}", err=True)
     raise typer.Exit(code)
 
 
@@ -33,14 +32,10 @@ def friendly_errors(func: F) -> F:
             fail(str(exc))
         except (SceneError, SimulationError) as exc:
             fail(str(exc))
-        except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
-            fail(f"{exc.filename}: {exc.strerror}")
+        except (FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError) as exc:
+            fail(error_line(exc))
         except KeyboardInterrupt:
             typer.echo("interrupted", err=True)
             raise typer.Exit(130) from None
 
     return wrapper  # type: ignore[return-value]
-
-
-def _is_tty() -> bool:
-    return sys.stderr.isatty()

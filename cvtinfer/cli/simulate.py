@@ -9,6 +9,11 @@ from typing import Optional
 import typer
 
 from cvtinfer.cli._common import fail, friendly_errors
+from cvtinfer.errors import display_path, one_line
+
+#: Estimated CPU seconds above which a progress bar is shown, and above which the estimate is printed.
+PROGRESS_S = 2.0
+LONG_RUN_S = 10.0
 
 
 class Protocol(str, Enum):
@@ -57,6 +62,8 @@ def register(app: typer.Typer) -> None:
         """Simulate a vertex-model tissue (preparation + protocol) and write it to OUT."""
         import sim
 
+        from cvtinfer.workload import check_scene, format_duration
+
         try:
             if scene_file is not None:
                 scene = sim.Scene.from_toml(scene_file)
@@ -81,10 +88,16 @@ def register(app: typer.Typer) -> None:
                 scene = sim.scenes.get(protocol.value, p0=p0, e=e, seed=seed, **kw)
             for target in (out, render):  # refuse before simulating, not after
                 if target is not None and target.is_dir():
-                    fail(f"{target}: is a directory; give a file name")
+                    fail(f"{display_path(target)}: is a directory; give a file name")
             if render is not None and render.suffix.lower() not in (".tif", ".tiff"):
-                fail(f"--render {render}: the rendered image is written as TIFF; give a .tif or .tiff name")
-            bar, update = _progress_bar(scene.total_steps, not quiet and scene.total_steps >= 20000)
+                fail(f"--render {display_path(render)}: the rendered image is written as TIFF; give a .tif or "
+                     ".tiff name")
+            # absurd sizes, lengths and steps are refused before anything is built
+            seconds = check_scene(scene, path=scene_file)
+            if seconds >= LONG_RUN_S and not quiet:
+                typer.echo(f"simulating {scene.n_cells} cells x {scene.total_steps} steps: about "
+                           f"{format_duration(seconds)} of CPU (estimate)", err=True)
+            bar, update = _progress_bar(scene.total_steps, not quiet and seconds >= PROGRESS_S)
             if bar is not None:
                 with bar:
                     tissue = sim.simulate(scene, progress=update)
@@ -93,7 +106,8 @@ def register(app: typer.Typer) -> None:
         except (sim.SceneError, sim.SimulationError) as exc:
             fail(str(exc))
         tissue.save(out)
-        typer.echo(f"wrote {out}: {tissue.n_cells} cells, scene {scene.name}, p0={scene.p0}, e={scene.e}, "
+        typer.echo(f"wrote {display_path(out)}: {tissue.n_cells} cells, scene {one_line(scene.name)}, "
+                   f"p0={scene.p0}, e={scene.e}, "
                    f"T1s {tissue.meta['n_t1']}, crossing repairs {tissue.meta['n_crossing_repairs']}",
                    err=True)
         if render is not None:
@@ -117,6 +131,7 @@ def _render(network_path: Path, image_path: Path) -> None:
     rendered = render_network(net)
     with atomic_path(image_path) as tmp:
         tifffile.imwrite(tmp, rendered.image)
-    typer.echo(f"wrote {image_path}: {rendered.image.shape[1]}x{rendered.image.shape[0]} px", err=True)
+    typer.echo(f"wrote {display_path(image_path)}: {rendered.image.shape[1]}x{rendered.image.shape[0]} px",
+               err=True)
 
 

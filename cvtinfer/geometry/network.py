@@ -41,8 +41,9 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from cvtinfer.io.atomic import atomic_path
 from cvtinfer.errors import InputError, NetworkError
+from cvtinfer.io.atomic import atomic_path
+from cvtinfer.untrusted import ArraySpec, limit, loads_json, read_npz
 
 __all__ = ["Network", "load_network"]
 
@@ -298,31 +299,24 @@ class Network:
             raise InputError("a single .npy array, not a network .npz archive (see docs/formats.md)", path=path)
         if not magic.startswith(b"PK"):
             raise InputError("not an .npz archive (a network file is a NumPy .npz zip of arrays)", path=path)
-        try:
-            # our own handle, so a corrupt archive is closed too (np.load left it open: ResourceWarning)
-            with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as data:
-                arrays = {k: data[k] for k in data.files}
-        except ValueError as exc:
-            raise InputError(f"not a network file (object arrays are refused: {exc})", path=path) from None
-        except Exception as exc:  # zipfile.BadZipFile, OSError, EOFError ...
-            raise InputError(f"not a readable .npz network file ({type(exc).__name__}: {exc})", path=path) from None
+        # only the known arrays, each checked against a bound before it is decompressed (a 4 MB
+        # file declaring huge or unused members reached 8.7 GiB RSS)
+        arrays = read_npz(path, _file_specs(), what="network file")
         missing = [k for k in _REQUIRED if k not in arrays]
         if missing:
             raise InputError(
                 f"missing array(s) {', '.join(missing)}; a network file needs {', '.join(_REQUIRED)}", path=path
             )
-        # wrong dtypes are refused here, not converted (strings, complex numbers: found by
-        # tests/test_fuzz_readers.py::test_semantically_broken_network_files)
-        for name, kinds in (("vertices", "iuf"), ("box", "iuf"), ("border", "biu"), ("meta", "USb")):
-            if name in arrays and arrays[name].dtype.kind not in kinds:
-                raise NetworkError(f"{name} has dtype {arrays[name].dtype}; expected "
-                                   f"{'a JSON string' if name == 'meta' else 'numbers'}", path=path)
         meta = arrays.get("meta")
         if meta is not None:
             if meta.size != 1:
                 raise NetworkError(f"meta must be one JSON string, got an array of shape {meta.shape}", path=path)
             meta = meta.reshape(-1)[0]
-            meta = meta.decode("utf-8", "replace") if isinstance(meta, bytes) else str(meta)
+            # parsed here, bounded (a deeply nested meta escaped as RecursionError)
+            meta = loads_json(meta if isinstance(meta, bytes) else str(meta), path=path, what="meta",
+                              error=NetworkError)
+            if not isinstance(meta, dict):
+                raise NetworkError(f"meta must be a JSON object, got {type(meta).__name__}", path=path)
         try:
             return cls(
                 arrays["vertices"],
@@ -535,6 +529,20 @@ class Network:
         return Network(
             self.vertices, self.cell_vertices, self.cell_offsets, box=self.box, border=border, meta=self.meta
         )
+
+
+def _file_specs() -> dict[str, ArraySpec]:
+    """What each array of a network file may be; sizes scale with ``CVTINFER_MAX_VERTICES``."""
+    v = limit("CVTINFER_MAX_VERTICES")
+    return {
+        "vertices": ArraySpec("iuf", (2,), 2 * v),
+        # every vertex lies in at most a few cells (3 in a tiling, 4 where an edge collapsed)
+        "cell_vertices": ArraySpec("iuf", (1,), 4 * v),
+        "cell_offsets": ArraySpec("iuf", (1,), v + 1),
+        "box": ArraySpec("iuf", (1,), 2),
+        "border": ArraySpec("biu", (1,), v, max_itemsize=8),
+        "meta": ArraySpec("USb", (0, 1), 1, max_itemsize=4 * limit("CVTINFER_MAX_JSON")),
+    }
 
 
 def load_network(path: str | os.PathLike) -> Network:

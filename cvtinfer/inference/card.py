@@ -1,18 +1,62 @@
-"""Model cards: the JSON that travels with a library table (provenance, checksum, calibration)."""
+"""Model cards and library tables: the one schema they are checked against, reading and writing.
+
+A library is a CSV table plus its model card (JSON: provenance, checksum, the fitted model's
+settings). Both come from files a collaborator may have edited, so they are validated once,
+when the library is read (:func:`validate_card`, :func:`validate_table`), against the schema
+below, with an error naming the file and the field; nothing downstream (fitting, inference)
+sees a value of the wrong type.
+
+Card schema (every field optional unless the card is used to fit, see :data:`CARD_SCHEMA`):
+
+=========================  ==========================================================
+field                      value
+=========================  ==========================================================
+``name``, ``scene``        string (``scene`` may be null)
+``protocol_hash``          16 hex digits (:meth:`sim.Scene.protocol_hash`)
+``csv_sha256``             64 hex digits (SHA-256 of the CSV's bytes)
+``version``                string
+``area_pins_e``            boolean
+``grid``                   ``{"p0": [number, ...], "e": [number, ...], "seeds": int >= 1}``
+``views``                  list of objects ``{"name": str, number fields ...}``
+``n_tissues`` ...          ``n_tissues``, ``n_rows``, ``n_failed``: int >= 0
+``inference.method``       one of ``knn``, ``gbr``, ``trees``
+``inference.k``            int in 1 .. 1000
+``inference.features``     non-empty list of distinct strings, each a numeric column of the table
+``inference.views``        list of strings, each a value of the table's ``view`` column
+``inference.calibration``  ``{"q": {target: number > 0}, "sigma_floor": {target: number >= 0},
+                           "distance_q99": number >= 0 or null}`` (also ``calibration_e_known``)
+``inference.weights``      ``{target: [number >= 0, ...]}``, one per feature (``weights_e_known``:
+                           one more, for ``e_known``)
+=========================  ==========================================================
+
+Other fields (free text such as ``protocol``, measured figures such as ``end_to_end``) are kept
+as they are. Numbers must be finite (JSON cannot hold NaN here).
+"""
 
 from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
+import re
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from cvtinfer.errors import LibraryError
 from cvtinfer.io.atomic import atomic_path
+from cvtinfer.untrusted import read_json
 
-__all__ = ["card_path", "file_sha256", "write_card"]
+__all__ = ["card_path", "file_sha256", "write_card", "read_card", "validate_card", "validate_table",
+           "CARD_SCHEMA", "TABLE_COLUMNS"]
+
+#: Columns every library table has, all numeric; the first three (the targets) finite in every row.
+TABLE_COLUMNS = ("e", "p0", "p0_eff", "seed")
+_TARGETS = ("e", "p0", "p0_eff")
+_METHODS = ("knn", "gbr", "trees")  # == cvtinfer.inference.model.METHODS (tested)
+MAX_K = 1000
 
 
 def file_sha256(path: str | os.PathLike) -> str:
@@ -41,3 +85,214 @@ def _plain(v):
     if isinstance(v, (np.floating, np.integer, np.bool_)):
         return v.item()
     return v
+
+
+# ------------------------------------------------------------------------------------ schema
+class _Bad(Exception):
+    """A field that does not fit the schema: where it is and what was expected."""
+
+    def __init__(self, where: str, expected: str, got: Any):
+        shown = repr(got)
+        super().__init__(f"field {where}: expected {expected}, got {shown[:80]}{'...' if len(shown) > 80 else ''}")
+
+
+Check = Callable[[Any, str], Any]
+
+
+def _string(max_length: int = 10_000, pattern: str | None = None, what: str = "a string") -> Check:
+    rx = re.compile(pattern) if pattern else None
+
+    def check(v, where):
+        if not isinstance(v, str) or len(v) > max_length or (rx is not None and not rx.fullmatch(v)):
+            raise _Bad(where, what, v)
+        return v
+    return check
+
+
+def _number(lo: float | None = None, *, positive: bool = False, integer: bool = False, hi: float | None = None,
+            nullable: bool = False) -> Check:
+    kind = "an integer" if integer else "a finite number"
+    bounds = (f" > {lo:g}" if positive else f" >= {lo:g}") if lo is not None else ""
+    bounds += f" and <= {hi:g}" if hi is not None else ""
+
+    def check(v, where):
+        if v is None and nullable:
+            return v
+        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+        ok = ok and (not integer or float(v).is_integer())
+        ok = ok and (lo is None or (v > lo if positive else v >= lo)) and (hi is None or v <= hi)
+        if not ok:
+            raise _Bad(where, kind + bounds + (" or null" if nullable else ""), v)
+        return v
+    return check
+
+
+def _boolean(v, where):
+    if not isinstance(v, bool):
+        raise _Bad(where, "true or false", v)
+    return v
+
+
+def _one_of(*values: str) -> Check:
+    def check(v, where):
+        if v not in values:
+            raise _Bad(where, f"one of {', '.join(values)}", v)
+        return v
+    return check
+
+
+def _list(item: Check, *, min_items: int = 0, unique: bool = False, max_items: int = 1_000_000) -> Check:
+    def check(v, where):
+        if not isinstance(v, list) or not min_items <= len(v) <= max_items:
+            raise _Bad(where, f"a list of at least {min_items} item(s)" if min_items else "a list", v)
+        for i, x in enumerate(v):
+            item(x, f"{where}[{i}]")
+        if unique and len(set(map(str, v))) != len(v):
+            raise _Bad(where, "distinct items", v)
+        return v
+    return check
+
+
+def _object(fields: Mapping[str, Check] | None = None, *, values: Check | None = None,
+            keys: tuple[str, ...] | None = None) -> Check:
+    """An object whose known ``fields`` are checked (others kept), or whose every value is ``values``."""
+    def check(v, where):
+        if not isinstance(v, dict):
+            raise _Bad(where, "an object", v)
+        for k, x in v.items():
+            sub = f"{where}.{k}"
+            if keys is not None and k not in keys:
+                raise _Bad(sub, f"a key among {', '.join(keys)}", k)
+            if fields is not None and k in fields:
+                fields[k](x, sub)
+            elif values is not None:
+                values(x, sub)
+        return v
+    return check
+
+
+_CALIBRATION = _object({
+    "q": _object(values=_number(0.0, positive=True), keys=_TARGETS),
+    "sigma_floor": _object(values=_number(0.0), keys=_TARGETS),
+    "distance_q99": _number(0.0, nullable=True),
+})
+_WEIGHTS = _object(values=_list(_number(0.0), min_items=1), keys=_TARGETS)
+_VIEW = _object({"name": _string(200), "cell_diameter_px": _number(0.0), "snr": _number(0.0, nullable=True),
+                 "blur_px": _number(0.0), "junction_width_px": _number(0.0)})
+_COUNT = _number(0.0, integer=True)
+
+#: The card schema: field -> check (see the module docstring for the same in words).
+CARD_SCHEMA: dict[str, Check] = {
+    "name": _string(200),
+    "scene": lambda v, where: v if v is None else _string(200)(v, where),
+    "protocol_hash": _string(pattern=r"[0-9a-f]{16}", what="16 hex digits"),
+    "csv_sha256": _string(pattern=r"[0-9a-f]{64}", what="64 hex digits"),
+    "version": _string(100),
+    "area_pins_e": _boolean,
+    "grid": _object({"p0": _list(_number(), min_items=1), "e": _list(_number(), min_items=1),
+                     "seeds": _number(1.0, integer=True)}),
+    "views": _list(_VIEW),
+    "n_tissues": _COUNT, "n_rows": _COUNT, "n_failed": _COUNT,
+    "failures": _list(_string()),
+    "scene_template": _object(), "overrides": _object(),
+    "inference": _object({
+        "method": _one_of(*_METHODS),
+        "k": _number(1.0, integer=True, hi=MAX_K),
+        "features": _list(_string(200), min_items=1, unique=True),
+        "views": _list(_string(200), min_items=1),
+        "calibration": _CALIBRATION, "calibration_e_known": _CALIBRATION,
+        "weights": _WEIGHTS, "weights_e_known": _WEIGHTS,
+        "cv": _object(values=_object(values=_number(nullable=True))),
+        "cv_protocol": _string(),
+    }),
+}
+
+
+def validate_card(card: Any, *, path: str | os.PathLike | None = None) -> dict:
+    """Check a model card against :data:`CARD_SCHEMA` (structure and types; the table is not needed).
+
+    Returns
+    -------
+    dict
+        The card, unchanged.
+
+    Raises
+    ------
+    LibraryError
+        Naming ``path`` and the first field that does not fit, e.g. ``field inference.k:
+        expected an integer >= 1 and <= 1000, got '10'``.
+    """
+    if not isinstance(card, dict):
+        raise LibraryError(f"model card must be a JSON object, got {type(card).__name__}", path=path)
+    try:
+        for name, check in CARD_SCHEMA.items():
+            if name in card:
+                check(card[name], name)
+        inf = card.get("inference", {})
+        n_feat = len(inf.get("features", ()))
+        for key, extra in (("weights", 0), ("weights_e_known", 1)):
+            for target, w in inf.get(key, {}).items():
+                if n_feat and len(w) != n_feat + extra:
+                    raise _Bad(f"inference.{key}.{target}", f"{n_feat + extra} weights (one per feature)",
+                               f"{len(w)} weights")
+    except _Bad as exc:
+        raise LibraryError(f"model card does not fit the schema: {exc}", path=path) from None
+    return card
+
+
+def read_card(path: str | os.PathLike) -> dict:
+    """Read a model card (bounded JSON, see :mod:`cvtinfer.untrusted`) and validate it."""
+    card = read_json(path, what="model card", error=LibraryError)
+    return validate_card(card, path=path)
+
+
+def validate_table(table, card: Mapping[str, Any] | None = None, *, path: str | os.PathLike | None = None,
+                   card_file: str | os.PathLike | None = None) -> None:
+    """Check a library table, and the card's references into it, before anything is fitted.
+
+    The columns of :data:`TABLE_COLUMNS` must be numeric and the targets finite in every row;
+    a ``view`` column, when present, holds strings. With a card: ``inference.features`` must
+    be numeric columns with finite values in most training rows, ``inference.views`` values of
+    the ``view`` column, and ``inference.k`` small enough for the table.
+
+    Raises
+    ------
+    LibraryError
+        Naming the file (``path`` for the table, ``card_file`` for the card) and the column or field.
+    """
+    import pandas as pd
+
+    missing = [c for c in TABLE_COLUMNS if c not in table]
+    if missing:
+        raise LibraryError(f"not a library table: lacks column(s) {', '.join(missing)}", path=path)
+    for col in TABLE_COLUMNS:
+        values = pd.to_numeric(table[col], errors="coerce").to_numpy(float)
+        bad = ~np.isfinite(values)
+        if col in _TARGETS and bad.any():
+            first = int(np.flatnonzero(bad)[0])
+            raise LibraryError(f"column {col!r} is not a finite number in {int(bad.sum())} of {len(values)} rows "
+                               f"(first: data row {first + 1}, {table[col].iloc[first]!r}); every row needs its "
+                               "truth", path=path)
+    if "view" in table and not all(isinstance(v, str) for v in table["view"]):
+        raise LibraryError("column 'view' must hold view names (text) in every row", path=path)
+    inf = (card or {}).get("inference") or {}
+    where = card_file if card_file is not None else path
+    views = inf.get("views")
+    if views and "view" in table:
+        unknown = sorted(set(views) - set(table["view"]))
+        if unknown:
+            raise LibraryError(f"model card field inference.views names view(s) {', '.join(map(repr, unknown))} "
+                               f"that the table lacks (it has {', '.join(sorted(set(table['view'])))})", path=where)
+    rows = table[table["view"].isin(views)] if views and "view" in table else table
+    for i, f in enumerate(inf.get("features", ())):
+        if f not in rows:
+            raise LibraryError(f"model card field inference.features[{i}] names column {f!r}, "
+                               "which the table lacks", path=where)
+        v = pd.to_numeric(rows[f], errors="coerce").to_numpy(float)
+        if np.isinf(v).any() or np.isfinite(v).sum() < max(1, len(v) // 2):
+            raise LibraryError(f"column {f!r} (model card field inference.features[{i}]) is not a finite "
+                               f"number in {int((~np.isfinite(v)).sum())} of {len(v)} rows", path=path)
+    k = inf.get("k")
+    if k is not None and len(rows) < 2 * int(k):
+        raise LibraryError(f"model card field inference.k = {k} needs at least {2 * int(k)} library rows; "
+                           f"the table has {len(rows)}", path=where)

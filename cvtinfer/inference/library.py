@@ -27,8 +27,9 @@ from typing import Any, Mapping
 import numpy as np
 
 from cvtinfer.errors import InputError, LibraryError
-from cvtinfer.inference.card import card_path, file_sha256, write_card
+from cvtinfer.inference.card import card_path, file_sha256, read_card, validate_table, write_card
 from cvtinfer.io.atomic import atomic_path
+from cvtinfer.untrusted import check_file_size, inside, path_component
 
 __all__ = ["Library", "cache_dir", "shipped_card", "scene_cache_path", "DEFAULT_GRID", "missing_scene_library"]
 
@@ -155,31 +156,29 @@ class Library:
 
     @classmethod
     def read(cls, path: str | os.PathLike, *, verify: bool = True) -> "Library":
-        """Read a library CSV and the card next to it; check the card's checksum.
+        """Read a library CSV and the card next to it; check both against the schema and the checksum.
+
+        The card and the table are validated here, once per library (not once per image), by
+        :func:`~cvtinfer.inference.card.validate_card` and :func:`~cvtinfer.inference.card.validate_table`.
 
         Raises
         ------
         LibraryError
-            If the file is missing, not a library table, or its SHA-256 disagrees with the card.
+            If the file is missing or too large, not a library table, its card does not fit the
+            schema (naming the field), or its SHA-256 disagrees with the card.
         """
         import pandas as pd
 
         path = Path(path)
         if not path.exists():
             raise LibraryError("library file not found", path=path)
-        try:
-            table = pd.read_csv(path)
-        except (pd.errors.ParserError, UnicodeDecodeError, pd.errors.EmptyDataError) as exc:
-            raise LibraryError(f"not a library table (CSV): {exc}", path=path) from None
+        if path.is_dir():
+            raise LibraryError("is a folder; expected a library .csv", path=path)
+        check_file_size(path, "CVTINFER_MAX_TABLE", what="library table", error=LibraryError)
         card: dict[str, Any] = {"name": path.stem}
         cpath = card_path(path)
         if cpath.exists():
-            try:
-                card = json.loads(cpath.read_text())
-            except (json.JSONDecodeError, UnicodeDecodeError) as exc:  # a flipped bit: not UTF-8 (fuzz)
-                raise LibraryError(f"model card is not valid JSON: {exc}", path=cpath) from None
-            if not isinstance(card, dict):
-                raise LibraryError(f"model card must be a JSON object, got {type(card).__name__}", path=cpath)
+            card = read_card(cpath)  # bounded JSON, schema checked: before the table is even parsed
             want = card.get("csv_sha256")
             if verify and want and file_sha256(path) != want:
                 raise LibraryError(
@@ -187,9 +186,11 @@ class Library:
                     f"the table was edited or the card belongs to another build",
                     path=path,
                 )
-        missing = [c for c in ("p0", "e", "p0_eff", "seed") if c not in table]
-        if missing:
-            raise LibraryError(f"not a library table: lacks column(s) {', '.join(missing)}", path=path)
+        try:
+            table = pd.read_csv(path)
+        except (pd.errors.ParserError, UnicodeDecodeError, pd.errors.EmptyDataError, ValueError) as exc:
+            raise LibraryError(f"not a library table (CSV): {exc}", path=path) from None
+        validate_table(table, card, path=path, card_file=cpath)
         return cls(table, card, name=card.get("name", path.stem))
 
     def save(self, path: str | os.PathLike) -> Path:
@@ -378,8 +379,13 @@ class Library:
 
 
 def scene_cache_path(scene) -> Path:
-    """Where the library of a :class:`sim.Scene`'s protocol is cached."""
-    return cache_dir() / f"{scene.name}-{scene.protocol_hash()}.csv"
+    """Where the library of a :class:`sim.Scene`'s protocol is cached.
+
+    The file is named by the protocol hash; the scene's name, which comes from a file, only
+    labels it, made a safe path component first (a name ``"../../x"`` or ``"/abs"`` once
+    escaped the cache folder).
+    """
+    return inside(cache_dir(), f"{path_component(scene.name)}-{scene.protocol_hash()}.csv", error=LibraryError)
 
 
 def _read_scene(path: str | os.PathLike):
