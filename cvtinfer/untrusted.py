@@ -45,7 +45,7 @@ import numpy as np
 
 from cvtinfer.errors import CvtinferError, InputError, display_path
 
-__all__ = ["limit", "loads_json", "read_json", "ArraySpec", "read_npz", "check_file_size",
+__all__ = ["limit", "loads_json", "read_json", "ArraySpec", "read_npz", "check_file_size", "read_scene",
            "path_component", "inside"]
 
 _DEFAULTS = {
@@ -250,6 +250,35 @@ def _read_member(archive: zipfile.ZipFile, info: zipfile.ZipInfo, spec: ArraySpe
             raise error(f"{what}: member {name!r} holds data beyond its declared shape {shape}", path=path)
     arr = np.frombuffer(data, dtype=dtype)
     return arr.reshape(shape, order="F" if fortran else "C").copy()
+
+
+# ---------------------------------------------------------------------------------------- scenes
+#: Largest scene TOML read (a scene is a few hundred bytes).
+MAX_SCENE_BYTES = 1 << 20
+
+
+def read_scene(path: str | os.PathLike, *, error: type[CvtinferError] = InputError):
+    """:meth:`sim.Scene.from_toml`, with the file's size bounded and a nesting too deep to parse refused.
+
+    Python's TOML parser recurses once per nested array or inline table, so a small file of
+    ``a = [[[[...`` escaped as ``RecursionError``; it is turned into ``error`` here.
+
+    Raises
+    ------
+    error
+        The file is larger than :data:`MAX_SCENE_BYTES` or nested too deeply.
+    sim.SceneError
+        Not a valid scene (as :meth:`sim.Scene.from_toml`).
+    """
+    import sim
+
+    size = os.stat(path).st_size
+    if size > MAX_SCENE_BYTES:
+        raise error(f"scene file is {size} bytes; a scene is at most {MAX_SCENE_BYTES} bytes", path=path)
+    try:
+        return sim.Scene.from_toml(path)
+    except RecursionError:
+        raise error("scene file is nested too deeply to be a scene", path=path) from None
 
 
 # ---------------------------------------------------------------------------------------- names

@@ -27,7 +27,7 @@ Examples
 >>> check_scene(scene.replace(n_cells=10**9))
 Traceback (most recent call last):
 ...
-cvtinfer.errors.InputError: scene 'static' asks for 1000000000 cells; at most 1000000 are simulated (about 1.2 KiB each; set CVTINFER_MAX_CELLS to raise the limit)
+cvtinfer.errors.InputError: scene 'static' asks for 1000000000 cells; at most 1000000 are simulated ...
 """
 
 from __future__ import annotations

@@ -42,6 +42,7 @@ from cvtinfer.calibration.views import DEFAULT_VIEWS, View
 from cvtinfer.errors import LibraryError
 from cvtinfer.inference.card import card_path, file_sha256, read_card, write_card
 from cvtinfer.io.atomic import atomic_path
+from cvtinfer.untrusted import read_scene
 from cvtinfer.workload import check_grid_work
 
 __all__ = ["calibrate", "View", "DEFAULT_VIEWS", "parse_grid", "derive_seed", "load_scene", "protocol_hash",
@@ -104,8 +105,8 @@ def calibrate(
 
     out = Path(out)
     if out.suffix.lower() != ".csv":
-        raise LibraryError(f"{out}: a library is written as CSV; give a path ending in .csv")
-    template = load_scene(scene, **dict(overrides or {}))
+        raise LibraryError("a library is written as CSV; give a path ending in .csv", path=out)
+    template = _template(scene, dict(overrides or {}))
     p0s = parse_grid(p0, name="--p0")
     es = parse_grid(e, name="--e")
     if int(seeds) < 1:
@@ -120,8 +121,8 @@ def calibrate(
     elif resume and out.exists() and card_path(out).exists():
         if _finished_build(out, header):
             return out  # finished earlier: nothing left to do
-        raise LibraryError(f"{out}: exists and was built from a different grid, scene or views; "
-                           f"rerun without --resume to rebuild it")
+        raise LibraryError("exists and was built from a different grid, scene or views; rerun without "
+                           "--resume to rebuild it", path=out)
     # a fresh journal is begun when the first job finishes, so a run that fails to start (a bad
     # --scheduler, a pool that cannot spawn) leaves no journal behind
     started = resume and journal.exists()
@@ -168,6 +169,19 @@ def calibrate(
     write_card(card_path(out), card)
     journal.path.unlink(missing_ok=True)
     return out
+
+
+def _template(scene: Any, overrides: dict):
+    """The scene template; a scene file is read through the bounded reader first."""
+    import sim
+
+    if isinstance(scene, (str, os.PathLike)) and os.fspath(scene) not in sim.scenes.NAMES \
+            and os.path.isfile(scene) and not overrides:
+        try:
+            scene = read_scene(scene, error=LibraryError)
+        except sim.SceneError as exc:
+            raise LibraryError(str(exc)) from None
+    return load_scene(scene, **overrides)
 
 
 def run_header(template, p0s, es, seeds: int, views: Sequence[View]) -> dict:

@@ -62,11 +62,12 @@ def register(app: typer.Typer) -> None:
         """Simulate a vertex-model tissue (preparation + protocol) and write it to OUT."""
         import sim
 
+        from cvtinfer.untrusted import read_scene
         from cvtinfer.workload import check_scene, format_duration
 
         try:
             if scene_file is not None:
-                scene = sim.Scene.from_toml(scene_file)
+                scene = read_scene(scene_file)
                 scene = sim.scenes.retarget(
                     scene,
                     p0=p0 if _given(ctx, "p0") else None,
