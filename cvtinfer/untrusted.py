@@ -258,17 +258,20 @@ MAX_SCENE_BYTES = 1 << 20
 
 
 def read_scene(path: str | os.PathLike, *, error: type[CvtinferError] = InputError):
-    """:meth:`sim.Scene.from_toml`, with the file's size bounded and a nesting too deep to parse refused.
+    """:meth:`sim.Scene.from_toml`, with the file's size bounded and every malformed file refused.
 
-    Python's TOML parser recurses once per nested array or inline table, so a small file of
-    ``a = [[[[...`` escaped as ``RecursionError``; it is turned into ``error`` here.
+    Found by ``tests/test_fuzz_readers.py``: Python's TOML parser recurses once per nested array
+    or inline table, so a small file of ``a = [[[[...`` escaped as ``RecursionError``; an
+    integer field given ``inf`` or ``nan`` as ``OverflowError`` / ``ValueError``; an effect
+    ``kind`` given a list as ``TypeError``. All become ``error`` here.
 
     Raises
     ------
     error
-        The file is larger than :data:`MAX_SCENE_BYTES` or nested too deeply.
+        The file is larger than :data:`MAX_SCENE_BYTES`, nested too deeply, or otherwise not a
+        scene that :mod:`sim` can read.
     sim.SceneError
-        Not a valid scene (as :meth:`sim.Scene.from_toml`).
+        Not a valid scene (as :meth:`sim.Scene.from_toml` says).
     """
     import sim
 
@@ -277,8 +280,12 @@ def read_scene(path: str | os.PathLike, *, error: type[CvtinferError] = InputErr
         raise error(f"scene file is {size} bytes; a scene is at most {MAX_SCENE_BYTES} bytes", path=path)
     try:
         return sim.Scene.from_toml(path)
+    except sim.SceneError:
+        raise
     except RecursionError:
         raise error("scene file is nested too deeply to be a scene", path=path) from None
+    except (OverflowError, ValueError, TypeError, KeyError, AttributeError) as exc:
+        raise error(f"not a valid scene file ({type(exc).__name__}: {exc})", path=path) from None
 
 
 # ---------------------------------------------------------------------------------------- names

@@ -1,14 +1,16 @@
-"""Bounded fuzz of the file readers: corrupted images and network files never escape as crashes.
+"""Bounded fuzz of the file readers: no mutant escapes as a crash, blows up memory or mixes runs.
 
-Seed files of every format the front end reads (TIFF: 8/16-bit, float, multi-page, RGB,
-compressed; PNG grey/RGB/16-bit; JPEG; BMP; ``.npy``; network ``.npz``) are mutated by
-truncation, bit flips, byte runs overwritten, a wrong magic header, and huge declared sizes
-(TIFF ImageWidth/ImageLength, PNG IHDR with a valid CRC, ``.npy`` shape). For each mutant,
-:func:`cvtinfer.io.images.read_image` / :func:`cvtinfer.geometry.network.load_network` must either return
-a valid result or raise :class:`~cvtinfer.errors.InputError` with a one-line message that starts
-with the file's path. Any other exception, a warning (warnings are errors here) or a
-MemoryError is a failure. The case count is fixed (seeded), so the run is bounded; set
-``CVTINFER_FUZZ_CASES`` for a longer campaign (``-m slow`` runs 10x more).
+The mutants and the judgement of each outcome live in ``tests/fuzzing.py`` (also used by the long
+campaign ``benchmarks/fuzz_readers.py``): images (every format the front end reads) and network
+files mutated byte by byte (truncation, bit flips, overwritten runs, foreign magic headers) and
+structurally (members of another dtype or shape, huge declared shapes, unknown or missing members,
+other compressions, odd ``meta``); library tables and model cards (bytes, and any JSON in any
+card field); scene TOML files (bytes, and odd values in any line); calibration journals (lines
+lost, repeated, damaged or taken from another run). Each reader must return a valid result or
+refuse with its own one-line error naming the file; a resumed journal must give the library of
+an uninterrupted run or be refused. Any other exception, a warning (warnings are errors here) or
+a MemoryError is a failure. The case count is fixed (seeded), so the run is bounded; set
+``CVTINFER_FUZZ_CASES`` for a longer campaign (``-m slow`` runs 10x more of the byte mutants).
 """
 
 from __future__ import annotations
@@ -27,121 +29,31 @@ import tifffile
 from PIL import Image
 
 from cvtinfer.errors import InputError
-from cvtinfer.io.images import KINDS, read_image
 from cvtinfer.geometry.network import Network, load_network
+from cvtinfer.io.images import read_image
+from fuzzing import (MUTATIONS, _raw, api, card_structural, check_image, check_journal, check_library, check_network,
+                     check_scene, interrupted_journal, build, journal_structural, network_structural, seed_images,
+                     seed_network, tiff_with_size, zip_members)
+
+API = api()
 
 N_CASES = int(os.environ.get("CVTINFER_FUZZ_CASES", "40"))  # mutants per seed file and mutation kind
 
 
-def _labels(n=48, k=6):
-    blocks = np.arange(1, k * k + 1, dtype=np.uint16).reshape(k, k)
-    return np.kron(blocks, np.ones((n // k, n // k), np.uint16))
-
-
-def _raw(n=48):
-    yy, xx = np.mgrid[:n, :n]
-    return (1000 + 800 * ((xx % 8 == 0) | (yy % 8 == 0)) + (xx * 3 + yy) % 17).astype(np.uint16)
-
-
-def _seed_files(folder: Path) -> dict[str, Path]:
-    files = {}
-
-    def put(name, writer):
-        p = folder / name
-        writer(p)
-        files[name] = p
-
-    put("labels_u16.tif", lambda p: tifffile.imwrite(p, _labels()))
-    put("raw_u16.tif", lambda p: tifffile.imwrite(p, _raw()))
-    put("raw_f32.tif", lambda p: tifffile.imwrite(p, _raw().astype(np.float32) / 7))
-    put("stack_zyx.tif", lambda p: tifffile.imwrite(p, np.stack([_raw(), _raw()[::-1]]), imagej=True))
-    put("rgb.tif", lambda p: tifffile.imwrite(p, np.stack([_raw() // 256] * 3, -1).astype(np.uint8)))
-    put("zlib.tif", lambda p: tifffile.imwrite(p, _raw(), compression="zlib"))
-    put("labels.png", lambda p: Image.fromarray(_labels().astype(np.uint8)).save(p))
-    put("raw16.png", lambda p: Image.fromarray(_raw()).save(p))
-    put("rgb.png", lambda p: Image.fromarray(np.stack([(_raw() // 256).astype(np.uint8)] * 3, -1)).save(p))
-    put("raw.jpg", lambda p: Image.fromarray((_raw() // 8).astype(np.uint8)).save(p, quality=95))
-    put("labels.bmp", lambda p: Image.fromarray(_labels().astype(np.uint8)).save(p))
-    put("labels.npy", lambda p: np.save(p, _labels().astype(np.int32)))
-    return files
-
-
-def _network_file(folder: Path) -> Path:
-    g = np.stack(np.meshgrid(np.arange(5.0), np.arange(5.0)), -1)
-    polys = [[g[i, j], g[i, j + 1], g[i + 1, j + 1], g[i + 1, j]] for i in range(4) for j in range(4)]
-    p = folder / "net.npz"
-    Network.from_polygons(polys, meta={"source": "fuzz"}).save(p)
-    return p
-
-
-# ---------------------------------------------------------------------------- mutations
-def _truncate(b: bytes, rng) -> bytes:
-    return b[: int(rng.integers(0, len(b)))]
-
-
-def _flip_bits(b: bytes, rng) -> bytes:
-    a = bytearray(b)
-    for _ in range(int(rng.integers(1, 17))):
-        i = int(rng.integers(0, len(a)))
-        a[i] ^= 1 << int(rng.integers(0, 8))
-    return bytes(a)
-
-
-def _overwrite_run(b: bytes, rng) -> bytes:
-    a = bytearray(b)
-    head = min(len(a), 256) if rng.random() < 0.7 else len(a)  # headers matter most
-    i = int(rng.integers(0, head))
-    n = int(rng.integers(1, 33))
-    fill = rng.choice([0x00, 0xFF, None])
-    run = bytes([int(fill)] * n) if fill is not None else rng.integers(0, 256, n, dtype=np.uint8).tobytes()
-    a[i:i + n] = run[: max(0, len(a) - i)]
-    return bytes(a)
-
-
-MAGICS = [b"II*\x00", b"MM\x00*", b"II+\x00", b"\x89PNG\r\n\x1a\n", b"\xff\xd8\xff", b"BM", b"\x93NUMPY",
-          b"PK\x03\x04", b"GIF89a", b"\x80\x04\x95"]  # the last: a pickle protocol-4 header
-
-
-def _wrong_header(b: bytes, rng) -> bytes:
-    m = MAGICS[int(rng.integers(0, len(MAGICS)))]
-    return m + b[len(m):] if rng.random() < 0.5 else m + b
-
-
-MUTATIONS = {"truncate": _truncate, "bitflip": _flip_bits, "overwrite": _overwrite_run, "header": _wrong_header}
-
-
-def _check_image_outcome(path: Path):
+def _judge(check, *args, label: str) -> str:
+    """The outcome of one mutant; anything but a result or the reader's own error fails the test."""
     try:
-        img = read_image(path)
-    except InputError as exc:
-        msg = str(exc)
-        assert msg.startswith(str(path)), msg
-        assert "\n" not in msg and len(msg) < 1000, msg
-        return "refused"
-    assert img.kind in KINDS
-    assert img.data.ndim == 2 and min(img.data.shape) >= 2
-    if img.data.dtype.kind == "f":
-        assert np.all(np.isfinite(img.data))
-    return "read"
-
-
-def _check_network_outcome(path: Path):
-    try:
-        net = load_network(path)
-    except InputError as exc:
-        msg = str(exc)
-        assert msg.startswith(str(path)), msg
-        assert "\n" not in msg, msg
-        return "refused"
-    assert np.all(np.isfinite(net.vertices)) and net.n_cells >= 1
-    assert np.all(net.cell_signed_area() >= 0)
-    return "read"
+        return check(API, *args)
+    except AssertionError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - the point: nothing else may escape
+        pytest.fail(f"{label}: {type(exc).__name__}: {exc}")
 
 
 @pytest.fixture(scope="module")
 def seeds(tmp_path_factory):
     folder = tmp_path_factory.mktemp("seeds")
-    return _seed_files(folder), _network_file(folder)
+    return seed_images(folder), seed_network(folder)
 
 
 def _campaign(seeds, tmp_path, n_cases, seed):
@@ -154,13 +66,8 @@ def _campaign(seeds, tmp_path, n_cases, seed):
             for k in range(n_cases):
                 p = tmp_path / f"{mname}{k}_{name}"
                 p.write_bytes(mutate(original, rng))
-                check = _check_network_outcome if name.endswith(".npz") else _check_image_outcome
-                try:
-                    outcomes[check(p)] += 1
-                except AssertionError:
-                    raise
-                except Exception as exc:  # noqa: BLE001 - the point: nothing else may escape
-                    pytest.fail(f"{mname} #{k} of {name} ({p}): {type(exc).__name__}: {exc}")
+                check = check_network if name.endswith(".npz") else check_image
+                outcomes[_judge(check, p, label=f"{mname} #{k} of {name} ({p})")] += 1
                 p.unlink()
     return outcomes
 
@@ -168,8 +75,8 @@ def _campaign(seeds, tmp_path, n_cases, seed):
 def test_seed_files_read(seeds):
     files, net = seeds
     for p in files.values():
-        assert _check_image_outcome(p) == "read", p
-    assert _check_network_outcome(net) == "read"
+        assert check_image(API, p) == "read", p
+    assert check_network(API, net) == "read"
 
 
 def test_corrupted_files_are_read_or_refused_in_one_line(seeds, tmp_path):
@@ -184,16 +91,7 @@ def test_corrupted_files_long_campaign(seeds, tmp_path):
 
 
 # ---------------------------------------------------------------------------- huge declared sizes
-def _tiff_with_size(path: Path, width: int, height: int):
-    tifffile.imwrite(path, _raw(64))
-    b = bytearray(path.read_bytes())
-    with tifffile.TiffFile(path) as tf:
-        tags = tf.pages[0].tags
-        offs = {name: tags[name].valueoffset for name in ("ImageWidth", "ImageLength", "RowsPerStrip")}
-        fmt = {name: ("<I" if tags[name].dtype == 4 else "<H") for name in offs}
-    for name, value in (("ImageWidth", width), ("ImageLength", height), ("RowsPerStrip", height)):
-        struct.pack_into(fmt[name], b, offs[name], value)
-    path.write_bytes(bytes(b))
+_tiff_with_size = tiff_with_size
 
 
 def _png_with_size(path: Path, width: int, height: int):
@@ -244,7 +142,7 @@ def test_pixel_limit_is_configurable(tmp_path, monkeypatch):
 
 
 def test_huge_declared_network_array_is_refused(tmp_path):
-    p = _network_file(tmp_path)
+    p = seed_network(tmp_path)
     with zipfile.ZipFile(p) as z:
         items = {n: z.read(n) for n in z.namelist()}
     buf = io.BytesIO()
@@ -296,25 +194,25 @@ def test_semantically_broken_network_files(tmp_path, case):
 # ---------------------------------------------------------------------------- libraries and scenes
 @pytest.fixture(scope="module")
 def small_library(tmp_path_factory):
-    """The first 300 rows of the shipped static library, with a card whose checksum matches."""
+    """300 image-view rows of the tracked static library (kNN model), with a card whose checksum matches."""
     import pandas as pd
 
-    from cvtinfer.calibration.build import file_sha256
+    from cvtinfer.inference.card import file_sha256
 
-    folder = tmp_path_factory.mktemp("lib")
     src = Path(__file__).resolve().parents[1] / "models" / "static.csv"
-    if not src.exists():
-        pytest.skip("shipped library not found")
+    assert src.exists(), "the tracked shipped library models/static.csv is missing"
+    folder = tmp_path_factory.mktemp("lib")
     p = folder / "lib.csv"
-    pd.read_csv(src).head(300).to_csv(p, index=False)
+    t = pd.read_csv(src)
+    t[t["view"] != "exact"].head(300).to_csv(p, index=False)
     card = json.loads(src.with_suffix(".json").read_text())
+    card["inference"]["method"] = "knn"
     card["csv_sha256"] = file_sha256(p)
     p.with_suffix(".json").write_text(json.dumps(card))
     return p
 
 
 def test_corrupted_library_tables_and_cards_are_refused_or_read(small_library, tmp_path):
-    from cvtinfer.errors import LibraryError
     from cvtinfer.inference.library import Library
 
     assert len(Library.read(small_library).table) == 300
@@ -323,40 +221,81 @@ def test_corrupted_library_tables_and_cards_are_refused_or_read(small_library, t
     outcomes = {"read": 0, "refused": 0}
     for target in ("card", "table", "table without card"):
         for mname, mutate in MUTATIONS.items():
-            for _ in range(max(3, N_CASES // 4)):
+            for k in range(max(3, N_CASES // 4)):
                 p = tmp_path / "lib.csv"
                 p.with_suffix(".json").unlink(missing_ok=True)
                 p.write_bytes(csv if target == "card" else mutate(csv, rng))
                 if target != "table without card":
                     p.with_suffix(".json").write_bytes(mutate(card, rng) if target == "card" else card)
-                try:
-                    Library.read(p)
-                    outcomes["read"] += 1
-                except LibraryError as exc:
-                    assert "\n" not in str(exc)
-                    outcomes["refused"] += 1
+                got = _judge(check_library, p, target == "card", label=f"{mname} #{k} of the {target}")
+                outcomes[got] += 1
                 if target == "table":  # the card's checksum catches every change to the table
-                    assert outcomes["refused"] > 0
+                    assert got == "refused" or p.read_bytes() == csv
     assert outcomes["refused"] > 0
 
 
-def test_corrupted_scene_files_are_refused_or_read(tmp_path):
+def test_cards_with_any_json_in_any_field_are_refused_or_work(small_library, tmp_path):
+    """JSON-level mutants of the card: every field replaced by another JSON value, deleted or nested deep."""
+    card = json.loads(small_library.with_suffix(".json").read_text())
+    rng = np.random.default_rng(5)
+    p = tmp_path / "lib.csv"
+    p.write_bytes(small_library.read_bytes())
+    outcomes = {"read": 0, "refused": 0}
+    for k in range(3 * N_CASES):
+        p.with_suffix(".json").write_text(card_structural(card, rng))
+        outcomes[_judge(check_library, p, label=f"card mutant #{k}")] += 1
+    assert outcomes["refused"] > 0 and outcomes["read"] > 0
+
+
+def test_structurally_broken_network_archives_are_refused_or_read(tmp_path):
+    base = zip_members(seed_network(tmp_path))
+    rng = np.random.default_rng(6)
+    outcomes = {"read": 0, "refused": 0}
+    for k in range(3 * N_CASES):
+        p = tmp_path / "mutant.npz"
+        p.write_bytes(network_structural(base, rng))
+        outcomes[_judge(check_network, p, label=f"network mutant #{k}")] += 1
+    assert outcomes["refused"] > 0 and outcomes["read"] > 0
+
+
+def _scene_text():
     import sim
 
-    good = tmp_path / "good.toml"
-    sim.scenes.cyclic(p0=4.2, e=0.3, seed=1).to_toml(good)
-    original = good.read_bytes()
+    return sim.scenes.cyclic(p0=4.2, e=0.3, seed=1).to_toml()
+
+
+def test_corrupted_scene_files_are_refused_or_read(tmp_path):
+    from fuzzing import scene_structural
+
+    original = _scene_text().encode()
     rng = np.random.default_rng(4)
     for mname, mutate in MUTATIONS.items():
         for k in range(N_CASES):
             p = tmp_path / f"{mname}{k}.toml"
             p.write_bytes(mutate(original, rng))
-            try:
-                scene = sim.Scene.from_toml(p)
-            except sim.SceneError as exc:
-                assert str(exc).startswith(str(p)) or "phase" in str(exc) or "scene" in str(exc), exc
-                continue
-            assert scene.total_steps >= 0 and np.isfinite(scene.dt) and scene.dt > 0
+            _judge(check_scene, p, label=f"{mname} #{k} of a scene")
+    for k in range(2 * N_CASES):
+        p = tmp_path / f"structural{k}.toml"
+        p.write_text(scene_structural(original.decode(), rng))
+        _judge(check_scene, p, label=f"scene mutant #{k}")
+
+
+def test_mutated_journals_are_refused_or_resume_to_the_uninterrupted_library(tmp_path):
+    """No mutant of a journal (lines lost, repeated, damaged, or from another run) mixes runs."""
+    ref = tmp_path / "ref" / "lib.csv"
+    build(API, "static", ref)
+    reference = ref.read_bytes()
+    own = interrupted_journal(API, "static", tmp_path / "own" / "lib.csv", after=4)
+    foreign = interrupted_journal(API, "quench", tmp_path / "foreign" / "lib.csv", after=5)
+    rng = np.random.default_rng(8)
+    outcomes = {"read": 0, "refused": 0, "mixed": 0}
+    for k in range(N_CASES):
+        out = tmp_path / f"m{k}" / "lib.csv"
+        out.parent.mkdir()
+        API.journal_path(out).write_bytes(journal_structural(own, foreign, rng))
+        outcomes[_judge(check_journal, out, reference, label=f"journal mutant #{k}")] += 1
+    assert outcomes["mixed"] == 0, outcomes
+    assert outcomes["refused"] > 0 and outcomes["read"] > 0, outcomes
 
 
 def _real_data() -> Path | None:
@@ -382,10 +321,5 @@ def test_corrupted_real_files_are_read_or_refused(tmp_path):
             for k in range(max(4, N_CASES // 5)):
                 p = tmp_path / f"{mname}{k}{src.suffix}"
                 p.write_bytes(MUTATIONS[mname](original, rng))
-                try:
-                    _check_image_outcome(p)
-                except AssertionError:
-                    raise
-                except Exception as exc:  # noqa: BLE001
-                    pytest.fail(f"{mname} #{k} of {src.name}: {type(exc).__name__}: {exc}")
+                _judge(check_image, p, label=f"{mname} #{k} of {src.name}")
                 p.unlink()
