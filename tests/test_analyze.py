@@ -85,7 +85,6 @@ def test_network_file_skips_segmentation(files, truth):
 
 
 def test_raw_image_is_segmented(files, truth):
-    pytest.importorskip("cvtinfer.front.segmentation")
     res = analyze(files / "cells_raw.tif", kind="raw", infer=False, cell_diameter=20)
     assert res.kind == "raw"
     assert res.observables["mean_p"] == pytest.approx(truth["mean_p"], abs=0.05)

@@ -175,8 +175,7 @@ def test_readme_quick_start_on_the_shipped_library(tmp_path):
     from cvtinfer.inference.library import Library
     import cvtinfer.sample_data as samples
 
-    if "static" not in Library.available():
-        pytest.skip("no shipped static library")
+    assert "static" in Library.available(), "the tracked shipped library models/static.* is missing"
     res = invoke(samples.path("synthetic_raw.tif"), "--out", tmp_path)
     assert res.exit_code == 0, res.output
     doc = json.loads((tmp_path / "synthetic_raw.json").read_text())

@@ -260,7 +260,8 @@ def test_vertex_and_edge_tables_join_on_cells():
 @pytest.mark.slow
 @pytest.mark.parametrize("p0, e", [(3.7, 0.0), (3.9, 0.2), (4.3, 0.0)])
 def test_measure_on_simulated_tissues(p0, e):
-    sim = pytest.importorskip("sim")
+    import sim
+
     scene = sim.scenes.static(
         p0=p0, e=e, seed=2, n_cells=64, prep_motility_steps=500, prep_relax_steps=500, steps=500, ramp_steps=200
     )

@@ -44,9 +44,10 @@ def test_published_mdck_polygons_keep_their_coordination_numbers(image):
 
 
 def test_epitools_labels_measure_like_epitools():
-    labels_mod = pytest.importorskip("cvtinfer.front.labels")
-    tifffile = pytest.importorskip("tifffile")
     import pandas as pd
+    import tifffile
+
+    from cvtinfer.front import labels as labels_mod
 
     d = need("epitools/sample_data/8bitDataset")
     lab = tifffile.imread(d / "test_image-projected-segmented.tif")

@@ -53,12 +53,16 @@ def test_issue_numbers_for_p0_4_5_e_0_2(paper):
     f = paper["fig2_cyclic"]
     assert round(float(f.p0_eff_fast(4.5, 0.2)), 4) == 4.1079
     assert round(float(f.p0_eff_half(4.5, 0.2)), 4) == 4.0909
-    # the largest gap in 1 + e_eff over the paper's range e <= 0.5 is 2.1 %
-    assert 1.25 / math.sqrt(1.5) - 1 == pytest.approx(0.0206, abs=1e-4)
+    # the largest gap in 1 + e_eff over the paper's range e <= 0.5 is 2.1 %, at e = 0.5: from the
+    # helpers on a fine grid, not from the formula
+    es = np.linspace(0.0, 0.5, 501)
+    gap = f.p0_eff_fast(4.5, es) / f.p0_eff_half(4.5, es) - 1.0
+    assert int(np.argmax(gap)) == len(es) - 1 and gap.max() == pytest.approx(0.0206, abs=1e-4)
 
 
 def test_simulator_surrogate_matches_the_fast_cycle_average(paper):
-    sim = pytest.importorskip("sim")
+    import sim
+
     for e in (0.1, 0.3, 0.5):
         eh = sim.scenes.surrogate_stretch(e)
         assert 4.2 / (1 + eh) == pytest.approx(float(paper["fig2_cyclic"].p0_eff_fast(4.2, e)), rel=1e-12)

@@ -167,7 +167,7 @@ def test_segment_errors():
 
 def test_raw_vertex_exclusion_against_renderer():
     """Rendered tissue, large cells: with the ridge-scale exclusion <p> stays unbiased."""
-    render = pytest.importorskip("cvtinfer.front.render")
+    from cvtinfer.front import render
     from scipy.spatial import cKDTree
 
     truth = render.voronoi_network(150, seed=3, lloyd=3)

@@ -316,21 +316,33 @@ def test_one_and_two_cell_networks_refused_clearly():
             measure(net)
 
 
-def test_two_periodic_cells():
-    """Two hexagons tile a torus (a 2-cell honeycomb): tiny, but valid."""
-    s = 1.0
-    h = np.sqrt(3) * s
-    box = np.array([h, 3 * s])
-    hexagon = np.array([[np.cos(a), np.sin(a)] for a in np.pi / 6 + np.pi / 3 * np.arange(6)]) * s
-    centres = [np.array([h / 2, s / 2]), np.array([0.0, 2 * s])]
-    polys = [c + hexagon for c in centres]
-    try:
-        net = Network.from_polygons(polys, box=box)
-    except NetworkError:
-        pytest.skip("two-cell periodic honeycomb rejected as a network")
-    obs = measured_or_refused(net)
-    if obs is not None:
-        assert obs["mean_p"] == pytest.approx(np.sqrt(8 * np.sqrt(3)), rel=1e-9)
+def _periodic_honeycomb(nx: int, ny: int) -> Network:
+    """nx x 2*ny pointy-top hexagons of unit edge on a torus of nx*sqrt(3) x 3*ny."""
+    h = np.sqrt(3)
+    hexagon = np.array([[np.cos(a), np.sin(a)] for a in np.pi / 6 + np.pi / 3 * np.arange(6)])
+    centres = [np.array([h / 2 + i * h, 0.5 + 3 * j]) for i in range(nx) for j in range(ny)]
+    centres += [np.array([i * h, 2.0 + 3 * j]) for i in range(nx) for j in range(ny)]
+    return Network.from_polygons([c + hexagon for c in centres], box=np.array([nx * h, 3.0 * ny]))
+
+
+def test_two_periodic_cells_are_refused_and_four_are_exact():
+    """The smallest honeycomb tori. With 2 cells (box sqrt(3) x 3) every slanted edge spans exactly
+    half the box, so minimum-image edges cannot tell a cell from its image: the cells collapse and
+    are refused in one line. With 4 cells (2 sqrt(3) x 3) every edge is shorter than half the box
+    and the exact honeycomb values come out."""
+    two = _periodic_honeycomb(1, 1)
+    assert two.n_cells == 2 and two.n_vertices == 4
+    with pytest.raises(InputError, match="2 of zero area") as info:
+        measure(two, extended=False)
+    assert "\n" not in str(info.value)
+    four = _periodic_honeycomb(2, 1)
+    assert four.n_cells == 4 and four.n_vertices == 8
+    np.testing.assert_allclose(four.cell_area(), 1.5 * np.sqrt(3), rtol=1e-12)
+    obs = measured_or_refused(four)
+    assert obs is not None
+    assert obs["mean_p"] == pytest.approx(np.sqrt(8 * np.sqrt(3)), rel=1e-12)
+    assert obs["p6"] == 1.0 and obs["var_p"] == pytest.approx(0.0, abs=1e-20)
+    assert obs["delta_cvt"] == pytest.approx(0.0, abs=1e-9)  # a honeycomb is its own CVT
 
 
 @pytest.mark.parametrize("shift", [(0.0, 0.0), (0.37, 0.91), (3.99999999, 7.5), (1e-13, -1e-13)])

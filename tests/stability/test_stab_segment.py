@@ -9,6 +9,8 @@ may escape.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 import tifffile
@@ -53,75 +55,93 @@ def analyze_or_refuse(image, tmp_path=None, name="img.tif", **kw):
     return res
 
 
-RNG = np.random.default_rng(12345)
 H = 96
 
 
-_NET = voronoi_network(40, seed=3, lloyd=10)
+@functools.lru_cache(maxsize=None)
+def _net():
+    return voronoi_network(40, seed=3, lloyd=10)
 
 
 def _rendered(**kw):
-    return render_network(_NET, cell_diameter_px=18, seed=1, **kw)
+    return render_network(_net(), cell_diameter_px=18, seed=1, **kw)
 
 
-_CLEAN = _rendered(snr=None)
-_HALF_NAN = _rendered().image.astype(np.float32)
-_HALF_NAN[:, : _HALF_NAN.shape[1] // 2] = np.nan
+def _half_nan():
+    img = _rendered().image.astype(np.float32)
+    img[:, : img.shape[1] // 2] = np.nan
+    return img
 
 
+def _labels_with_holes():
+    lab = _rendered(snr=None).labels.copy()
+    lab[::7, ::5] = 0  # scattered background pixels inside cells
+    return lab
+
+
+def _rng(name: str):
+    """One generator per case, so a case's image does not depend on which cases ran before it."""
+    return np.random.default_rng([12345, *name.encode()])
+
+
+# Built when a test asks for them (not at collection): name -> maker of the image.
 CASES = {
-    "zeros": np.zeros((H, H), np.uint8),
-    "constant 7": np.full((H, H), 7, np.uint16),
-    "2x2": np.array([[0, 1], [1, 0]], np.uint8),
-    "1xN strip": RNG.integers(0, 255, (1, 300)).astype(np.uint8),
-    "3xN strip": RNG.integers(0, 255, (3, 300)).astype(np.uint8),
-    "all NaN": np.full((H, H), np.nan, np.float32),
-    "all inf": np.full((H, H), np.inf, np.float64),
-    "gaussian noise float": RNG.normal(size=(H, H)).astype(np.float32),
-    "uniform noise uint8": RNG.integers(0, 256, (H, H)).astype(np.uint8),
-    "salt and pepper 0/255": (RNG.random((H, H)) < 0.5).astype(np.uint8) * 255,
-    "sparse dots": ((RNG.random((H, H)) < 0.01) * 255).astype(np.uint8),
-    "one pixel on": np.pad(np.full((1, 1), 255, np.uint8), ((40, 55), (40, 55))),
-    "one pixel off": np.pad(np.zeros((1, 1), np.uint8), ((40, 55), (40, 55)), constant_values=255),
-    "stripes": np.tile((np.arange(H) % 12 == 0).astype(np.uint8) * 255, (H, 1)),
-    "grid lines": (((np.arange(H) % 12 == 0)[:, None] | (np.arange(H) % 12 == 0)[None, :]) * 255).astype(np.uint8),
-    "checkerboard labels": (np.indices((H, H)).sum(axis=0) % 2 + 1).astype(np.uint16),
-    "every pixel a label": np.arange(1, 48 * 48 + 1, dtype=np.uint32).reshape(48, 48),
-    "two labels": np.repeat(np.array([[1, 2]], np.uint16), H, axis=0).repeat(H // 2, axis=1),
-    "huge label values": (np.arange(64, dtype=np.uint64).reshape(8, 8).repeat(12, 0).repeat(12, 1) + 2**40),
-    "spike 1e30": np.where(np.arange(H * H).reshape(H, H) == 777, 1e30, 0.0),
-    "tiny floats": RNG.random((H, H)) * 1e-300,
-    "rendered x 1e300 (float64)": _rendered().image.astype(np.float64) * 1e300,
-    "negative floats": -RNG.random((H, H)) * 1e6,
-    "int64 extremes": np.where(RNG.random((H, H)) < 0.5, np.iinfo(np.int64).min, np.iinfo(np.int64).max),
-    "half NaN raw": _HALF_NAN,
-    "rendered SNR 1": _rendered(snr=1.0, blur_px=2.0).image,
-    "rendered no junction contrast": _rendered(intensity_cv=0.0, background=0.98, snr=None).image,
-    "labels with holes": None,  # filled below
-    "rendered 3-px cells": render_network(voronoi_network(200, seed=4), cell_diameter_px=3, seed=2).image,
-    "elongated 6x2000": np.tile(_CLEAN.skeleton[:6], (1, 20))[:, :2000],
+    "zeros": lambda r: np.zeros((H, H), np.uint8),
+    "constant 7": lambda r: np.full((H, H), 7, np.uint16),
+    "2x2": lambda r: np.array([[0, 1], [1, 0]], np.uint8),
+    "1xN strip": lambda r: r.integers(0, 255, (1, 300)).astype(np.uint8),
+    "3xN strip": lambda r: r.integers(0, 255, (3, 300)).astype(np.uint8),
+    "all NaN": lambda r: np.full((H, H), np.nan, np.float32),
+    "all inf": lambda r: np.full((H, H), np.inf, np.float64),
+    "gaussian noise float": lambda r: r.normal(size=(H, H)).astype(np.float32),
+    "uniform noise uint8": lambda r: r.integers(0, 256, (H, H)).astype(np.uint8),
+    "salt and pepper 0/255": lambda r: (r.random((H, H)) < 0.5).astype(np.uint8) * 255,
+    "sparse dots": lambda r: ((r.random((H, H)) < 0.01) * 255).astype(np.uint8),
+    "one pixel on": lambda r: np.pad(np.full((1, 1), 255, np.uint8), ((40, 55), (40, 55))),
+    "one pixel off": lambda r: np.pad(np.zeros((1, 1), np.uint8), ((40, 55), (40, 55)), constant_values=255),
+    "stripes": lambda r: np.tile((np.arange(H) % 12 == 0).astype(np.uint8) * 255, (H, 1)),
+    "grid lines": lambda r: (((np.arange(H) % 12 == 0)[:, None] | (np.arange(H) % 12 == 0)[None, :]) * 255
+                             ).astype(np.uint8),
+    "checkerboard labels": lambda r: (np.indices((H, H)).sum(axis=0) % 2 + 1).astype(np.uint16),
+    "every pixel a label": lambda r: np.arange(1, 48 * 48 + 1, dtype=np.uint32).reshape(48, 48),
+    "two labels": lambda r: np.repeat(np.array([[1, 2]], np.uint16), H, axis=0).repeat(H // 2, axis=1),
+    "huge label values": lambda r: (np.arange(64, dtype=np.uint64).reshape(8, 8).repeat(12, 0).repeat(12, 1)
+                                    + 2**40),
+    "spike 1e30": lambda r: np.where(np.arange(H * H).reshape(H, H) == 777, 1e30, 0.0),
+    "tiny floats": lambda r: r.random((H, H)) * 1e-300,
+    "rendered x 1e300 (float64)": lambda r: _rendered().image.astype(np.float64) * 1e300,
+    "negative floats": lambda r: -r.random((H, H)) * 1e6,
+    "int64 extremes": lambda r: np.where(r.random((H, H)) < 0.5, np.iinfo(np.int64).min, np.iinfo(np.int64).max),
+    "half NaN raw": lambda r: _half_nan(),
+    "rendered SNR 1": lambda r: _rendered(snr=1.0, blur_px=2.0).image,
+    "rendered no junction contrast": lambda r: _rendered(intensity_cv=0.0, background=0.98, snr=None).image,
+    "labels with holes": lambda r: _labels_with_holes(),
+    "rendered 3-px cells": lambda r: render_network(voronoi_network(200, seed=4), cell_diameter_px=3, seed=2).image,
+    "elongated 6x2000": lambda r: np.tile(_rendered(snr=None).skeleton[:6], (1, 20))[:, :2000],
 }
-_lab = _CLEAN.labels.copy()
-_lab[::7, ::5] = 0  # scattered background pixels inside cells
-CASES["labels with holes"] = _lab
+
+
+def case(name: str) -> np.ndarray:
+    """The image of one pathological case."""
+    return CASES[name](_rng(name))
 
 
 @pytest.mark.parametrize("name", list(CASES))
 def test_pathological_image_array(name):
-    analyze_or_refuse(CASES[name])
+    analyze_or_refuse(case(name))
 
 
 @pytest.mark.parametrize("name", ["zeros", "2x2", "all NaN", "salt and pepper 0/255", "every pixel a label",
                                   "spike 1e30", "rendered SNR 1", "labels with holes"])
 def test_pathological_image_file_names_the_file(name, tmp_path):
-    analyze_or_refuse(CASES[name], tmp_path)
+    analyze_or_refuse(case(name), tmp_path)
 
 
 @pytest.mark.parametrize("kind", ["raw", "labels", "skeleton"])
 @pytest.mark.parametrize("name", ["gaussian noise float", "salt and pepper 0/255", "checkerboard labels",
                                   "grid lines", "tiny floats"])
 def test_forced_kind_on_the_wrong_image(kind, name):
-    analyze_or_refuse(CASES[name], kind=kind)
+    analyze_or_refuse(case(name), kind=kind)
 
 
 @pytest.mark.parametrize("d", [0.5, 1.0, 2.0, 300.0, 1e6])
@@ -131,7 +151,7 @@ def test_absurd_cell_diameter(d):
 
 def test_clean_labels_agree_with_the_exact_network():
     """The reference case: exact labels of a rendered tissue give its ⟨p⟩ and P(6)."""
-    r = _CLEAN
+    r = _rendered(snr=None)
     res = analyze_or_refuse(r.labels, kind="labels")
     assert res is not None
     truth = cvtinfer.measure(r.network, extended=False)
@@ -141,7 +161,7 @@ def test_clean_labels_agree_with_the_exact_network():
 
 def test_label_ids_beyond_int32_are_names_not_a_reason_to_refuse():
     """64 labels whose ids start at 2**40: the same network as ids 1..64 (was refused)."""
-    big = analyze_or_refuse(CASES["huge label values"], kind="labels")
-    small = analyze_or_refuse((CASES["huge label values"] - 2**40 + 1).astype(np.uint16), kind="labels")
+    big = analyze_or_refuse(case("huge label values"), kind="labels")
+    small = analyze_or_refuse((case("huge label values") - 2**40 + 1).astype(np.uint16), kind="labels")
     assert big is not None and small is not None
     assert big.observables == small.observables
