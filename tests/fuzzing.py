@@ -364,7 +364,7 @@ def check_scene(a: SimpleNamespace, path: Path) -> str:
 def fake_job(job):
     """A deterministic stand-in for simulating one grid point: rows like run_job's, from the key."""
     p0, e, s = job["key"]
-    rows = [{"scene": job["scene_name"], "p0": p0, "e": e, "seed": s, "p0_eff": p0 / (1 + e), "view": v["name"],
+    rows = [{"p0": p0, "e": e, "seed": s, "p0_eff": p0 / (1 + e), "view": v["name"],
              "mean_p": round(3.7 + 0.1 * p0 - 0.05 * e + 0.001 * s, 12), "protocol_hash": job["protocol"],
              "version": "fuzz"} for v in job["views"]]
     return {"key": job["key"], "rows": rows, "cpu_s": 0.0}

@@ -31,6 +31,7 @@ from cvtinfer.cli import app
 from cvtinfer.errors import InputError, LibraryError, NetworkError, display_path, error_line, one_line
 from cvtinfer.geometry.network import Network, load_network
 from cvtinfer.inference.library import Library, scene_cache_path
+from fuzzing import fake_job
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = dict(n_cells=36, prep_motility_steps=300, prep_relax_steps=300, steps=300, ramp_steps=100)
@@ -43,15 +44,6 @@ def _rss_mib() -> float:
 
 
 # =============================================================================== 1. journals
-def fake_job(job):
-    """A deterministic stand-in for a simulation: rows shaped like run_job's, from the key alone."""
-    p0, e, s = job["key"]
-    rows = [{"scene": job["scene_name"], "p0": p0, "e": e, "seed": s, "p0_eff": p0 / (1 + e), "view": v["name"],
-             "mean_p": round(3.7 + 0.1 * p0 - 0.05 * e + 0.001 * s, 12), "protocol_hash": job["protocol"],
-             "version": "test"} for v in job["views"]]
-    return {"key": job["key"], "rows": rows, "cpu_s": 0.0}
-
-
 def _cal(scene, out, **kw):
     args = dict(GRID, views=EXACT, workers=1, progress=False, _job_fn=fake_job)
     if isinstance(scene, str):
@@ -122,7 +114,7 @@ def test_intact_line_with_rows_of_another_protocol_is_refused(tmp_path):
     rec["rows"][0]["protocol_hash"] = "0" * 16
     lines[1] = jmod._encode(rec)
     j.write_bytes(b"".join(lines))
-    with pytest.raises(LibraryError, match="row of another protocol"):
+    with pytest.raises(LibraryError, match="row of another protocol or view"):
         _cal("static", out, resume=True)
 
 

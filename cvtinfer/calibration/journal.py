@@ -11,7 +11,7 @@ belongs to this run:
   refused (:class:`~cvtinfer.errors.LibraryError`), never partly used -- one flipped bit in a
   header once let the rows of a ``quench`` run into a ``static`` library;
 * an intact job line (checksum matches) of another run, of a grid point this run does not
-  have, or holding rows of another protocol, scene or view refuses the whole journal too;
+  have, or holding rows of another protocol or view refuses the whole journal too;
 * a damaged job line (torn, not JSON, checksum wrong or missing) proves nothing and is not
   used: its job is run again, so the resumed table is still byte-identical.
 
@@ -177,8 +177,8 @@ class Journal:
             return "holds no list of rows"
         for row in rows:
             if not isinstance(row, dict) or row.get("protocol_hash") != self.header["protocol_hash"] \
-                    or row.get("scene") != self.header["scene"] or row.get("view") not in views:
-                return "holds a row of another protocol, scene or view"
+                    or row.get("view") not in views:
+                return "holds a row of another protocol or view"
         return None
 
 
