@@ -177,15 +177,32 @@ class ArraySpec:
 _METHODS = {zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED}  # what np.savez / savez_compressed write
 
 
-def read_npz(path: str | os.PathLike, specs: Mapping[str, ArraySpec], *, what: str = ".npz archive",
+def read_npz(path: str | os.PathLike, specs: Mapping[str, ArraySpec], *, other: ArraySpec | None = None,
+             max_total: int | None = None, what: str = ".npz archive",
              error: type[CvtinferError] = InputError) -> dict[str, np.ndarray]:
     """The known arrays of an ``.npz`` archive, each checked against its spec before it is decompressed.
 
-    Members not named in ``specs`` are never decompressed. For a known member, the declared
-    uncompressed size, the ``.npy`` header's dtype and shape are checked against its
-    :class:`ArraySpec`; then exactly that many bytes are read (deflate output is bounded by
-    the request) and the member's CRC is verified. Object arrays are refused, nothing is
-    unpickled.
+    Members not named in ``specs`` are never decompressed, unless ``other`` is given: then they
+    are read under that spec (for archives whose member names vary, like tree files). For a
+    member read, the declared uncompressed size, the ``.npy`` header's dtype and shape are checked
+    against its :class:`ArraySpec`; then exactly that many bytes are read (deflate output is
+    bounded by the request) and the member's CRC is verified. Object arrays are refused, nothing
+    is unpickled.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The archive.
+    specs : mapping
+        Member name (without ``.npy``) -> :class:`ArraySpec`.
+    other : ArraySpec, optional
+        Spec of every other member (default: other members are skipped, never decompressed).
+    max_total : int, optional
+        Largest sum of the declared sizes of the members read, in bytes.
+    what : str
+        What the file is, for errors.
+    error : type
+        The :class:`~cvtinfer.errors.CvtinferError` subclass raised.
 
     Raises
     ------
@@ -194,16 +211,20 @@ def read_npz(path: str | os.PathLike, specs: Mapping[str, ArraySpec], *, what: s
     """
     try:
         with open(path, "rb") as fh, zipfile.ZipFile(fh) as archive:
-            members: dict[str, zipfile.ZipInfo] = {}
+            members: dict[str, tuple[zipfile.ZipInfo, ArraySpec]] = {}
             for info in archive.infolist():
                 name = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
-                if name not in specs:
+                spec = specs.get(name, other)
+                if spec is None:
                     continue
                 if name in members:
                     raise error(f"{what}: member {name!r} appears twice", path=path)
-                members[name] = info
-            return {name: _read_member(archive, info, specs[name], name, path, what, error)
-                    for name, info in members.items()}
+                members[name] = (info, spec)
+            total = sum(info.file_size for info, _ in members.values())
+            if max_total is not None and total > max_total:
+                raise error(f"{what}: its members declare {total} bytes; at most {max_total} are read", path=path)
+            return {name: _read_member(archive, info, spec, name, path, what, error)
+                    for name, (info, spec) in members.items()}
     except CvtinferError:
         raise
     except Exception as exc:  # noqa: BLE001 - zipfile/zlib/numpy raise many types on corrupt input

@@ -280,6 +280,20 @@ def test_malformed_members_are_refused_in_one_line(tmp_path, case):
     assert msg.startswith(str(p)) and "\n" not in msg
 
 
+def test_archives_with_varying_member_names_read_under_one_spec(tmp_path):
+    """read_npz(other=...): every member checked (tree files name theirs by ensemble); a total bound."""
+    from cvtinfer.untrusted import ArraySpec, read_npz
+
+    p = tmp_path / "t.npz"
+    np.savez(p, header=np.array("{}"), **{f"e{i}.value": np.arange(10.0) for i in range(3)})
+    got = read_npz(p, {"header": ArraySpec("U", (0,), 1, max_itemsize=400)}, other=ArraySpec("f", (1,), 100))
+    assert sorted(got) == ["e0.value", "e1.value", "e2.value", "header"] and got["e2.value"].sum() == 45.0
+    with pytest.raises(InputError, match="at most 100 are read"):
+        read_npz(p, {}, other=ArraySpec("f", (1,), 100), max_total=100)
+    with pytest.raises(InputError, match="at most 5 are read"):
+        read_npz(p, {"header": ArraySpec("U", (0,), 1, max_itemsize=400)}, other=ArraySpec("f", (1,), 5))
+
+
 def test_network_with_extra_members_still_loads(tmp_path):
     net = _net_arrays()
     p = tmp_path / "net.npz"
