@@ -5,9 +5,10 @@ in larger numbers, plus a few real zip bombs (network archives holding 1 GiB of 
 in a known or an unknown member) and huge declared image sizes. For every mutant the outcome
 is ``read``, ``refused`` (the reader's own one-line error), ``traceback`` (anything else) or,
 for journals, ``mixed`` (a resumed library that is not the uninterrupted one). Memory: the
-process's peak RSS (``ru_maxrss``) is recorded before and after every mutant; the campaign
-states its bound (``--rss-bound``, default 512 MiB for the whole process, imports included) and
-counts the mutants after which the peak exceeded it, and the largest single rise.
+process's peak RSS is reset before every mutant (Linux ``/proc/self/clear_refs``) and read after
+it (``VmHWM``), so each mutant's own peak is known; the campaign states its bound
+(``--rss-bound``, default 512 MiB, imports included) and counts the mutants whose peak exceeded
+it.
 
 Only the public API is used (``tests/fuzzing.api``), so the same campaign runs on an older
 cvtinfer: ``PYTHONPATH=/path/to/0.1.0 python benchmarks/fuzz_readers.py --tag v0.1.0``.
@@ -24,6 +25,7 @@ import argparse
 import collections
 import json
 import os
+import re
 import resource
 import sys
 import tempfile
@@ -44,7 +46,22 @@ OUT = HERE / "results" / "fuzz"
 
 
 def _rss_mib() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    """Peak RSS of this process since the last :func:`_reset_peak` (VmHWM; ru_maxrss where unavailable)."""
+    try:
+        with open("/proc/self/status") as fh:
+            return int(re.search(r"VmHWM:\s+(\d+)", fh.read()).group(1)) / 1024.0
+    except (OSError, AttributeError):
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _reset_peak() -> bool:
+    """Reset the peak RSS to the current RSS (Linux: ``5`` into ``/proc/self/clear_refs``)."""
+    try:
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
+        return True
+    except OSError:
+        return False
 
 
 class Campaign:
@@ -53,12 +70,17 @@ class Campaign:
     def __init__(self, rss_bound_mib: float):
         self.counts: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
         self.examples: dict[str, list[str]] = collections.defaultdict(list)
+        self.escapes: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
         self.rss_bound = rss_bound_mib
         self.over_bound = 0
         self.largest_rise = (0.0, "")
+        self.largest_peak = (0.0, "")
         self.slowest = (0.0, "")
+        self.per_mutant = _reset_peak()  # True: each mutant's own peak is measured
 
     def judge(self, reader: str, label: str, check, *args) -> None:
+        if self.per_mutant:
+            _reset_peak()
         before, t = _rss_mib(), time.perf_counter()
         try:
             with warnings.catch_warnings():
@@ -69,6 +91,7 @@ class Campaign:
             self._example(reader, outcome, label, str(exc)[:200])
         except Exception as exc:  # noqa: BLE001 - counting what escapes is the point
             outcome = "traceback"
+            self.escapes[reader][type(exc).__name__] += 1
             where = traceback.extract_tb(exc.__traceback__)[-1]
             self._example(reader, outcome, label, f"{type(exc).__name__}: {str(exc)[:120]} "
                                                   f"({Path(where.filename).name}:{where.lineno})")
@@ -78,6 +101,9 @@ class Campaign:
         after, spent = _rss_mib(), time.perf_counter() - t
         if after > self.rss_bound:
             self.over_bound += 1
+            self._example(reader, "over the RSS bound", label, f"peak {after:.0f} MiB")
+        if after > self.largest_peak[0]:
+            self.largest_peak = (after, f"{reader}: {label}")
         if after - before > self.largest_rise[0]:
             self.largest_rise = (after - before, f"{reader}: {label}")
         if spent > self.slowest[0]:
@@ -214,8 +240,10 @@ def report(c: Campaign, meta: dict, tag: str, wall: float) -> dict:
     readers = {r: dict(v) for r, v in c.counts.items()}
     failures = {r: sum(v.get(o, 0) for o in ("traceback", "mixed", "bad message")) for r, v in c.counts.items()}
     return {"tag": tag, "cvtinfer_version": cvtinfer.__version__, **meta, "wall_s": round(wall, 1),
-            "outcomes": readers, "failures": failures, "examples": dict(c.examples),
-            "rss": {"bound_mib": c.rss_bound, "peak_mib": round(_rss_mib(), 1), "mutants_over_bound": c.over_bound,
+            "outcomes": readers, "failures": failures, "escapes": {r: dict(v) for r, v in c.escapes.items()},
+            "examples": dict(c.examples),
+            "rss": {"bound_mib": c.rss_bound, "per_mutant": c.per_mutant, "peak_mib": round(c.largest_peak[0], 1),
+                    "peak_at": c.largest_peak[1], "mutants_over_bound": c.over_bound,
                     "largest_rise_mib": round(c.largest_rise[0], 1), "largest_rise_at": c.largest_rise[1]},
             "slowest_s": round(c.slowest[0], 2), "slowest_at": c.slowest[1]}
 
@@ -229,10 +257,15 @@ def markdown(r: dict) -> str:
         lines.append(f"| {name} | {sum(v.values())} | {v.get('read', 0)} | {v.get('refused', 0)} | "
                      f"{v.get('traceback', 0)} | {v.get('mixed', 0)} | {v.get('bad message', 0)} |")
     rss = r["rss"]
-    lines += ["", f"Memory: peak RSS of the whole campaign {rss['peak_mib']} MiB (bound {rss['bound_mib']} MiB, "
-                  f"imports included); mutants after which the peak exceeded the bound: {rss['mutants_over_bound']}; "
-                  f"largest rise of the peak over one mutant: {rss['largest_rise_mib']} MiB "
-                  f"({rss['largest_rise_at']}).", "", f"Slowest mutant: {r['slowest_s']} s ({r['slowest_at']}).", ""]
+    scope = "each mutant's own peak (VmHWM reset before it)" if rss["per_mutant"] else "the process's running peak"
+    lines += ["", f"Memory ({scope}, imports included): highest peak {rss['peak_mib']} MiB ({rss['peak_at']}); "
+                  f"bound {rss['bound_mib']} MiB, mutants over it: {rss['mutants_over_bound']}; largest rise over "
+                  f"one mutant: {rss['largest_rise_mib']} MiB ({rss['largest_rise_at']}).", "",
+              f"Slowest mutant: {r['slowest_s']} s ({r['slowest_at']}).", ""]
+    if r["escapes"]:
+        lines += ["Exceptions that escaped: " + "; ".join(
+            f"{reader}: " + ", ".join(f"{k} {v}" for k, v in sorted(e.items(), key=lambda x: -x[1]))
+            for reader, e in r["escapes"].items()) + ".", ""]
     if r["examples"]:
         lines += ["First examples of each failure:", ""]
         for key, ex in r["examples"].items():
