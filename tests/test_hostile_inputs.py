@@ -648,12 +648,27 @@ def _real_data():
     return None
 
 
-@pytest.mark.realdata
-def test_every_real_image_is_plausible():
+def _real_root() -> Path:
     root = _real_data()
     if root is None:
         pytest.skip("real data not found (../shared/data/real or CVTINFER_REAL_DATA)")
-    files = sorted(root.rglob("*.tif"))
+    return root
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize("name", ["epitools/_datasets/8bitDataset/test_image.tif",  # raw z-stack
+                                  "epitools/sample_data/8bitDataset/test_image-projected.tif",  # float raw
+                                  "epitools/sample_data/8bitDataset/test_image-projected-segmented.tif",  # labels
+                                  "forsys/examples/data/in_vivo/t_0.tif"])  # skeleton
+def test_small_real_images_of_each_kind_are_plausible(name):
+    q = _assessed(_real_root() / name)
+    assert q["plausible"], q
+
+
+@pytest.mark.slow
+@pytest.mark.realdata
+def test_every_real_image_is_plausible():
+    files = sorted(_real_root().rglob("*.tif"))
     assert len(files) >= 10
     for f in files:
         q = _assessed(f)

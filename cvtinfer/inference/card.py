@@ -16,6 +16,8 @@ field                      value
 ``csv_sha256``             64 hex digits (SHA-256 of the CSV's bytes)
 ``version``                string
 ``area_pins_e``            boolean
+``measured_phase``         string (the phase in which the scene's tissue is imaged)
+``grid_drivers``           list of strings (the effects that follow the grid's e)
 ``grid``                   ``{"p0": [number, ...], "e": [number, ...], "seeds": int >= 1}``
 ``views``                  list of objects ``{"name": str, number fields ...}``
 ``n_tissues`` ...          ``n_tissues``, ``n_rows``, ``n_failed``: int >= 0
@@ -189,6 +191,8 @@ CARD_SCHEMA: dict[str, Check] = {
     "csv_sha256": _string(pattern=r"[0-9a-f]{64}", what="64 hex digits"),
     "version": _string(100),
     "area_pins_e": _boolean,
+    "measured_phase": _string(200),
+    "grid_drivers": _list(_string(200)),
     "grid": _object({"p0": _list(_number(), min_items=1), "e": _list(_number(), min_items=1),
                      "seeds": _number(1.0, integer=True)}),
     "views": _list(_VIEW),
