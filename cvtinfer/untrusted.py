@@ -77,14 +77,28 @@ def limit(name: str, default: int | None = None) -> int:
 
 
 # ---------------------------------------------------------------------------------------- JSON
-_JSON_STRING = re.compile(rb'"(?:[^"\\]|\\.)*"', re.S)
-
-
 def _nesting_depth(data: bytes) -> int:
-    """Deepest ``[``/``{`` nesting outside string literals (linear time, no recursion)."""
-    bare = _JSON_STRING.sub(b'""', data)
-    b = np.frombuffer(bare, dtype=np.uint8)
+    """Deepest ``[``/``{`` nesting outside string literals, in linear time and without recursion.
+
+    A quote is a string delimiter unless an odd number of backslashes precedes it; the
+    delimiters pair up in order, and the brackets between a pair are string content. (A regular
+    expression for strings took quadratic time on ``"\\"\\"\\"...``: 47 s for 80 kB.)
+    """
+    b = np.frombuffer(data, dtype=np.uint8)
+    if b.size == 0:
+        return 0
+    idx = np.arange(b.size, dtype=np.int32 if b.size < 2**31 - 1 else np.int64)
+    last_plain = np.maximum.accumulate(np.where(b != ord("\\"), idx, -1))  # last non-backslash <= i
+    quotes = np.flatnonzero(b == ord('"'))
+    before = quotes - 1
+    n_backslashes = np.where(before >= 0, before - last_plain[np.maximum(before, 0)], 0)
+    delimiters = quotes[n_backslashes % 2 == 0]
+    inside = np.zeros(b.size + 1, dtype=np.int32)
+    inside[delimiters[0::2]] += 1  # opening quotes (positions are distinct)
+    inside[delimiters[1::2] + 1] -= 1  # just after closing quotes (an unclosed one runs to the end)
+    in_string = np.cumsum(inside[:-1]) > 0
     step = (b == ord("[")).astype(np.int32) + (b == ord("{")) - (b == ord("]")) - (b == ord("}"))
+    step[in_string] = 0
     return int(np.cumsum(step).max(initial=0))
 
 
@@ -118,7 +132,8 @@ def loads_json(text: str | bytes, *, path: str | os.PathLike | None = None, what
     max_bytes, max_depth = limit("CVTINFER_MAX_JSON"), limit("CVTINFER_MAX_DEPTH")
     if len(data) > max_bytes:
         raise error(f"{what} is {len(data)} bytes; at most {max_bytes} are read (CVTINFER_MAX_JSON)", path=path)
-    depth = _nesting_depth(data)
+    # fewer opening brackets than the limit cannot nest beyond it: most texts skip the scan
+    depth = _nesting_depth(data) if data.count(b"[") + data.count(b"{") > max_depth else 0
     if depth > max_depth:
         raise error(f"{what} nested {depth} deep; at most {max_depth} levels are read (CVTINFER_MAX_DEPTH)",
                     path=path)

@@ -411,6 +411,30 @@ def test_malformed_cards_are_refused_naming_the_file_and_the_field(small_library
     assert msg.startswith(str(tmp_path)) and named in msg and "\n" not in msg, msg
 
 
+_json_with_tricky_strings = st.recursive(
+    st.none() | st.integers() | st.text(alphabet='[]{}"\\ab', max_size=8),
+    lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(alphabet='[]{"\\k', max_size=4), inner,
+                                                                 max_size=3), max_leaves=20)
+
+
+def _true_depth(v) -> int:
+    if isinstance(v, dict):
+        return 1 + max(map(_true_depth, v.values()), default=0)
+    if isinstance(v, list):
+        return 1 + max(map(_true_depth, v), default=0)
+    return 0
+
+
+@given(_json_with_tricky_strings)
+@settings(max_examples=300)
+def test_the_depth_scan_counts_brackets_outside_strings_only(value):
+    """The linear scan behind loads_json against the depth of the parsed value (strings full of
+    brackets, quotes and backslashes)."""
+    from cvtinfer.untrusted import _nesting_depth
+
+    assert _nesting_depth(json.dumps(value).encode()) == _true_depth(value)
+
+
 def test_deeply_nested_card_is_refused_not_a_recursion_error(small_library, tmp_path):
     p = tmp_path / "lib.csv"
     p.write_bytes(small_library.read_bytes())
