@@ -154,6 +154,26 @@ def test_damaged_job_lines_are_rerun_and_the_result_is_identical(tmp_path, refer
     assert out.read_bytes() == reference.read_bytes()
 
 
+def test_an_overlong_journal_line_is_skipped_not_read_into_memory(tmp_path, reference, monkeypatch):
+    monkeypatch.setenv("CVTINFER_MAX_JSON", "4096")
+    out = tmp_path / "lib.csv"
+    j = _interrupted(out, after=3)
+    lines = j.read_bytes().splitlines(keepends=True)
+    j.write_bytes(b"".join(lines[:2]) + b'{"pad": "' + b"x" * 100_000 + b'"}\n' + b"".join(lines[2:]))
+    _cal("static", out, resume=True)
+    assert out.read_bytes() == reference.read_bytes() and not j.exists()
+
+
+def test_a_refused_journal_is_left_as_it_was(tmp_path):
+    out = tmp_path / "lib.csv"
+    j = _interrupted(out)
+    j.write_bytes(j.read_bytes() + b'{"run": "torn')
+    before = j.read_bytes()
+    with pytest.raises(LibraryError, match="differs in p0"):
+        _cal("static", out, resume=True, p0="3.8:4.0:0.2")
+    assert j.read_bytes() == before
+
+
 def test_a_failed_start_leaves_no_journal(tmp_path, monkeypatch):
     distributed = pytest.importorskip("distributed")
 

@@ -29,7 +29,7 @@ from typing import Any, Iterable, Mapping
 
 from cvtinfer.errors import CvtinferError, LibraryError
 from cvtinfer.io.atomic import atomic_path
-from cvtinfer.untrusted import loads_json
+from cvtinfer.untrusted import limit, loads_json
 
 __all__ = ["JOURNAL_SUFFIX", "JOURNAL_FORMAT", "Journal", "journal_path", "read_journal", "run_identity"]
 
@@ -67,6 +67,8 @@ def _encode(record: Mapping[str, Any]) -> bytes:
 
 def _decode(raw: bytes) -> dict | None:
     """An intact record (its checksum matches), or None for a damaged line."""
+    if not raw:
+        return None
     try:
         rec = loads_json(raw, what="journal line")
     except CvtinferError:
@@ -129,9 +131,9 @@ class Journal:
             If the journal cannot prove it belongs to this run (see the module docstring).
         """
         keys = set(keys)
-        lines = self._take_over()
         where = self.path
-        head = _decode(lines[0]) if lines else None
+        lines = self._lines()
+        head = _decode(next(lines, b""))
         header = head.get("header") if head is not None else None
         if not isinstance(header, dict) or head.get("run") != _identity_or_none(header):
             raise LibraryError("its first line is not an intact journal header, so it cannot be tied to this "
@@ -143,7 +145,7 @@ class Journal:
         done: dict[tuple, dict] = {}
         self.damaged = 0
         views = {v["name"] for v in self.header.get("views", ())}
-        for n, raw in enumerate(lines[1:], start=2):
+        for n, raw in enumerate(lines, start=2):
             rec = _decode(raw)
             if rec is None:
                 self.damaged += 1
@@ -153,17 +155,35 @@ class Journal:
                 raise LibraryError(f"line {n} {problem}; the journal mixes runs and is not used; "
                                    "rerun without --resume to start over", path=where)
             done[tuple(rec["key"])] = rec
+        if self._end < self.path.stat().st_size:  # taken over: cut a line torn by a kill, appends start clean
+            with open(self.path, "r+b") as fh:
+                fh.truncate(self._end)
         return done
 
-    def _take_over(self) -> list[bytes]:
-        """The journal's complete lines; a last line torn by a kill is cut off, so appends start clean."""
+    def _lines(self):
+        """The journal's complete lines, streamed; each at most CVTINFER_MAX_JSON bytes read.
+
+        A longer line is skipped (yielded as ``b""``, a damaged line); a last line without its
+        newline (torn by a kill) is not yielded. ``self._end`` is then the offset after the last
+        complete line.
+        """
+        bound = limit("CVTINFER_MAX_JSON")
+        self._end = 0
         with open(self.path, "rb") as fh:
-            data = fh.read()
-        end = data.rfind(b"\n") + 1
-        if end < len(data):
-            with open(self.path, "r+b") as fh:
-                fh.truncate(end)
-        return data[:end].split(b"\n")[:-1]
+            while True:
+                raw = fh.readline(bound + 1)
+                if raw.endswith(b"\n"):
+                    self._end = fh.tell()
+                    yield raw
+                    continue
+                if len(raw) <= bound:
+                    return  # end of file, or a torn last line
+                while raw and not raw.endswith(b"\n"):  # an overlong line: skip to its end
+                    raw = fh.readline(1 << 20)
+                if not raw:
+                    return
+                self._end = fh.tell()
+                yield b""
 
     def _foreign(self, rec: dict, keys: set, views: set) -> str | None:
         """Why an intact record does not belong to this run (None when it does)."""
@@ -190,10 +210,8 @@ def read_journal(path: str | os.PathLike) -> tuple[dict | None, dict[tuple, dict
     path = Path(path)
     if not path.exists():
         return None, {}
-    with open(path, "rb") as fh:
-        lines = fh.read().split(b"\n")[:-1]
     header, done = None, {}
-    for raw in lines:
+    for raw in Journal(path, {})._lines():
         rec = _decode(raw)
         if rec is None:
             continue
