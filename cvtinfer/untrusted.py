@@ -34,6 +34,7 @@ cvtinfer.errors.InputError: JSON nested 100 deep; at most 64 levels are read (CV
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import zipfile
@@ -106,6 +107,13 @@ def _refuse_constant(name: str):
     raise ValueError(f"{name} is not allowed here")
 
 
+def _finite_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise ValueError(f"{text} is beyond the range of a float")
+    return value
+
+
 def loads_json(text: str | bytes, *, path: str | os.PathLike | None = None, what: str = "JSON",
                error: type[CvtinferError] = InputError, allow_nan: bool = True) -> Any:
     """Parse one JSON text within the size and depth limits.
@@ -121,7 +129,8 @@ def loads_json(text: str | bytes, *, path: str | os.PathLike | None = None, what
     error : type
         The :class:`~cvtinfer.errors.CvtinferError` subclass raised.
     allow_nan : bool
-        Accept ``NaN`` / ``Infinity`` (journal lines carry NaN observables; cards never do).
+        Accept ``NaN`` / ``Infinity`` and numbers beyond the float range (journal lines carry NaN
+        observables; cards never do).
 
     Raises
     ------
@@ -138,7 +147,9 @@ def loads_json(text: str | bytes, *, path: str | os.PathLike | None = None, what
         raise error(f"{what} nested {depth} deep; at most {max_depth} levels are read (CVTINFER_MAX_DEPTH)",
                     path=path)
     try:
-        return json.loads(data.decode("utf-8"), parse_constant=None if allow_nan else _refuse_constant)
+        if allow_nan:
+            return json.loads(data.decode("utf-8"))
+        return json.loads(data.decode("utf-8"), parse_constant=_refuse_constant, parse_float=_finite_float)
     except UnicodeDecodeError as exc:
         raise error(f"{what} is not UTF-8 text ({exc.reason} at byte {exc.start})", path=path) from None
     except (ValueError, RecursionError) as exc:  # JSONDecodeError, huge integers, NaN refused
@@ -149,8 +160,11 @@ def read_json(path: str | os.PathLike, *, what: str = "JSON file", error: type[C
               allow_nan: bool = False) -> Any:
     """Read and parse a JSON file within the limits of :func:`loads_json` (the size checked first)."""
     max_bytes = limit("CVTINFER_MAX_JSON")
-    with open(path, "rb") as fh:
-        data = fh.read(max_bytes + 1)
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read(max_bytes + 1)
+    except OSError as exc:
+        raise error(f"cannot read the {what}: {exc.strerror or exc}", path=path) from None
     if len(data) > max_bytes:
         raise error(f"{what} is larger than {max_bytes} bytes (CVTINFER_MAX_JSON)", path=path)
     return loads_json(data, path=path, what=what, error=error, allow_nan=allow_nan)
