@@ -418,6 +418,12 @@ MALFORMED_CARDS = {
     "checksum not hex": ("csv_sha256", "x" * 64, "csv_sha256"),
     "area_pins_e a string": ("area_pins_e", "yes", "area_pins_e"),
     "name a number": ("name", 7, "name"),
+    "adequacy k of 2**64": ("inference.adequacy.k", -(2**64), "inference.adequacy.k"),
+    "adequacy k beyond the table": ("inference.adequacy.k", 500, "inference.adequacy.k"),
+    "adequacy a list": ("inference.adequacy", [], "inference.adequacy"),
+    "targets naming a missing column": ("inference.targets", ["e", "p0", "p0_eff", "no_such_target"],
+                                        "inference.targets"),
+    "weights of an unknown target": ("inference.weights.sigma_x", [1.0], "inference.weights.sigma_x"),
 }
 
 

@@ -34,6 +34,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from cvtinfer.calibration.design import design_hash, grid_design
 from cvtinfer.calibration.executors import run_jobs
 from cvtinfer.calibration.grid import derive_seed, parse_grid
 from cvtinfer.calibration.jobs import labels, load_scene, make_jobs, protocol_hash, run_job, scene_at
@@ -63,6 +64,8 @@ def calibrate(
     resume: bool = False,
     progress: bool = True,
     overrides: Mapping[str, Any] | None = None,
+    design: Sequence[Any] | None = None,
+    design_info: Mapping[str, Any] | None = None,
     _job_fn: Callable[[Mapping[str, Any]], dict] = run_job,
     _stop_after: int | None = None,
 ) -> Path:
@@ -90,6 +93,11 @@ def calibrate(
         Show a progress bar with ETA on stderr.
     overrides : mapping, optional
         Keyword overrides of a built-in scene (``n_cells``, ``prep_motility_steps`` ...).
+    design : sequence of DesignPoint, optional
+        The tissues to build, instead of the grid ``p0 x e x seeds`` (e.g. a Sobol design with
+        nuisance, :func:`cvtinfer.calibration.design.sobol_design`).
+    design_info : mapping, optional
+        How the design was made (prior, ranges), recorded in the card.
 
     Returns
     -------
@@ -107,19 +115,28 @@ def calibrate(
     if out.suffix.lower() != ".csv":
         raise LibraryError("a library is written as CSV; give a path ending in .csv", path=out)
     template = _template(scene, dict(overrides or {}))
-    p0s = parse_grid(p0, name="--p0")
-    es = parse_grid(e, name="--e")
-    if int(seeds) < 1:
-        raise LibraryError(f"--seeds must be at least 1, got {seeds}")
-    check_grid_work(template, len(p0s) * len(es) * int(seeds), error=LibraryError)
-    jobs = make_jobs(template, p0s, es, int(seeds), views=views)
-    header = run_header(template, p0s, es, int(seeds), views)
+    if design is None:
+        p0s = parse_grid(p0, name="--p0")
+        es = parse_grid(e, name="--e")
+        if int(seeds) < 1:
+            raise LibraryError(f"--seeds must be at least 1, got {seeds}")
+        check_grid_work(template, len(p0s) * len(es) * int(seeds), error=LibraryError)  # before any job exists
+        design = grid_design(p0s, es, int(seeds))
+        grid = {"p0": p0s.tolist(), "e": es.tolist(), "seeds": int(seeds)}
+    else:
+        design = list(design)
+        check_grid_work(template, len(design), error=LibraryError)
+        grid = {"design": design_hash(design), "n_tissues": len(design), **dict(design_info or {})}
+    grid = json.loads(json.dumps(grid))  # as it reads back from a journal or card (tuples become lists)
+    jobs = make_jobs(template, design, views=views)
+    header = run_header(template, grid, views)
     journal = Journal(journal_path(out), header)
     done: dict[tuple, dict] = {}
     if resume and journal.exists():
-        done = journal.resume(tuple(j["key"]) for j in jobs)  # refuses a journal of another run
+        # refuses a journal of another run; each job's rows must be of that job's views
+        done = journal.resume({tuple(j["key"]): {v["name"] for v in j["views"]} for j in jobs})
     elif resume and out.exists() and card_path(out).exists():
-        if _finished_build(out, header):
+        if _finished_build(out, header, grid):
             return out  # finished earlier: nothing left to do
         raise LibraryError("exists and was built from a different grid, scene or views; rerun without "
                            "--resume to rebuild it", path=out)
@@ -162,7 +179,7 @@ def calibrate(
         "name": out.stem, "scene": template.name, "protocol_hash": header["protocol_hash"],
         "area_pins_e": meaning.area_pins_e, "measured_phase": meaning.measured_phase,
         "grid_drivers": list(meaning.drivers),
-        "scene_template": template.to_dict(), "grid": {"p0": p0s.tolist(), "e": es.tolist(), "seeds": int(seeds)},
+        "scene_template": template.to_dict(), "grid": grid,
         "views": header["views"], "overrides": dict(overrides or {}), "n_tissues": len(jobs) - len(failed),
         "n_rows": len(table), "n_failed": len(failed), "failed": failed[:50],
         "failures": sorted({r["error"] for r in done.values() if r.get("error")})[:10],
@@ -187,22 +204,19 @@ def _template(scene: Any, overrides: dict):
     return load_scene(scene, **overrides)
 
 
-def run_header(template, p0s, es, seeds: int, views: Sequence[View]) -> dict:
-    """What identifies a run in its journal: protocol, scene, grid, views and versions."""
+def run_header(template, grid: Mapping[str, Any], views: Sequence[View]) -> dict:
+    """What identifies a run in its journal: protocol, scene, grid or design, views and versions."""
     import sim
 
     from cvtinfer import __version__
 
-    return {
-        "format": JOURNAL_FORMAT, "scene": template.name, "protocol_hash": template.protocol_hash(),
-        "p0": [float(v) for v in p0s], "e": [float(v) for v in es], "seeds": int(seeds),
-        "views": [asdict(v) for v in views], "version": __version__, "sim_version": sim.__version__,
-    }
+    return {"format": JOURNAL_FORMAT, "scene": template.name, "protocol_hash": template.protocol_hash(),
+            **grid, "views": [asdict(v) for v in views], "version": __version__, "sim_version": sim.__version__}
 
 
-def _finished_build(out: Path, header: Mapping[str, Any]) -> bool:
+def _finished_build(out: Path, header: Mapping[str, Any], grid: Mapping[str, Any]) -> bool:
     """True when ``out`` and its card are a finished build of exactly this run."""
     card = read_card(card_path(out))
     return (card.get("protocol_hash") == header["protocol_hash"] and card.get("scene") == header["scene"]
-            and card.get("grid") == {"p0": header["p0"], "e": header["e"], "seeds": header["seeds"]}
-            and card.get("views") == header["views"] and card.get("csv_sha256") == file_sha256(out))
+            and card.get("grid") == grid and card.get("views") == json.loads(json.dumps(header["views"]))
+            and card.get("csv_sha256") == file_sha256(out))

@@ -2,8 +2,8 @@
 so a killed run loses only the jobs in flight and ``--resume`` continues it.
 
 A journal belongs to one *run*: a scene's protocol (:meth:`sim.Scene.protocol_hash`), its name,
-the grid, the measurement views and the software versions, written as the header on the first
-line. The run's identity (a hash of that header) is written into every line, and every line
+the grid (or the design's hash), the measurement views and the software versions, written as the
+header on the first line. The run's identity (a hash of that header) is written into every line, and every line
 carries a checksum of its own text. On resume a journal is used only if it proves that it
 belongs to this run:
 
@@ -117,20 +117,20 @@ class Journal:
         finally:
             os.close(fd)
 
-    def resume(self, keys: Iterable[tuple]) -> dict[tuple, dict]:
+    def resume(self, jobs: Mapping[tuple, Iterable[str]]) -> dict[tuple, dict]:
         """The finished jobs recorded for this run, by key.
 
         Parameters
         ----------
-        keys : iterable of tuple
-            The job keys of this run's grid.
+        jobs : mapping
+            The job keys of this run (grid or design) -> the names of the views that job measures.
 
         Raises
         ------
         LibraryError
             If the journal cannot prove it belongs to this run (see the module docstring).
         """
-        keys = set(keys)
+        views_of = {tuple(k): set(v) for k, v in jobs.items()}
         where = self.path
         lines = self._lines()
         head = _decode(next(lines, b""))
@@ -144,13 +144,12 @@ class Journal:
                                f"{', '.join(diff)}); rerun without --resume to start over", path=where)
         done: dict[tuple, dict] = {}
         self.damaged = 0
-        views = {v["name"] for v in self.header.get("views", ())}
         for n, raw in enumerate(lines, start=2):
             rec = _decode(raw)
             if rec is None:
                 self.damaged += 1
                 continue
-            problem = self._foreign(rec, keys, views)
+            problem = self._foreign(rec, views_of)
             if problem:
                 raise LibraryError(f"line {n} {problem}; the journal mixes runs and is not used; "
                                    "rerun without --resume to start over", path=where)
@@ -185,16 +184,17 @@ class Journal:
                 self._end = fh.tell()
                 yield b""
 
-    def _foreign(self, rec: dict, keys: set, views: set) -> str | None:
+    def _foreign(self, rec: dict, views_of: Mapping[tuple, set]) -> str | None:
         """Why an intact record does not belong to this run (None when it does)."""
         if rec.get("run") != self.run:
             return f"belongs to another run ({str(rec.get('run'))[:16]!r}, this run is {self.run!r})"
         key = rec.get("key")
-        if not isinstance(key, list) or tuple(key) not in keys:
-            return f"is grid point {key!r}, which this run's grid does not have"
+        if not isinstance(key, list) or tuple(key) not in views_of:
+            return f"is tissue {key!r}, which this run's grid or design does not have"
         rows = rec.get("rows")
         if not isinstance(rows, list):
             return "holds no list of rows"
+        views = views_of[tuple(key)]
         for row in rows:
             if not isinstance(row, dict) or row.get("protocol_hash") != self.header["protocol_hash"] \
                     or row.get("view") not in views:

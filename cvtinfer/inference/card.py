@@ -21,8 +21,14 @@ field                      value
 ``grid``                   ``{"p0": [number, ...], "e": [number, ...], "seeds": int >= 1}``
 ``views``                  list of objects ``{"name": str, number fields ...}``
 ``n_tissues`` ...          ``n_tissues``, ``n_rows``, ``n_failed``: int >= 0
+``protocol_hash_at_build`` 16 hex digits
+``inference.format``       int >= 1
 ``inference.method``       one of ``knn``, ``gbr``, ``trees``
-``inference.k``            int in 1 .. 1000
+``inference.k``            int in 1 .. 1000 (and at most half the training rows)
+``inference.targets``      non-empty list of distinct strings, each a column of the table, finite in
+                           every row (default ``e``, ``p0``, ``p0_eff``)
+``inference.adequacy``     ``{"distance_threshold": number >= 0 or null, "ppc_z": number > 0,
+                           "k": int in 1 .. 1000}``
 ``inference.features``     non-empty list of distinct strings, each a numeric column of the table
 ``inference.views``        list of strings, each a value of the table's ``view`` column
 ``inference.calibration``  ``{"q": {target: number > 0}, "sigma_floor": {target: number >= 0},
@@ -174,11 +180,11 @@ def _object(fields: Mapping[str, Check] | None = None, *, values: Check | None =
 
 
 _CALIBRATION = _object({
-    "q": _object(values=_number(0.0, positive=True), keys=_TARGETS),
-    "sigma_floor": _object(values=_number(0.0), keys=_TARGETS),
+    "q": _object(values=_number(0.0, positive=True)),
+    "sigma_floor": _object(values=_number(0.0)),
     "distance_q99": _number(0.0, nullable=True),
 })
-_WEIGHTS = _object(values=_list(_number(0.0), min_items=1), keys=_TARGETS)
+_WEIGHTS = _object(values=_list(_number(0.0), min_items=1))
 _VIEW = _object({"name": _string(200), "cell_diameter_px": _number(0.0), "snr": _number(0.0, nullable=True),
                  "blur_px": _number(0.0), "junction_width_px": _number(0.0)})
 _COUNT = _number(0.0, integer=True)
@@ -199,9 +205,14 @@ CARD_SCHEMA: dict[str, Check] = {
     "n_tissues": _COUNT, "n_rows": _COUNT, "n_failed": _COUNT,
     "failures": _list(_string()),
     "scene_template": _object(), "overrides": _object(),
+    "protocol_hash_at_build": _string(pattern=r"[0-9a-f]{16}", what="16 hex digits"),
     "inference": _object({
+        "format": _number(1.0, integer=True),
         "method": _one_of(*_METHODS),
         "k": _number(1.0, integer=True, hi=MAX_K),
+        "targets": _list(_string(200), min_items=1, unique=True),
+        "adequacy": _object({"distance_threshold": _number(0.0, nullable=True), "ppc_z": _number(0.0, positive=True),
+                             "k": _number(1.0, integer=True, hi=MAX_K)}),
         "features": _list(_string(200), min_items=1, unique=True),
         "views": _list(_string(200), min_items=1),
         "calibration": _CALIBRATION, "calibration_e_known": _CALIBRATION,
@@ -234,11 +245,20 @@ def validate_card(card: Any, *, path: str | os.PathLike | None = None) -> dict:
                 check(card[name], name)
         inf = card.get("inference", {})
         n_feat = len(inf.get("features", ()))
+        targets = inf.get("targets") or _TARGETS
         for key, extra in (("weights", 0), ("weights_e_known", 1)):
             for target, w in inf.get(key, {}).items():
+                if target not in targets:
+                    raise _Bad(f"inference.{key}.{target}", f"a target among {', '.join(targets)}", target)
                 if n_feat and len(w) != n_feat + extra:
                     raise _Bad(f"inference.{key}.{target}", f"{n_feat + extra} weights (one per feature)",
                                f"{len(w)} weights")
+        for key in ("calibration", "calibration_e_known"):
+            for part in ("q", "sigma_floor"):
+                for target in inf.get(key, {}).get(part, {}):
+                    if target not in targets:
+                        raise _Bad(f"inference.{key}.{part}.{target}", f"a target among {', '.join(targets)}",
+                                   target)
     except _Bad as exc:
         raise LibraryError(f"model card does not fit the schema: {exc}", path=path) from None
     return card
@@ -281,6 +301,15 @@ def validate_table(table, card: Mapping[str, Any] | None = None, *, path: str | 
         raise LibraryError("column 'view' must hold view names (text) in every row", path=path)
     inf = (card or {}).get("inference") or {}
     where = card_file if card_file is not None else path
+    for i, col in enumerate(inf.get("targets", ())):
+        if col not in table:
+            raise LibraryError(f"model card field inference.targets[{i}] names column {col!r}, which the table "
+                               "lacks", path=where)
+        values = pd.to_numeric(table[col], errors="coerce").to_numpy(float)
+        if not np.isfinite(values).all():
+            raise LibraryError(f"column {col!r} (a target, model card field inference.targets[{i}]) is not a "
+                               f"finite number in {int((~np.isfinite(values)).sum())} of {len(values)} rows",
+                               path=path)
     views = inf.get("views")
     if views and "view" in table:
         unknown = sorted(set(views) - set(table["view"]))
@@ -296,7 +325,7 @@ def validate_table(table, card: Mapping[str, Any] | None = None, *, path: str | 
         if np.isinf(v).any() or np.isfinite(v).sum() < max(1, len(v) // 2):
             raise LibraryError(f"column {f!r} (model card field inference.features[{i}]) is not a finite "
                                f"number in {int((~np.isfinite(v)).sum())} of {len(v)} rows", path=path)
-    k = inf.get("k")
-    if k is not None and len(rows) < 2 * int(k):
-        raise LibraryError(f"model card field inference.k = {k} needs at least {2 * int(k)} library rows; "
-                           f"the table has {len(rows)}", path=where)
+    for field, k in (("inference.k", inf.get("k")), ("inference.adequacy.k", (inf.get("adequacy") or {}).get("k"))):
+        if k is not None and len(rows) < 2 * int(k):
+            raise LibraryError(f"model card field {field} = {k} needs at least {2 * int(k)} library rows; "
+                               f"the table has {len(rows)}", path=where)
