@@ -29,7 +29,7 @@ import tifffile
 from PIL import Image
 
 from cvtinfer.errors import InputError
-from cvtinfer.geometry.network import Network, load_network
+from cvtinfer.geometry.network import load_network
 from cvtinfer.io.images import read_image
 from fuzzing import (MUTATIONS, _raw, api, card_structural, check_image, check_journal, check_library, check_network,
                      check_scene, interrupted_journal, build, journal_structural, network_structural, seed_images,

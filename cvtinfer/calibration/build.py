@@ -10,8 +10,11 @@ for diagnostics; inference does not use it by default).
 Jobs run on a local process pool (default) or on a Dask cluster (``scheduler=ADDRESS``). Each
 finished job is appended to a journal ``<out>.partial.jsonl`` in a single ``write`` of one line,
 so a killed run loses only the jobs in flight; ``resume=True`` reads the journal, skips what is
-done and finishes. The final table is sorted by grid order and written atomically, so a rerun or
-a resumed run reproduces the uninterrupted table exactly.
+done and finishes. The journal is tied to its run (protocol hash, grid or design, views,
+versions: :mod:`cvtinfer.calibration.journal`) and refused whole when it cannot prove it belongs
+to this one. The final table is sorted by grid order and written atomically, so a rerun or a
+resumed run reproduces the uninterrupted table exactly. A scene, grid or design too large to
+simulate is refused before any job is made (:mod:`cvtinfer.workload`).
 
 Examples
 --------
@@ -23,16 +26,12 @@ array([0.1])
 
 from __future__ import annotations
 
-import hashlib
 import json
-import math
 import os
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
-
-import numpy as np
+from typing import Any, Callable, Mapping, Sequence
 
 from cvtinfer.calibration.design import design_hash, grid_design
 from cvtinfer.calibration.executors import run_jobs
