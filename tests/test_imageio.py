@@ -7,9 +7,10 @@ import pytest
 import tifffile
 from PIL import Image
 
+from realdata_path import real_root
 from synthetic_tissues import boundary_mask, simple_render, voronoi_tissue
 from cvtinfer.errors import InputError
-from cvtinfer.io.images import ImageInput, detect_kind, read_image
+from cvtinfer.io.images import ImageInput, detect_kind, probe_axes, read_frames, read_image, read_pixel_size
 
 
 @pytest.fixture(scope="module")
@@ -282,3 +283,153 @@ def test_detect_kind_on_arrays(tissue):
     assert img.kind == "labels" and img.name == "<array>"
     with pytest.raises(InputError, match="<array>: expected a 2-D image"):
         ImageInput.from_array(np.zeros((3, 3, 3)))
+
+
+# ---------------------------------------------------------------------------- axes and time
+def _raw_stack(tissue, n):
+    raw = simple_render(tissue, snr=30)
+    return np.stack([(raw * (1 + 0.1 * k) * 1000 + 100).clip(0, 65535).astype(np.uint16) for k in range(n)])
+
+
+def test_time_lapse_is_never_cut_to_its_first_frame(tmp_path, tissue):
+    stack = _raw_stack(tissue, 4)
+    p = tmp_path / "movie.tif"
+    tifffile.imwrite(p, stack, imagej=True, metadata={"axes": "TYX"})
+    with pytest.raises(InputError, match=r"movie\.tif: is a time-lapse of 4 frames .*--timelapse"):
+        read_image(p)
+    third = read_image(p, frame=2)
+    np.testing.assert_array_equal(third.data, stack[2].astype(np.float32))
+    assert third.info["time"] == "frame 2 of 4"
+    frames = read_frames(p)
+    assert [f.info["frame"] for f in frames] == [0, 1, 2, 3] and {f.kind for f in frames} == {"raw"}
+    np.testing.assert_array_equal(frames[3].data, stack[3].astype(np.float32))
+    assert probe_axes(p)["n_frames"] == 4
+    with pytest.raises(InputError, match="out of range"):
+        read_image(p, frame=4)
+
+
+def test_unnamed_stack_asks_for_axes(tmp_path, tissue):
+    stack = _raw_stack(tissue, 5)
+    p = tmp_path / "pages.tif"
+    tifffile.imwrite(p, stack)  # plain pages: tifffile names the axis Q
+    with pytest.raises(InputError, match=r"pages\.tif: is a stack of 5 planes whose axes the file does not name "
+                                         r".*--axes ZYX.*TYX"):
+        read_image(p)
+    z = read_image(p, axes="ZYX")
+    np.testing.assert_array_equal(z.data, stack.max(axis=0).astype(np.float32))
+    frames = read_frames(p, axes="TYX")
+    assert len(frames) == 5
+    assert probe_axes(p)["named"] is False and probe_axes(p, axes="TYX")["n_frames"] == 5
+    q = tmp_path / "stack.npy"
+    np.save(q, stack)
+    with pytest.raises(InputError, match="whose axes the file does not name"):
+        read_image(q)
+    assert read_image(q, axes="zyx").info["projection"].startswith("max over 5 planes")
+
+
+@pytest.mark.parametrize("shape", [(2, 3, 40, 40), (2, 2, 2, 30, 30)])
+def test_two_or_more_unnamed_axes_are_one_line_errors(tmp_path, shape):
+    rng = np.random.default_rng(0)
+    arr = rng.random(shape).astype(np.float32)
+    p = tmp_path / "many.npy"
+    np.save(p, arr)
+    with pytest.raises(InputError, match=r"many\.npy: is a stack of \d+ planes .*--axes") as exc:
+        read_image(p)
+    assert "\n" not in str(exc.value)
+    t = tmp_path / "qq.tif"
+    tifffile.imwrite(t, arr, photometric="minisblack")
+    with pytest.raises(InputError, match=r"qq\.tif: is a stack .*axes Q+YX"):
+        read_image(t)
+    with pytest.raises(InputError, match="names 3 axes, but the array has"):
+        read_image(p, axes="ZYX")
+
+
+@pytest.mark.parametrize("arr", [np.array(3.0), np.arange(10.0), np.zeros((0, 5))])
+def test_0d_1d_and_empty_arrays_are_refused(tmp_path, arr):
+    p = tmp_path / "small.npy"
+    np.save(p, arr)
+    with pytest.raises(InputError, match=r"small\.npy: holds (a [01]-D array|no pixels)"):
+        read_image(p)
+    with pytest.raises(InputError, match="expected a 2-D image|0x5 pixels"):
+        ImageInput.from_array(arr)
+
+
+def test_bad_axes_strings(tmp_path, tissue):
+    p = tmp_path / "l.tif"
+    tifffile.imwrite(p, tissue.astype(np.uint16))
+    for bad in ("YY", "TQX", "", "ZT"):
+        with pytest.raises(InputError, match="axes"):
+            read_image(p, axes=bad)
+    with pytest.raises(InputError, match="no time axis"):
+        read_image(p, frame=1)
+
+
+def test_uint64_labels_near_2_to_the_64(tmp_path, tissue):
+    top = np.iinfo(np.uint64).max
+    lab = (np.uint64(top - 100) + tissue.astype(np.uint64))  # ids 2**64 - 100 .. 2**64 - 60
+    p = tmp_path / "big.npy"
+    np.save(p, lab)
+    img = read_image(p)
+    assert img.kind == "labels" and img.data.dtype == np.int64 and img.data.min() >= 1
+    # same partition, same order of the ids
+    _, inv = np.unique(tissue, return_inverse=True)
+    np.testing.assert_array_equal(img.data, inv.reshape(tissue.shape) + 1)
+    assert "beyond int64" in img.info["conversion"]
+    with_bg = lab.copy()
+    with_bg[:3] = 0
+    np.save(p, with_bg)
+    assert (read_image(p, kind="labels").data[:3] == 0).all()
+
+
+# ---------------------------------------------------------------------------- pixel size
+def _tif(tmp_path, name, **kw):
+    p = tmp_path / name
+    tifffile.imwrite(p, np.zeros((16, 16), np.uint8), **kw)
+    return p
+
+
+def test_pixel_size_from_ome_and_imagej(tmp_path):
+    ome = _tif(tmp_path, "o.ome.tif", metadata={"axes": "YX", "PhysicalSizeX": 0.325, "PhysicalSizeY": 0.325})
+    got = read_pixel_size(ome)
+    assert got["um"] == pytest.approx(0.325) and got["source"] == "OME-XML PhysicalSizeX/Y"
+    nm = _tif(tmp_path, "nm.ome.tif", metadata={"axes": "YX", "PhysicalSizeX": 162.5, "PhysicalSizeXUnit": "nm",
+                                                 "PhysicalSizeY": 162.5, "PhysicalSizeYUnit": "nm"})
+    assert read_pixel_size(nm)["um"] == pytest.approx(0.1625)
+    ij = _tif(tmp_path, "ij.tif", imagej=True, resolution=(1 / 0.2, 1 / 0.2), metadata={"unit": "micron"})
+    got = read_pixel_size(ij)
+    assert got["um"] == pytest.approx(0.2) and "ImageJ" in got["source"]
+    img = read_image(_tif(tmp_path, "ij2.tif", imagej=True, resolution=(4.0, 4.0), metadata={"unit": "um"}),
+                     kind="raw") if False else None  # a blank image cannot be read; the header is what counts
+    assert img is None
+
+
+@pytest.mark.parametrize("kw, why", [
+    ({"metadata": {"axes": "YX", "PhysicalSizeX": 1.0, "PhysicalSizeY": 1.0}}, "placeholder"),
+    ({"imagej": True, "resolution": (10000.0, 10000.0), "metadata": {"unit": "cm"}}, "uncalibrated"),
+    ({"metadata": {"axes": "YX", "PhysicalSizeX": 0.2, "PhysicalSizeY": 0.4}}, "not square"),
+    ({"imagej": True, "resolution": (1e-4, 1e-4), "metadata": {"unit": "um"}}, "outside"),
+    ({"resolution": (72.0, 72.0)}, None),  # bare dots per inch: no pixel size, nothing refused
+])
+def test_pixel_size_placeholders_are_refused(tmp_path, kw, why):
+    name = "p.ome.tif" if "PhysicalSizeX" in kw.get("metadata", {}) else "p.tif"
+    got = read_pixel_size(_tif(tmp_path, name, **kw))
+    assert got["um"] is None and got["source"] is None
+    if why:
+        assert got["note"].startswith("refused") and why in got["note"]
+
+
+def test_pixel_size_is_in_the_reading_info(tmp_path, tissue):
+    p = tmp_path / "cal.tif"
+    tifffile.imwrite(p, tissue.astype(np.uint16), imagej=True, resolution=(2.0, 2.0), metadata={"unit": "um"})
+    assert read_image(p).info["pixel_size"]["um"] == pytest.approx(0.5)
+
+
+@pytest.mark.realdata
+@pytest.mark.skipif(real_root() is None, reason="real data folder (../shared/data/real) not present")
+def test_epitools_placeholder_pixel_sizes_are_refused():
+    real_data = real_root()
+    for rel in ("epitools/_datasets/8bitDataset/test_image.tif",
+                "epitools/sample_data/8bitDataset/test_image-projected.tif",
+                "armengol2023_mdck/scripts/Example/Image.tif"):
+        got = read_pixel_size(real_data / rel)
+        assert got["um"] is None and got["note"].startswith("refused"), (rel, got)

@@ -42,7 +42,8 @@ import numpy as np
 
 from cvtinfer.errors import InputError
 
-__all__ = ["ImageInput", "read_image", "detect_kind", "KINDS", "PROJECTIONS"]
+__all__ = ["ImageInput", "read_image", "read_frames", "read_pixel_size", "probe_axes", "detect_kind", "KINDS",
+           "PROJECTIONS"]
 
 KINDS = ("raw", "labels", "skeleton")
 PROJECTIONS = ("max", "mean", "none")
@@ -136,6 +137,8 @@ def read_image(
     kind: str = "auto",
     channel: int | None = None,
     project: str = "max",
+    axes: str | None = None,
+    frame: int | None = None,
 ) -> ImageInput:
     """Read a label image, junction skeleton or raw junction micrograph.
 
@@ -152,19 +155,123 @@ def read_image(
         Channel index for multi-channel images (C or RGB samples axis). ``None``: pick the
         channel with the most ridge-like (junction) signal, or the only non-empty one.
     project : {"max", "mean", "none"}, default "max"
-        How to reduce a z-stack (or any other extra plane axis) to one plane. ``"none"``
-        refuses stacks.
+        How to reduce a z-stack to one plane. ``"none"`` refuses stacks.
+    axes : str, optional
+        What the array's axes are, e.g. ``"TYX"`` or ``"ZCYX"`` (letters T, Z, C, S, Y, X),
+        for files that do not say (``.npy``, plain multi-page TIFFs) or say it wrongly; one
+        letter per axis, with or without the axes of length 1. Overrides the file's axes.
+    frame : int, optional
+        For a time-lapse (a T axis with several frames): the frame to read. A time-lapse
+        without ``frame`` is refused (see :func:`read_frames` for all of them).
 
     Returns
     -------
     ImageInput
+        ``info["pixel_size"]`` says what the file's metadata give as pixel size
+        (:func:`read_pixel_size`).
 
     Raises
     ------
     InputError
         Missing, empty, truncated or non-image file; pickled ``.npy``; uniform, 1x1 or
-        all-NaN image; bad ``channel``/``project``; ambiguous kind under ``"auto"``.
+        all-NaN image; bad ``channel``/``project``/``axes``; a stack whose extra axes the file
+        does not name; ambiguous kind under ``"auto"``.
     """
+    path, arr, axes_, info, hint = _open(path, kind=kind, project=project, channel=channel, axes=axes)
+    arr, axes_ = _frame_of(arr, axes_, info, frame=frame, path=path)
+    plane, info = _reduce(arr, axes_, info, channel=channel, project=project, path=path, kind=kind)
+    return _finish(plane, kind, path, info, hint=hint)
+
+
+def read_frames(
+    path: str | os.PathLike,
+    *,
+    kind: str = "auto",
+    channel: int | None = None,
+    project: str = "max",
+    axes: str | None = None,
+) -> list[ImageInput]:
+    """Read every frame of a time-lapse (a file with a T axis) as one :class:`ImageInput` each.
+
+    The kind and the junction channel are decided on the first frame and used for all
+    frames, so that the frames of one movie are read alike. A file without a T axis gives
+    one frame.
+
+    Parameters
+    ----------
+    path, kind, channel, project, axes
+        As in :func:`read_image`.
+
+    Returns
+    -------
+    list of ImageInput
+        In time order; ``info["frame"]`` is the frame index.
+    """
+    path, arr, axes_, info, hint = _open(path, kind=kind, project=project, channel=channel, axes=axes)
+    if "T" not in axes_ or arr.shape[axes_.index("T")] == 1:
+        arr, axes_ = _frame_of(arr, axes_, info, frame=0 if "T" in axes_ else None, path=path)
+        plane, info1 = _reduce(arr, axes_, info, channel=channel, project=project, path=path, kind=kind)
+        return [_finish(plane, kind, path, dict(info1, frame=0), hint=hint)]
+    n = arr.shape[axes_.index("T")]
+    out: list[ImageInput] = []
+    for t in range(n):
+        a, ax = _frame_of(arr, axes_, info, frame=t, path=path)
+        plane, info_t = _reduce(a, ax, info, channel=channel, project=project, path=path, kind=kind)
+        img = _finish(plane, kind, path, dict(info_t, frame=t), hint=hint)
+        if t == 0:  # later frames are read like the first
+            kind = img.kind
+            if "channel" in img.info:
+                channel = int(img.info["channel"])
+        out.append(img)
+    return out
+
+
+def probe_axes(path: str | os.PathLike, *, axes: str | None = None) -> dict:
+    """Axes and shape of a file without decoding its pixels (for TIFF and ``.npy``).
+
+    Returns
+    -------
+    dict
+        ``axes`` (singleton axes dropped, unnamed ones as ``Q``), ``shape``, ``n_frames``
+        (length of the T axis, 1 without one) and ``named`` (False when the file did not name
+        its extra axes).
+    """
+    path = Path(path)
+    path, _ = _resolve_tissue_analyzer(path)
+    shape: tuple[int, ...] | None = None
+    file_axes = None
+    try:
+        if path.suffix.lower() in _TIFF_SUFFIXES:
+            import tifffile
+
+            with tifffile.TiffFile(path) as tf:
+                series = tf.series[0]
+                shape, file_axes = tuple(series.shape), series.axes
+                if int(np.prod(shape, dtype=np.float64)) > int(np.prod(tf.pages[0].shape, dtype=np.float64)) * len(tf.pages):
+                    shape, file_axes = tuple(tf.pages[0].shape), None  # header claims pages that do not exist
+        elif path.suffix.lower() == ".npy":
+            with open(path, "rb") as fh:
+                version = np.lib.format.read_magic(fh)
+                read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                               else np.lib.format.read_array_header_2_0)
+                shape = tuple(read_header(fh)[0])
+    except Exception:  # noqa: BLE001 - unreadable headers are reported by read_image
+        shape = None
+    if shape is None or len(shape) < 2:
+        return {"axes": "YX", "shape": shape, "n_frames": 1, "named": True}
+    if axes is not None:
+        file_axes = _user_axes(axes, shape, path)
+    elif file_axes is None or len(file_axes) != len(shape):
+        file_axes = _guess_axes(shape)
+    keep = [i for i, a in enumerate(file_axes) if shape[i] > 1 or a in "YX"]
+    ax = "".join(file_axes[i] for i in keep)
+    shp = tuple(shape[i] for i in keep)
+    return {"axes": ax, "shape": shp, "n_frames": shp[ax.index("T")] if "T" in ax else 1,
+            "named": not any(a not in _NAMED for a in ax)}
+
+
+def _open(path: Any, *, kind: str, project: str, channel: Any, axes: str | None):
+    """Validate the options, read the file and name its axes (singletons dropped)."""
     if kind not in ("auto",) + KINDS:
         raise InputError(f"unknown kind {kind!r}; expected one of auto, raw, labels, skeleton", path=path)
     if project not in PROJECTIONS:
@@ -182,11 +289,207 @@ def read_image(
         )
     if path.stat().st_size == 0:
         raise InputError("file is empty (0 bytes)", path=path)
-    arr, axes, info = _load(path)
+    arr, file_axes, info = _load(path)
     if hint is None:
         hint = _name_hint(path)
-    plane, info = _reduce(arr, axes, info, channel=channel, project=project, path=path, kind=kind)
-    return _finish(plane, kind, path, info, hint=hint)
+    if arr.ndim < 2:
+        raise InputError(f"holds a {arr.ndim}-D array (shape {arr.shape}); an image needs two axes (rows, columns)",
+                         path=path)
+    if arr.size == 0:
+        raise InputError(f"holds no pixels (array shape {arr.shape})", path=path)
+    if axes is not None:
+        file_axes = _user_axes(axes, arr.shape, path)
+        info["axes_given"] = file_axes
+    arr, file_axes = _drop_singletons(arr, file_axes.upper() if len(file_axes) == arr.ndim else _guess_axes(arr.shape))
+    info["pixel_size"] = read_pixel_size(path) if path.suffix.lower() in _TIFF_SUFFIXES else _NO_PIXEL_SIZE
+    return path, arr, file_axes, info, hint
+
+
+def _drop_singletons(arr: np.ndarray, axes: str) -> tuple[np.ndarray, str]:
+    """Drop axes of length 1, but never Y or X."""
+    keep = [i for i, a in enumerate(axes) if arr.shape[i] > 1 or a in "YX"]
+    return arr.reshape([arr.shape[i] for i in keep]), "".join(axes[i] for i in keep)
+
+
+#: Axis letters cvtinfer knows what to do with (tifffile's codes): time, depth, channel,
+#: colour sample, rows, columns. Any other letter (Q, I: unnamed) must be named by the user.
+_NAMED = "TZCSYX"
+
+
+def _user_axes(axes: Any, shape: tuple[int, ...], path: Any) -> str:
+    """Check an ``--axes`` string against the array's shape (with or without its singletons)."""
+    if not isinstance(axes, str) or not axes:
+        raise InputError(f"axes must be a string such as 'TYX', got {axes!r}", path=path)
+    ax = axes.strip().upper()
+    bad = sorted(set(ax) - set(_NAMED))
+    if bad or len(set(ax)) != len(ax) or "Y" not in ax or "X" not in ax:
+        raise InputError(f"--axes {axes!r}: use each of the letters T, Z, C, S, Y, X at most once, with Y and X "
+                         "(for example TYX, ZCYX, TZYX)", path=path)
+    if len(ax) == len(shape):
+        return ax
+    non_single = [i for i, n in enumerate(shape) if n > 1]
+    if len(ax) == len(non_single):  # the user named only the axes longer than 1
+        full = ["Q"] * len(shape)
+        for letter, i in zip(ax, non_single):
+            full[i] = letter
+        return "".join(full)
+    raise InputError(f"--axes {axes!r} names {len(ax)} axes, but the array has {len(shape)} "
+                     f"(shape {tuple(int(s) for s in shape)})", path=path)
+
+
+def _frame_of(arr: np.ndarray, axes: str, info: dict, *, frame: int | None, path: Path) -> tuple[np.ndarray, str]:
+    """One time point of an array with named axes (the array itself when it has no T axis)."""
+    if "T" not in axes:
+        if frame not in (None, 0):
+            raise InputError(f"frame {frame} asked for, but the image has no time axis (axes {axes})", path=path)
+        return arr, axes
+    nt = arr.shape[axes.index("T")]
+    if frame is None:
+        raise InputError(
+            f"is a time-lapse of {nt} frames (axes {axes}, shape {arr.shape}); analyse every frame with "
+            "`cvtinfer analyze --timelapse` (cvtinfer.timelapse.analyze_movie), or pick one with frame=K",
+            path=path)
+    if not isinstance(frame, (int, np.integer)) or isinstance(frame, bool) or not -nt <= frame < nt:
+        raise InputError(f"frame {frame!r} is out of range: the time-lapse has {nt} frames (0..{nt - 1})", path=path)
+    info["time"] = f"frame {int(frame) % nt} of {nt}"
+    return np.take(arr, int(frame), axis=axes.index("T")), axes.replace("T", "")
+
+
+# ---------------------------------------------------------------------------- pixel size
+_NO_PIXEL_SIZE: dict = {"um": None, "source": None, "note": "no pixel size in the file's metadata"}
+
+#: Length units found in ImageJ headers and OME-XML, in µm.
+_UNIT_UM = {"µm": 1.0, "um": 1.0, "micron": 1.0, "microns": 1.0, "micrometer": 1.0, "micrometre": 1.0,
+            "\u03bcm": 1.0, "nm": 1e-3, "nanometer": 1e-3, "mm": 1e3, "millimeter": 1e3, "cm": 1e4,
+            "centimeter": 1e4, "m": 1e6, "meter": 1e6, "å": 1e-4, "angstrom": 1e-4, "pm": 1e-6}
+#: Plausible light-microscopy pixel sizes (µm): anything outside is a placeholder or a mistake.
+PIXEL_SIZE_RANGE_UM = (0.01, 50.0)
+
+
+def read_pixel_size(path: str | os.PathLike) -> dict:
+    """The pixel size a TIFF's metadata give, where it came from, or why it was refused.
+
+    Read from OME-XML ``PhysicalSizeX/Y`` (with their units) and from the ImageJ header's
+    ``unit`` with the TIFF ``XResolution/YResolution`` tags (pixels per unit). Refused, with the
+    reason in ``note``: non-square pixels, sources that disagree, sizes outside
+    :data:`PIXEL_SIZE_RANGE_UM`, and recognisable placeholders — an OME size of exactly 1 µm
+    (the default of many writers; EpiTools' files say 1.0 µm while their ImageJ unit is cm), an
+    ImageJ unit of ``cm``/``inch``/``pixel``, and bare TIFF resolutions (dots per inch, e.g. 72).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A TIFF file (other files have no such metadata: ``um`` is None).
+
+    Returns
+    -------
+    dict
+        ``um`` (float µm per pixel, or None), ``source`` (``"OME-XML PhysicalSizeX/Y"``,
+        ``"ImageJ resolution (unit ...)"`` or None) and ``note`` (what was found or refused).
+
+    Examples
+    --------
+    >>> import numpy as np, tifffile, tempfile, os
+    >>> p = os.path.join(tempfile.mkdtemp(), "a.tif")
+    >>> tifffile.imwrite(p, np.zeros((8, 8), np.uint8), imagej=True, resolution=(1 / 0.25, 1 / 0.25),
+    ...                  metadata={"unit": "um"})
+    >>> read_pixel_size(p)["um"], read_pixel_size(p)["source"]
+    (0.25, 'ImageJ resolution (unit um)')
+    """
+    import tifffile
+
+    try:
+        with tifffile.TiffFile(path) as tf:
+            page = tf.pages[0]
+            ome = tf.ome_metadata if tf.is_ome else None
+            ij = tf.imagej_metadata if tf.is_imagej else None
+            xres, yres = page.tags.get("XResolution"), page.tags.get("YResolution")
+            xres = _ratio(xres.value) if xres is not None else None
+            yres = _ratio(yres.value) if yres is not None else None
+    except Exception:  # noqa: BLE001 - unreadable metadata means no pixel size; read_image reports the file
+        return dict(_NO_PIXEL_SIZE)
+    found: list[tuple[float, str]] = []
+    refused: list[str] = []
+    if ome:
+        _ome_size(ome, found, refused)
+    if ij is not None:
+        _imagej_size(ij, xres, yres, found, refused)
+    if found:
+        values = [v for v, _ in found]
+        if max(values) > 1.01 * min(values):
+            pretty = "; ".join(f"{s}: {v:g} µm" for v, s in found)
+            return {"um": None, "source": None, "note": f"refused: the metadata disagree ({pretty})"}
+        v, s = found[0]
+        return {"um": v, "source": s, "note": f"{v:g} µm per pixel from {s}"}
+    if refused:
+        return {"um": None, "source": None, "note": "refused: " + "; ".join(refused)}
+    return dict(_NO_PIXEL_SIZE)
+
+
+def _ratio(v: Any) -> float | None:
+    try:
+        if isinstance(v, tuple):
+            return float(v[0]) / float(v[1]) if float(v[1]) else None
+        return float(v)
+    except (TypeError, ValueError, ZeroDivisionError):
+        return None
+
+
+def _plausible(um: float, what: str, found: list, refused: list) -> None:
+    lo, hi = PIXEL_SIZE_RANGE_UM
+    if not (np.isfinite(um) and lo <= um <= hi):
+        refused.append(f"{what} gives {um:g} µm per pixel, outside {lo:g}-{hi:g} µm (a placeholder?)")
+    else:
+        found.append((um, what))
+
+
+def _ome_size(ome: str, found: list, refused: list) -> None:
+    vals = {}
+    for ax in ("X", "Y"):
+        m = re.search(rf'PhysicalSize{ax}="([^"]+)"', ome)
+        u = re.search(rf'PhysicalSize{ax}Unit="([^"]+)"', ome)
+        if m:
+            try:
+                vals[ax] = (float(m.group(1)), u.group(1) if u else "µm")
+            except ValueError:
+                refused.append(f"OME-XML PhysicalSize{ax}={m.group(1)!r} is not a number")
+    if "X" not in vals:
+        return
+    (x, ux), (y, uy) = vals["X"], vals.get("Y", vals["X"])
+    fx, fy = _UNIT_UM.get(ux.strip().lower()), _UNIT_UM.get(uy.strip().lower())
+    if fx is None or fy is None:
+        refused.append(f"OME-XML PhysicalSize unit {ux!r} is not a length")
+        return
+    x, y = x * fx, y * fy
+    if abs(x - y) > 0.01 * max(abs(x), abs(y)):
+        refused.append(f"OME-XML pixels are not square ({x:g} x {y:g} µm)")
+    elif abs(x - 1.0) < 1e-6:
+        refused.append("OME-XML PhysicalSizeX/Y = 1 µm, the default of many writers (a placeholder)")
+    else:
+        _plausible(x, "OME-XML PhysicalSizeX/Y", found, refused)
+
+
+def _imagej_size(ij: dict, xres: float | None, yres: float | None, found: list, refused: list) -> None:
+    unit = str(ij.get("unit", "")).strip()
+    if not unit:
+        return
+    key = unit.lower().replace("\\u00b5", "µ")
+    if key in ("cm", "inch", "pixel", "pixels", "px", ""):
+        refused.append(f"ImageJ unit {unit!r} (what ImageJ writes for an uncalibrated image, not a micrograph's scale)")
+        return
+    factor = _UNIT_UM.get(key)
+    if factor is None:
+        refused.append(f"ImageJ unit {unit!r} is not a length")
+        return
+    if not xres or xres <= 0:
+        refused.append(f"ImageJ unit {unit!r} but no X resolution")
+        return
+    x = factor / xres
+    y = factor / yres if yres and yres > 0 else x
+    if abs(x - y) > 0.01 * max(x, y):
+        refused.append(f"ImageJ pixels are not square ({x:g} x {y:g} µm)")
+        return
+    _plausible(x, f"ImageJ resolution (unit {unit})", found, refused)
 
 
 # ---------------------------------------------------------------------------- file layout
@@ -375,31 +678,31 @@ def _read_pages(tf: Any, path: Path) -> tuple[np.ndarray, str]:
 
 
 def _guess_axes(shape: tuple[int, ...]) -> str:
-    if len(shape) == 2:
-        return "YX"
-    if len(shape) == 3:
-        return "YXS" if shape[-1] in (3, 4) and shape[0] > 4 else "ZYX"
-    if len(shape) == 4:
-        return "ZYXS" if shape[-1] in (3, 4) else "ZCYX"
+    """Axes of an array whose file does not name them: rows and columns last (after RGB(A)
+    samples), every other axis unnamed (``Q``), so that it is never taken for z or time."""
+    if len(shape) < 2:
+        return "Q" * len(shape)
+    if len(shape) >= 3 and shape[-1] in (3, 4) and shape[-3] > 4:
+        return "Q" * (len(shape) - 3) + "YXS"
     return "Q" * (len(shape) - 2) + "YX"
 
 
 # ---------------------------------------------------------------------------- to one plane
 def _reduce(arr: np.ndarray, axes: str, info: dict, *, channel: int | None, project: str, path: Path,
             kind: str) -> tuple[np.ndarray, dict]:
-    """Reduce an (..., Y, X[, S]) array with named axes to one (Y, X) plane."""
+    """Reduce an (..., Y, X[, S]) array with named axes (no T, no singletons) to one (Y, X) plane."""
     info = dict(info)
     axes = axes.upper()
-    if arr.size == 0:
-        raise InputError(f"holds no pixels (array shape {arr.shape})", path=path)
-    if len(axes) != arr.ndim:  # metadata that disagrees with the data (a corrupt header)
-        axes = _guess_axes(arr.shape)
     if "Y" not in axes or "X" not in axes:
         raise InputError(f"cannot find the image plane in axes {axes!r} (shape {arr.shape})", path=path)
-    # Drop singleton axes, but never Y or X.
-    keep = [i for i, a in enumerate(axes) if arr.shape[i] > 1 or a in "YX"]
-    arr = arr.reshape([arr.shape[i] for i in keep])
-    axes = "".join(axes[i] for i in keep)
+    unnamed = [a for a in axes if a not in _NAMED]
+    if unnamed:
+        n_planes = int(np.prod([arr.shape[i] for i, a in enumerate(axes) if a not in "YXS"]))
+        example = "ZYX" if len(axes) == 3 else "ZCYX"
+        raise InputError(
+            f"is a stack of {n_planes} planes whose axes the file does not name (axes {axes}, shape {arr.shape}); "
+            f"say what they are with --axes (e.g. --axes {example} for a z-stack{', TYX for a time-lapse' if len(axes) == 3 else ''})",
+            path=path)
     if arr.shape[axes.index("Y")] < 2 or arr.shape[axes.index("X")] < 2:
         shp = (arr.shape[axes.index("Y")], arr.shape[axes.index("X")])
         raise InputError(f"image is {shp[0]}x{shp[1]} pixels; at least 2x2 (in practice many cells) are needed",
@@ -414,12 +717,6 @@ def _reduce(arr: np.ndarray, axes: str, info: dict, *, channel: int | None, proj
     if "S" in axes:
         arr = arr.mean(axis=axes.index("S"))
         axes = axes.replace("S", "")
-    # Time: use the first frame (a time-lapse is not a z-stack).
-    if "T" in axes:
-        nt = arr.shape[axes.index("T")]
-        arr = np.take(arr, 0, axis=axes.index("T"))
-        axes = axes.replace("T", "")
-        info["time"] = f"first of {nt} frames"
     extra = [a for a in axes if a not in "YX"]
     if extra:
         n_planes = int(np.prod([arr.shape[axes.index(a)] for a in extra]))
@@ -535,6 +832,10 @@ def _finish(plane: np.ndarray, kind: str, path: Path | None, info: dict, hint: s
             fill = float(np.median(plane[finite]))
             plane = np.where(finite, plane, fill)
             info["non_finite_pixels"] = f"{n_bad} NaN/inf pixels replaced by the median {fill:g}"
+    if plane.dtype.kind == "u" and plane.dtype.itemsize == 8 and int(plane.max()) > np.iinfo(np.int64).max:
+        # label IDs beyond int64 (uint64 near 2**64) are names, not intensities: number them by rank
+        plane, note = _renumber(plane)
+        info["conversion"] = note
     lo, hi = plane.min(), plane.max()
     if lo == hi:
         raise InputError(f"image is uniform (every pixel is {lo.item()!r}); it shows no junctions or cells",
@@ -670,6 +971,9 @@ def _convert(plane: np.ndarray, kind: str, where: Any) -> tuple[np.ndarray, str 
                 raise InputError("--kind labels needs integer pixel values, got fractional floats", path=where)
         if plane.min() < 0:
             raise InputError(f"label values must be >= 0, got minimum {plane.min().item()!r}", path=where)
+        if plane.dtype.kind == "f" and float(plane.max()) > 2.0**53:
+            # integral floats beyond 2**53 are not exact integers: number them by rank
+            return _renumber(plane)
         return np.ascontiguousarray(plane, dtype=np.int64), None
     # skeleton
     values = np.unique(plane)
@@ -682,3 +986,11 @@ def _convert(plane: np.ndarray, kind: str, where: Any) -> tuple[np.ndarray, str 
 
     t = threshold_otsu(plane.astype(np.float64))
     return np.ascontiguousarray(plane > t), f"{values.size} grey levels thresholded at {t:g} (Otsu)"
+
+
+def _renumber(plane: np.ndarray) -> tuple[np.ndarray, str]:
+    """Label values numbered 1..K in their order (0 stays 0), as int64."""
+    values, inverse = np.unique(plane, return_inverse=True)
+    out = inverse.reshape(plane.shape).astype(np.int64) + (0 if values[0] == 0 else 1)
+    return np.ascontiguousarray(out), (f"{values.size} label values up to {values[-1].item()!r} (beyond int64) numbered "
+                                       "1..K in their order")
