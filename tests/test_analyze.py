@@ -129,7 +129,8 @@ def test_save_writes_every_file_with_the_documented_columns(files, tmp_path):
     doc = json.loads(written["json"].read_text())
     assert doc["kind"] == "labels" and doc["observables"]["n_cells"] == res.observables["n_cells"]
     cells = pd.read_csv(written["cells"])
-    assert list(cells.columns[: len(CELL_COLUMNS)]) == CELL_COLUMNS
+    # the CSV has DESIGN.md's order, with the input's label IDs second
+    assert list(cells.columns[: len(CELL_COLUMNS) + 1]) == ["cell", "label"] + CELL_COLUMNS[1:]
     net = load_network(written["network"])
     np.testing.assert_array_equal(net.vertices, res.network.vertices)
     np.testing.assert_array_equal(net.border, res.network.border)

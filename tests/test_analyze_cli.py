@@ -59,7 +59,7 @@ def test_single_file_writes_outputs_and_says_which_kind(inputs, tmp_path):
     names = files_in(tmp_path / "out")
     assert names == sorted(
         ["a_labels.json", "a_labels_cells.csv", "a_labels_vertices.csv", "a_labels_edges.csv",
-         "a_labels_network.npz", "a_labels_overlay.png"]
+         "a_labels_network.npz", "a_labels_labels.tif", "a_labels_overlay.png"]
     )
     doc = json.loads((tmp_path / "out" / "a_labels.json").read_text())
     assert doc["kind"] == "labels" and doc["inference"] is None
