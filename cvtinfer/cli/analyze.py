@@ -13,7 +13,10 @@ __all__ = ["register", "expand_inputs"]
 
 #: File suffixes picked up when a folder is given.
 IMAGE_SUFFIXES = (".tif", ".tiff", ".png", ".jpg", ".jpeg", ".bmp", ".npy", ".npz")
-_OUTPUT_ENDINGS = ("_overlay.png", "_network.npz", "_cells.csv", "_vertices.csv", "_edges.csv")
+_OUTPUT_ENDINGS = ("_overlay.png", "_network.npz", "_cells.csv", "_vertices.csv", "_edges.csv", "_rois.zip",
+                   "_map.png", "_frames.csv", "_tracks.csv", "_events.csv", "_timelapse.png")
+#: Output endings that a user's own file may also have: skipped only beside their ``<stem>.json``.
+_OUTPUT_IF_JSON = ("_labels.tif",)
 _TA_NAMES = ("handCorrection.tif", "handCorrection.tiff", "handCorrection.png")
 
 
@@ -37,6 +40,7 @@ def expand_inputs(items: List[str]) -> List[Path]:
                     and not f.name.startswith(".")
                     and f.suffix.lower() in IMAGE_SUFFIXES
                     and not f.name.endswith(_OUTPUT_ENDINGS)
+                    and not _is_our_output(f)
                 ):
                     out.append(f)
         elif not p.exists() and any(ch in item for ch in "*?["):
@@ -51,6 +55,13 @@ def expand_inputs(items: List[str]) -> List[Path]:
             seen.add(key)
             unique.append(f)
     return unique
+
+
+def _is_our_output(f: Path) -> bool:
+    for end in _OUTPUT_IF_JSON:
+        if f.name.endswith(end) and f.with_name(f.name[: -len(end)] + ".json").is_file():
+            return True
+    return False
 
 
 def _stems(files: List[Path]) -> List[str]:
@@ -76,6 +87,13 @@ def _fmt(v, nd=3) -> str:
     return f"{v:.{nd}f}" if v == v and abs(v) != float("inf") else "–"
 
 
+def _common_stem(files: List[Path]) -> str:
+    """Output stem of a movie given as one file per frame: the frames' common name."""
+    names = [f.stem for f in files]
+    prefix = os.path.commonprefix(names).rstrip("_-. 0123456789")
+    return prefix or "timelapse"
+
+
 def register(app: typer.Typer) -> None:
     """Add the ``analyze`` command to ``app``."""
 
@@ -88,36 +106,62 @@ def register(app: typer.Typer) -> None:
         out: Optional[Path] = typer.Option(None, "--out", help="Folder for the output files (none written without it)."),
         channel: Optional[int] = typer.Option(None, "--channel", help="Junction channel of multi-channel images."),
         project: str = typer.Option("max", "--project", help="z-stack projection: max | mean | none."),
-        pixel_size: Optional[float] = typer.Option(None, "--pixel-size", help="µm per pixel."),
+        axes: Optional[str] = typer.Option(
+            None, "--axes", help="Axes of stacks whose files do not name them, e.g. TYX (time-lapse) or ZCYX."),
+        timelapse: bool = typer.Option(
+            False, "--timelapse", help="Analyse every frame, track cells, count T1s; several files are frames in order."),
+        pixel_size: Optional[float] = typer.Option(
+            None, "--pixel-size", help="µm per pixel (default: from the file's OME/ImageJ metadata, if credible)."),
         cell_diameter: Optional[float] = typer.Option(None, "--cell-diameter", help="Typical cell diameter in pixels."),
         reference_area: Optional[float] = typer.Option(
-            None, "--reference-area", help="Mean unstretched cell area in µm² (needs --pixel-size)."
+            None, "--reference-area", help="Mean unstretched cell area in µm² (needs a pixel size)."
         ),
         no_infer: bool = typer.Option(False, "--no-infer", help="Measure only; no inference."),
         no_plot: bool = typer.Option(False, "--no-plot", help="Do not write the overlay PNG."),
+        rois: bool = typer.Option(False, "--rois", help="Also write an ImageJ ROI set (<stem>_rois.zip; cvtinfer[fiji])."),
+        workers: int = typer.Option(1, "--workers", help="Local worker processes for a batch."),
+        scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (tcp://host:port)."),
+        resume: bool = typer.Option(False, "--resume", help="Skip images whose complete output set is already in --out."),
     ) -> None:
         """Segment junction images, measure their networks and infer stretch and phase.
 
         Writes <stem>.json, <stem>_cells.csv, <stem>_vertices.csv, <stem>_edges.csv,
-        <stem>_network.npz and <stem>_overlay.png per image into --out. Exit status 2 if
-        any input failed (the others are still analysed).
+        <stem>_network.npz, <stem>_labels.tif and <stem>_overlay.png per image into --out,
+        as one set (never a mix of two runs). A file with a time axis is analysed frame by
+        frame (time-lapse mode). Exit status 2 if any input failed (the others are still analysed).
         """
+        import sys
+
         from rich.console import Console
 
+        from cvtinfer.batch import AnalyzeOptions, run_tasks
         from cvtinfer.cli._common import fail
         from cvtinfer.errors import CvtinferError
 
-        import sys
-
-        # Piped output (logs, CliRunner) gets wide tables rather than folded file names.
         err = Console(stderr=True, highlight=False, soft_wrap=True)
-        con = Console(highlight=False, soft_wrap=True, width=None if sys.stdout.isatty() else 160)
+        # the batch table is made to fit 80 columns; piped output (logs, CliRunner) gets 80 for it,
+        # and wide lines for the single-image tables (whose reasons should not fold)
+        con = Console(highlight=False, width=None if sys.stdout.isatty() else 80)
+        wide = Console(highlight=False, soft_wrap=True, width=None if sys.stdout.isatty() else 160)
         if kind not in ("auto", "raw", "labels", "skeleton", "network"):
             fail(f"--kind must be one of auto, raw, labels, skeleton, network; got {kind!r}")
         if project not in ("max", "mean", "none"):
             fail(f"--project must be one of max, mean, none; got {project!r}")
-        if reference_area is not None and pixel_size is None:
-            fail("--reference-area is in µm² and needs --pixel-size (µm per pixel) to compare with the image")
+        if workers < 1:
+            fail(f"--workers must be at least 1, got {workers}")
+        if resume and out is None:
+            fail("--resume needs --out (the folder whose complete output sets are skipped)")
+        for name, value in (("--pixel-size", pixel_size), ("--cell-diameter", cell_diameter),
+                            ("--reference-area", reference_area)):
+            if value is not None and not (value > 0 and value != float("inf")):
+                fail(f"{name} must be a positive number, got {value}")
+        if axes is not None:
+            from cvtinfer.io.images import _user_axes
+
+            try:  # the letters only; the shape is checked per file
+                _user_axes(axes, (2,) * len(axes.strip()), "--axes")
+            except CvtinferError as exc:
+                fail(exc.message)
         files = expand_inputs(inputs)
         if not files:
             fail(f"no image files in {', '.join(inputs)}")
@@ -138,103 +182,199 @@ def register(app: typer.Typer) -> None:
             except (FileNotFoundError, PermissionError) as exc:
                 fail(f"{exc.filename}: {exc.strerror}")
 
-        from cvtinfer.pipeline import analyze
+        opts = AnalyzeOptions(kind=kind, scene=scene, library=library, channel=channel, project=project, axes=axes,
+                              pixel_size=pixel_size, cell_diameter=cell_diameter, reference_area=reference_area,
+                              infer=not no_infer, plot=not no_plot, rois=rois, timelapse=timelapse)
+        if timelapse and len(files) > 1:  # one movie, one file per frame
+            tasks = [{"path": [os.fspath(f) for f in files], "stem": _common_stem(files), "out": out, "resume": resume}]
+            shown = [f"{files[0].name} … ({len(files)} frames)"]
+        else:
+            stems = _stems(files)
+            tasks = [{"path": os.fspath(f), "stem": s, "out": None if out is None else os.fspath(out),
+                      "resume": resume} for f, s in zip(files, stems)]
+            unique_names = len({f.name for f in files}) == len(files)
+            shown = [f.name if unique_names else os.fspath(f) for f in files]
+        if out is not None:
+            from cvtinfer.io.outputset import recover
 
-        stems = _stems(files)
-        rows, failures, results = [], 0, []
-        single = len(files) == 1
+            fixed = recover(out)  # finish what a killed run left half-committed
+            if fixed["completed"]:
+                err.print(f"{out}: finished {len(fixed['completed'])} output set(s) a killed run left half-written",
+                          markup=False)
 
-        def run_one(path: Path, stem: str):
-            res = analyze(
-                path, kind=kind, channel=channel, project=project, pixel_size=pixel_size,
-                cell_diameter=cell_diameter, reference_area=reference_area, library=lib, infer=lib is not None,
-            )
-            written = res.save(out, stem=stem, plot=not no_plot) if out is not None else {}
-            return res, written
+        summaries: dict[int, dict] = {}
+        failures = 0
 
-        def one_line_error(path: Path, exc: BaseException) -> str:
-            if isinstance(exc, CvtinferError):
-                msg = str(exc)
-                return msg if msg.startswith(os.fspath(path)) else f"{path}: {msg}"
-            if isinstance(exc, OSError):
-                return f"{exc.filename or path}: {exc.strerror or exc}"
-            return f"{path}: unexpected {type(exc).__name__}: {exc} (please report this)"
-
-        names = {id(f): (f.name if len({g.name for g in files}) == len(files) else os.fspath(f)) for f in files}
-
-        def process(path: Path, stem: str) -> None:
+        def report(s: dict) -> None:
             nonlocal failures
-            try:
-                res, written = run_one(path, stem)
-            except KeyboardInterrupt:
-                raise
-            except Exception as exc:  # noqa: BLE001 - a batch goes on past any bad file
-                if os.environ.get("CVTINFER_DEBUG"):
-                    raise
+            if s["status"] == "failed":
                 failures += 1
-                err.print(f"error: {one_line_error(path, exc)}", markup=False)
-                rows.append((names[id(path)], "", "", "", "", "", "", "", "failed"))
-                return
-            results.append((res, written))
-            obs, inf = res.observables, res.inference or {}
-            msg = f"{path}: kind {res.kind}" + (f" ({res.kind_reason})" if res.kind_reason else "")
-            err.print(msg, markup=False)
-            e = (inf.get("e") or {}).get("value") if inf else None
-            rows.append((
-                names[id(path)], res.kind, str(obs.get("n_cells", "")), _fmt(obs.get("mean_p")), _fmt(obs.get("p6")),
-                _fmt(obs.get("delta_cvt"), 4), _fmt(e, 2), str(inf.get("phase", "–")) if inf else "–", "ok",
-            ))
+                err.print(f"error: {s['error']}", markup=False)
+            elif s["status"] == "skipped":
+                err.print(f"{s['path']}: skipped ({s['note']})", markup=False)
+            else:
+                msg = f"{s['path']}: kind {s['kind']}" + (f" ({s['kind_reason']})" if s.get("kind_reason") else "")
+                err.print(msg, markup=False)
+                if s.get("pixel_size_note") and (pixel_size is None):
+                    err.print(f"  pixel size: {s['pixel_size_note']}", markup=False)
 
         def run_all() -> None:
-            if single:
-                process(files[0], stems[0])
+            from cvtinfer.batch import analyze_task
+
+            if len(tasks) == 1:
+                s = analyze_task(tasks[0], opts, library=lib, keep_result=True)
+                summaries[0] = s
+                report(s)
                 return
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
+            by_stem = {t["stem"]: i for i, t in enumerate(tasks)}
             with Progress(
                 TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
                 TimeRemainingColumn(), console=err, transient=True,
             ) as bar:
-                task = bar.add_task("analysing", total=len(files))
-                for f, s in zip(files, stems):
-                    bar.update(task, description=f"analysing {f.name}")
-                    process(f, s)
+                task = bar.add_task(f"analysing ({workers if scheduler is None else 'dask'} worker"
+                                    f"{'s' if workers > 1 or scheduler else ''})", total=len(tasks))
+                for s in run_tasks(tasks, opts, workers=workers, scheduler=scheduler, library=lib):
+                    summaries[by_stem[s["stem"]]] = s
+                    report(s)
                     bar.advance(task)
 
         try:
             run_all()
         except KeyboardInterrupt:
-            err.print(f"interrupted after {len(results)} of {len(files)} inputs", markup=False)
+            done = sum(1 for s in summaries.values() if s["status"] != "failed")
+            err.print(f"interrupted after {done} of {len(tasks)} inputs"
+                      + ("; rerun the same command with --resume to skip the images already done" if out else ""),
+                      markup=False)
             raise typer.Exit(130) from None
+        except CvtinferError as exc:  # the batch as a whole cannot run (e.g. no Dask scheduler)
+            fail(str(exc))
 
-        if single and failures:
-            raise typer.Exit(2)
-        if single:
-            _print_single(con, *results[0])
+        if len(tasks) == 1:
+            s = summaries[0]
+            if s["status"] == "failed":
+                raise typer.Exit(2)
+            if s["status"] == "ok":
+                if "result" in s and hasattr(s["result"], "observables"):
+                    _print_single(wide, s["result"], s["written"], s)
+                else:
+                    _print_summary(con, [(shown[0], s)])
         else:
-            _print_summary(con, rows)
+            _print_summary(con, [(shown[i], summaries[i]) for i in range(len(tasks))])
+        n_ok = sum(1 for s in summaries.values() if s["status"] == "ok")
+        n_skip = sum(1 for s in summaries.values() if s["status"] == "skipped")
         if out is None:
             err.print("no --out given: nothing written", markup=False)
         else:
-            err.print(f"results in {out}/ ({len(results)} of {len(files)} inputs)", markup=False)
+            extra = f", {n_skip} already done" if n_skip else ""
+            err.print(f"results in {out}/ ({n_ok} of {len(tasks)} inputs{extra})", markup=False)
         if failures:
-            err.print(f"{failures} of {len(files)} inputs failed", markup=False)
+            err.print(f"{failures} of {len(tasks)} inputs failed", markup=False)
             raise typer.Exit(2)
 
 
-def _print_summary(con, rows) -> None:
+#: Width of the file column of the batch table (longer names are shortened in the middle).
+FILE_WIDTH = 14
+#: Marks of the batch table's ``check`` column, explained under the table.
+CHECK_LEGEND = {
+    "OOD": "out of distribution: unlike every library tissue, do not trust the inference",
+    "model": "the model cannot back its answer (adequacy check failed, or not confident)",
+    "seg": "the segmentation is not a plausible epithelium",
+    "?": "not identified: the image does not determine this quantity",
+    "done": "skipped: a complete output set made with these options is already there (--resume)",
+}
+
+
+def short_name(name: str, width: int = FILE_WIDTH) -> str:
+    """``name`` cut in the middle to ``width`` characters (the end, with the suffix, is kept)."""
+    if len(name) <= width:
+        return name
+    tail = width // 2
+    return name[: width - 1 - tail] + "…" + name[-tail:]
+
+
+def _interval(q, nd: int = 2, strip: bool = False) -> str:
+    """``value low–high`` of a ``{value, low, high}`` dict (``strip``: bounds without the leading 0)."""
+    if not isinstance(q, dict):
+        return "–"
+
+    def f(v):
+        t = _fmt(v, nd)
+        return t[1:] if strip and t.startswith("0.") else t
+
+    return f"{_fmt(q.get('value'), nd)} {f(q.get('low'))}–{f(q.get('high'))}"
+
+
+def check_marks(s: dict) -> list[str]:
+    """The verdicts of one summary that the batch table shows (keys of :data:`CHECK_LEGEND`)."""
+    marks = []
+    inf = s.get("inference") or {}
+    if inf and inf.get("in_distribution") is False:
+        marks.append("OOD")
+    adequacy = inf.get("adequacy") if isinstance(inf.get("adequacy"), dict) else None
+    if (adequacy is not None and adequacy.get("ok") is False) or inf.get("confident") is False:
+        marks.append("model")
+    quality = s.get("quality") if isinstance(s.get("quality"), dict) else None
+    if quality is not None and quality.get("plausible") is False:
+        marks.append("seg")
+    if s.get("status") == "skipped":
+        marks.append("done")
+    return marks
+
+
+def summary_row(name: str, s: dict) -> tuple[list[str], str | None]:
+    """The cells of one batch-table row, and its style (red: out of distribution or failed)."""
+    if s.get("status") == "failed":
+        return [short_name(name), "", "", "", "", "", "failed"], "bold red"
+    inf = s.get("inference") or {}
+    ident = inf.get("identifiable") if isinstance(inf.get("identifiable"), dict) else {}
+
+    def mark(key, text):
+        return text + ("?" if ident.get(key) is False and text != "–" else "")
+
+    marks = check_marks(s)
+    check = " ".join(marks) if marks else "ok"
+    if len(check) > 9:
+        check = "+".join(m[0].upper() for m in marks)
+    cells = s.get("n_cells")
+    row = [
+        short_name(name),
+        "–" if cells is None else str(int(cells)),
+        _fmt(s.get("mean_p"), 3),
+        mark("e", _interval(inf.get("e"), strip=True)) if inf else "–",
+        mark("p0_eff", _interval(inf.get("p0_eff"))) if inf else "–",
+        mark("phase", str(inf.get("phase", "–"))) if inf else "–",
+        check,
+    ]
+    style = "bold red" if "OOD" in marks else ("yellow" if set(marks) - {"done"} else None)
+    return row, style
+
+
+def _print_summary(con, named_summaries) -> None:
+    """The batch table: one row per input, at most 80 columns wide, and a legend of the marks used."""
+    from rich import box
     from rich.table import Table
 
-    t = Table(title="cvtinfer analyze", title_justify="left")
-    for name, just in (("file", "left"), ("kind", "left"), ("cells", "right"), ("⟨p⟩", "right"), ("P(6)", "right"),
-                       ("Δ_CVT", "right"), ("e", "right"), ("phase", "left"), ("status", "left")):
-        t.add_column(name, justify=just, overflow="fold")
-    for r in rows:
-        t.add_row(*r, style="red" if r[-1] != "ok" else None)
+    t = Table(title="cvtinfer analyze", title_justify="left", box=box.SIMPLE_HEAD, pad_edge=False,
+              padding=(0, 1), show_edge=False)
+    for name, just in (("file", "left"), ("cells", "right"), ("⟨p⟩", "right"), ("e (90 %)", "left"),
+                       ("p0_eff (90 %)", "left"), ("phase", "left"), ("check", "left")):
+        t.add_column(name, justify=just, no_wrap=True, overflow="ellipsis")
+    used: set[str] = set()
+    for name, s in named_summaries:
+        row, style = summary_row(name, s)
+        t.add_row(*row, style=style)
+        used.update(check_marks(s))
+        if any("?" in c for c in row[3:6]):
+            used.add("?")
     con.print(t)
+    for key in CHECK_LEGEND:
+        if key in used:
+            con.print(f"  {key}: {CHECK_LEGEND[key]}", markup=False, highlight=False)
 
 
-def _print_single(con, res, written) -> None:
+def _print_single(con, res, written, summary) -> None:
     from rich.table import Table
 
     obs = res.observables
@@ -245,8 +385,14 @@ def _print_single(con, res, written) -> None:
                            ("p6", "P(6)", 4), ("delta_cvt", "Δ_CVT", 5), ("eq", "E_q", 5)):
         if key in obs:
             t.add_row(label, str(int(obs[key])) if nd == 0 and obs[key] is not None else _fmt(obs[key], nd))
-    t.add_row("cells left out (border)", str(int(res.network.border.sum())))
+    if summary.get("n_left_out") is not None:
+        # the overlay's "left out" count: segmented cells that are not in the statistics
+        t.add_row("cells left out (border, degenerate)", str(summary["n_left_out"]))
     con.print(t)
+    quality = summary.get("quality")
+    if isinstance(quality, dict) and quality.get("plausible") is False:
+        con.print("segmentation: NOT a plausible epithelium (" + "; ".join(map(str, quality.get("reasons", []))) + ")",
+                  markup=False, style="bold red")
     inf = res.inference
     if inf:
         ident = inf.get("identifiable") if isinstance(inf.get("identifiable"), dict) else {}
@@ -269,6 +415,11 @@ def _print_single(con, res, written) -> None:
         ind = inf.get("in_distribution")
         if ind is not None:
             ti.add_row("in distribution", "yes" if ind else "NO", str(inf.get("why_out_of_distribution") or ""), "")
+        adequacy = inf.get("adequacy")
+        if isinstance(adequacy, dict):
+            ti.add_row("model adequate", "yes" if adequacy.get("ok") else "NO", str(adequacy.get("verdict") or ""), "")
+        if inf.get("confident") is not None:
+            ti.add_row("confident", "yes" if inf["confident"] else "NO", "", "")
         con.print(ti)
         if ident.get("note"):
             con.print(f"note: {ident['note']}", markup=False)

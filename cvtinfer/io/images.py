@@ -29,6 +29,7 @@ Examples
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import re
@@ -58,6 +59,18 @@ _TA_NAMES = ("handCorrection.tif", "handCorrection.tiff", "handCorrection.png")
 MAX_PIXELS = 8192 * 8192
 #: Largest decoded file content (all planes and channels) read into memory, in bytes.
 MAX_FILE_BYTES = 4 << 30
+
+
+@contextlib.contextmanager
+def _quiet_tifffile():
+    """tifffile logs (rather than raises) about damaged headers; cvtinfer reports them itself."""
+    log = logging.getLogger("tifffile")
+    level = log.level
+    log.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        log.setLevel(level)
 
 
 def _check_size(shape: tuple[int, ...], itemsize: int, path: Any, *, planes_shape: tuple[int, ...] | None = None,
@@ -244,7 +257,7 @@ def probe_axes(path: str | os.PathLike, *, axes: str | None = None) -> dict:
         if path.suffix.lower() in _TIFF_SUFFIXES:
             import tifffile
 
-            with tifffile.TiffFile(path) as tf:
+            with _quiet_tifffile(), tifffile.TiffFile(path) as tf:
                 series = tf.series[0]
                 shape, file_axes = tuple(series.shape), series.axes
                 if int(np.prod(shape, dtype=np.float64)) > int(np.prod(tf.pages[0].shape, dtype=np.float64)) * len(tf.pages):
@@ -399,7 +412,7 @@ def read_pixel_size(path: str | os.PathLike) -> dict:
     import tifffile
 
     try:
-        with tifffile.TiffFile(path) as tf:
+        with _quiet_tifffile(), tifffile.TiffFile(path) as tf:
             page = tf.pages[0]
             ome = tf.ome_metadata if tf.is_ome else None
             ij = tf.imagej_metadata if tf.is_imagej else None
