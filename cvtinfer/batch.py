@@ -131,7 +131,10 @@ def analyze_task(task: Mapping[str, Any], opts: AnalyzeOptions, *, library: Any 
     from cvtinfer.errors import InputError
     from cvtinfer.io.images import probe_axes
 
-    path, stem, out = os.fspath(task["path"]), str(task["stem"]), task.get("out")
+    source = task["path"]
+    frame_files = [os.fspath(p) for p in source] if isinstance(source, (list, tuple)) else None
+    path = frame_files[0] if frame_files else os.fspath(source)
+    stem, out = str(task["stem"]), task.get("out")
     base = {"path": path, "stem": stem, "status": "failed", "written": {}}
     try:
         if out is not None and task.get("resume"):
@@ -151,12 +154,12 @@ def analyze_task(task: Mapping[str, Any], opts: AnalyzeOptions, *, library: Any 
         lib = None
         if opts.infer:
             lib = library if library is not None else _library(opts)
-        probe = probe_axes(path, axes=opts.axes)
+        probe = probe_axes(path, axes=opts.axes) if frame_files is None else {"n_frames": len(frame_files)}
         if opts.timelapse or probe["n_frames"] > 1:
             from cvtinfer.timelapse import analyze_movie
             from cvtinfer.timelapse.output import save_movie
 
-            movie = analyze_movie(path, opts=opts, library=lib, pixel_size=pixel_size)
+            movie = analyze_movie(frame_files or path, opts=opts, library=lib, pixel_size=pixel_size)
             written = save_movie(movie, out, stem=stem, params=opts.params(), plot=opts.plot) if out else {}
             summary = {**base, **movie.summary(), "status": "ok", "written": {k: os.fspath(v) for k, v in written.items()},
                        "pixel_size_note": px_note}

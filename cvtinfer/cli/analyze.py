@@ -258,6 +258,8 @@ def register(app: typer.Typer) -> None:
             if s["status"] == "ok":
                 if "result" in s and hasattr(s["result"], "observables"):
                     _print_single(wide, s["result"], s["written"], s)
+                elif "result" in s and hasattr(s["result"], "frames"):
+                    _print_movie(con, s["result"], s["written"])
                 else:
                     _print_summary(con, [(shown[0], s)])
         else:
@@ -423,5 +425,38 @@ def _print_single(con, res, written, summary) -> None:
         con.print(ti)
         if ident.get("note"):
             con.print(f"note: {ident['note']}", markup=False)
+    for k, p in written.items():
+        con.print(f"wrote {p}", markup=False, highlight=False)
+
+
+def _print_movie(con, movie, written) -> None:
+    """The per-frame table of a time-lapse: observables, inference, T1s and divisions."""
+    import math
+
+    from rich import box
+    from rich.table import Table
+
+    f = movie.frames
+    t = Table(title=f"{movie.input}: time-lapse, {movie.n_frames} frames ({movie.results[0].kind})",
+              title_justify="left", box=box.SIMPLE_HEAD, pad_edge=False, show_edge=False)
+    inferred = "e" in f
+    cols = ["frame", "cells", "⟨p⟩", "P(6)"] + (["e (90 %)", "p0_eff", "phase"] if inferred else []) + [
+        "T1s", "T1/cell", "div."]
+    for c in cols:
+        t.add_column(c, justify="left" if c in ("e (90 %)", "phase") else "right", no_wrap=True)
+    for _, r in f.iterrows():
+        row = [str(int(r["frame"])), str(int(r["n_cells"])), _fmt(r["mean_p"], 3), _fmt(r["p6"], 3)]
+        if inferred:
+            row += [_interval({"value": r["e"], "low": r["e_low"], "high": r["e_high"]}, strip=True),
+                    _fmt(r["p0_eff"], 2), str(r["phase"]) + ("" if r.get("in_distribution", True) else " OOD")]
+        rate = r["t1_rate"]
+        row += [str(int(r["n_t1"])), "–" if rate is None or math.isnan(rate) else f"{rate:.3f}", str(int(r["n_divisions"]))]
+        t.add_row(*row, style="bold red" if inferred and r.get("in_distribution") is False else None)
+    con.print(t)
+    summ = movie.summary()
+    rate = summ["t1_rate"]
+    con.print(f"{summ['n_t1']} T1s (neighbour exchanges of complete tracked cells) over {movie.n_frames} frames, "
+              f"{'–' if rate is None else f'{rate:.4f}'} per cell per frame; {summ['n_divisions']} divisions",
+              markup=False, highlight=False)
     for k, p in written.items():
         con.print(f"wrote {p}", markup=False, highlight=False)
