@@ -177,7 +177,8 @@ def analyze_task(task: Mapping[str, Any], opts: AnalyzeOptions, *, library: Any 
         if out is not None:
             from cvtinfer.io.results import save_analysis
 
-            written = save_analysis(res, out, stem=stem, plot=opts.plot, rois=opts.rois, params=opts.params())
+            written = save_analysis(res, out, stem=stem, plot=opts.plot, rois=opts.rois, params=opts.params(),
+                                    library=lib)
         summary = {**base, **summarize(res), "status": "ok", "pixel_size_note": px_note,
                    "written": {k: os.fspath(v) for k, v in written.items()}}
         if keep_result:

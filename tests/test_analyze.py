@@ -165,7 +165,9 @@ def test_a_failed_save_leaves_nothing_behind(files, tmp_path, monkeypatch):
     def boom(*a, **k):
         raise RuntimeError("disk full")
 
-    monkeypatch.setattr(AnalysisResult, "plot", boom)
+    import cvtinfer.plots.overlay
+
+    monkeypatch.setattr(cvtinfer.plots.overlay, "overlay_for_result", boom)  # what save draws with
     with pytest.raises(RuntimeError, match="disk full"):
         res.save(out)
     after = {p.name: p.read_bytes() for p in out.iterdir()}

@@ -17,6 +17,7 @@ Files, for an input with stem ``<stem>``:
 ``<stem>_labels.tif``   ImageJ-compatible label image; pixel values = the ``label`` column
 ``<stem>_rois.zip``     optional (``rois=True``, needs ``roifile``): ImageJ ROI set of the polygons
 ``<stem>_overlay.png``  the overlay figure (:mod:`cvtinfer.plots.overlay`)
+``<stem>_map.png``      with a library: the tissue on the library's map (``library_map_figure``)
 ======================  ==========================================================================
 """
 
@@ -44,7 +45,7 @@ OUTPUT_SUFFIXES = {
     "overlay": "_overlay.png",
 }
 #: Files written only when asked for (``rois=True``).
-OPTIONAL_SUFFIXES = {"rois": "_rois.zip"}
+OPTIONAL_SUFFIXES = {"rois": "_rois.zip", "map": "_map.png"}
 
 
 def to_jsonable(obj: Any) -> Any:
@@ -78,10 +79,10 @@ def to_jsonable(obj: Any) -> Any:
 
 
 def output_paths(out_dir: str | os.PathLike, stem: str, *, plot: bool = True, labels: bool = True,
-                 rois: bool = False) -> dict[str, Path]:
+                 rois: bool = False, map_: bool = False) -> dict[str, Path]:
     """The files :func:`save_analysis` writes for ``stem`` in ``out_dir``, by key."""
     out_dir = Path(out_dir)
-    skip = {k for k, on in (("overlay", plot), ("labels", labels), ("rois", rois)) if not on}
+    skip = {k for k, on in (("overlay", plot), ("labels", labels), ("rois", rois), ("map", map_ and plot)) if not on}
     every = {**OUTPUT_SUFFIXES, **OPTIONAL_SUFFIXES}
     return {k: out_dir / f"{stem}{s}" for k, s in every.items() if k not in skip}
 
@@ -204,7 +205,8 @@ def set_is_complete(out_dir: str | os.PathLike, stem: str, params: Mapping[str, 
 
 
 def save_analysis(result: Any, out_dir: str | os.PathLike, *, stem: str | None = None, plot: bool = True,
-                  dpi: int = 150, rois: bool = False, params: Mapping[str, Any] | None = None) -> dict[str, Path]:
+                  dpi: int = 150, rois: bool = False, params: Mapping[str, Any] | None = None,
+                  library: Any = None, show_ids: bool | None = None) -> dict[str, Path]:
     """Write every output file of an analysis as one set, all or nothing.
 
     Parameters
@@ -224,6 +226,11 @@ def save_analysis(result: Any, out_dir: str | os.PathLike, *, stem: str | None =
     params : mapping, optional
         The options the analysis ran with, stored in the JSON (``params``) so that ``--resume``
         redoes an image analysed with other options.
+    library : Library, optional
+        The library of the inference: with ``plot``, also write ``<stem>_map.png``, the tissue on
+        its map (:func:`cvtinfer.plots.overlay.library_map_figure`).
+    show_ids : bool, optional
+        Write the cells' labels on the overlay (default: up to 300 cells).
 
     Returns
     -------
@@ -238,7 +245,9 @@ def save_analysis(result: Any, out_dir: str | os.PathLike, *, stem: str | None =
     net = result.network
     labels = cell_labels(result)
     lab_img = label_image(result, labels)
-    paths = output_paths(out_dir, stem, plot=plot, labels=lab_img is not None, rois=rois)
+    table = getattr(library, "table", None) if result.inference else None
+    paths = output_paths(out_dir, stem, plot=plot, labels=lab_img is not None, rois=rois,
+                         map_=table is not None and hasattr(table, "columns"))
     all_names = [f"{stem}{s}" for s in {**OUTPUT_SUFFIXES, **OPTIONAL_SUFFIXES}.values()]
     if out_dir.exists() and not out_dir.is_dir():
         raise NotADirectoryError(20, "is not a folder", os.fspath(out_dir))
@@ -257,8 +266,14 @@ def save_analysis(result: Any, out_dir: str | os.PathLike, *, stem: str | None =
         if "rois" in tmp:
             _write_rois(tmp["rois"], net, labels)
         if plot:
-            fig = result.plot()
+            from cvtinfer.plots.overlay import library_map_figure, overlay_for_result
+
+            fig = overlay_for_result(result, show_ids=show_ids)
             fig.savefig(tmp["overlay"], dpi=dpi, format="png", bbox_inches="tight", pad_inches=0.08)
+            if "map" in tmp:
+                library_map_figure(result.observables, result.inference, table,
+                                   title=f"{Path(result.input).name} on library {result.inference.get('library', '')}"
+                                   ).savefig(tmp["map"], dpi=dpi, format="png", bbox_inches="tight")
         doc = result.to_dict()
         doc["outputs"] = {k: {"file": p.name, "sha256": file_sha256(p)} for k, p in tmp.items() if k != "json"}
         if params is not None:

@@ -2,14 +2,21 @@
 
 What it shows (see ``docs/analyze.md``):
 
-* the image (grey), or the label mask when there is no image;
-* every cell filled with a colour for its shape index ``p = P / sqrt(A)`` (colour bar,
-  fixed range 3.5 to 4.6 so that figures compare; the honeycomb value 3.722 and the rigidity
-  transition 3.81 are marked on it);
-* cells left out of the statistics (cut by the image edge or touching background) in grey;
-* the network's edges in black and the Voronoi tessellation of the cell centroids in red,
-  as in the insets of Fig. 1 of the paper: where they coincide the tiling is a CVT;
-* a title with the number of cells, ``<p>``, ``P(6)``, ``Delta_CVT`` and the inference.
+* the image (grey), or the label mask when there is no image — kept visible: by default
+  (``style="outline"``) every cell is *outlined* in the colour of its shape index
+  ``p = P / sqrt(A)`` rather than filled (``style="fill"``: translucent fills); the colour bar has
+  the fixed range 3.5 to 4.6 so that figures compare, with the honeycomb value 3.722 and the
+  rigidity transition 3.81 marked;
+* cells left out of the statistics (cut by the image edge, touching background, degenerate) in
+  grey, dashed — the same count as the console's "cells left out";
+* the Voronoi tessellation of the cell centroids in red, as in the insets of Fig. 1 of the
+  paper: where it coincides with the outlines the tiling is a CVT;
+* optionally (``cell_ids``) each cell's label at its centroid;
+* a title with the number of cells, ``<p>``, ``P(6)``, ``Delta_CVT`` and the inference, with a
+  red warning when the inference should not be trusted.
+
+Line widths and fonts scale with the image size, so a 4000 px image is as legible as a 400 px one.
+:func:`library_map_figure` is the second figure: the tissue on the library's map.
 
 The figure is a :class:`matplotlib.figure.Figure` on an Agg canvas: no pyplot state, no
 window, safe in scripts and worker processes.
@@ -23,7 +30,7 @@ import numpy as np
 
 from cvtinfer.geometry.network import Network
 
-__all__ = ["overlay_figure", "voronoi_segments", "P_RANGE"]
+__all__ = ["overlay_figure", "overlay_for_result", "library_map_figure", "voronoi_segments", "P_RANGE"]
 
 #: Colour range of the shape index in every overlay.
 P_RANGE = (3.5, 4.6)
@@ -96,6 +103,9 @@ def overlay_figure(
     inference: Mapping[str, Any] | None = None,
     title: str | None = None,
     width_in: float = 8.0,
+    style: str = "outline",
+    used: np.ndarray | None = None,
+    cell_ids: np.ndarray | None = None,
 ):
     """Draw the overlay of a network on its image.
 
@@ -115,11 +125,19 @@ def overlay_figure(
         First title line (e.g. the file name).
     width_in : float, default 8
         Figure width in inches.
+    style : {"outline", "fill"}, default "outline"
+        Cells outlined in their shape-index colour (the stain stays visible), or filled.
+    used : (C,) ndarray of bool, optional
+        The cells in the statistics (``cells["used"]``); default: not border, finite ``p``.
+    cell_ids : (C,) array_like, optional
+        Written at each complete cell's centroid (e.g. the ``label`` column).
 
     Returns
     -------
     matplotlib.figure.Figure
     """
+    if style not in ("outline", "fill"):
+        raise ValueError(f"style must be 'outline' or 'fill', got {style!r}")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.collections import LineCollection, PolyCollection
     from matplotlib.colors import Normalize
@@ -157,43 +175,182 @@ def overlay_figure(
     polys = _polygons(net)
     cmap = _cmap()
     norm = Normalize(*P_RANGE)
-    inner = ~border & np.isfinite(shape_index)
+    inner = ~border & np.isfinite(shape_index) if used is None else np.asarray(used, bool) & np.isfinite(shape_index)
+    # one image pixel is about `px_pt` points wide: lines and labels follow the image's scale
+    extent = max(abs(xlim[1] - xlim[0]), abs(ylim[0] - ylim[1]), 1e-12)
+    px_pt = 72.0 * width_in * 0.85 / extent
+    lw = float(np.clip(1.2 * px_pt, 0.15, 1.6))
     if inner.any():
-        pc = PolyCollection([polys[c] for c in np.flatnonzero(inner)], array=shape_index[inner], cmap=cmap,
-                            norm=norm, alpha=0.45, edgecolors="none")
+        idx = np.flatnonzero(inner)
+        if style == "fill":
+            pc = PolyCollection([polys[c] for c in idx], array=shape_index[inner], cmap=cmap, norm=norm, alpha=0.45,
+                                edgecolors="none")
+        else:
+            pc = PolyCollection([polys[c] for c in idx], array=shape_index[inner], cmap=cmap, norm=norm,
+                                facecolors="none", linewidths=max(lw * 1.4, 0.3))
+            pc.set_facecolor("none")
         ax.add_collection(pc)
         cb = fig.colorbar(pc, ax=ax, shrink=0.8, extend="both", pad=0.01)
-        cb.set_label("cell shape index p = P/√A")
-        cb.solids.set_alpha(1)
+        cb.set_label("cell shape index p = P/√A" + ("  (outline colour)" if style == "outline" else ""))
+        if cb.solids is not None:
+            cb.solids.set_alpha(1)
         for v, ls in ((3.722, ":"), (3.81, "--")):
             cb.ax.axhline(v, color="k", lw=1, ls=ls)
     if (~inner).any():
-        ax.add_collection(PolyCollection([polys[c] for c in np.flatnonzero(~inner)], facecolors="0.6", alpha=0.55,
-                                         edgecolors="none"))
-
-    segs = [np.stack([p, np.roll(p, -1, axis=0)], axis=1) for p in polys]
-    edges = np.concatenate(segs) if segs else np.zeros((0, 2, 2))
-    lw = float(np.clip(400.0 / max(np.sqrt(max(net.n_cells, 1)) * 20, 1), 0.4, 1.2))
-    ax.add_collection(LineCollection(edges, colors="k", linewidths=lw))
+        out = [polys[c] for c in np.flatnonzero(~inner)]
+        if style == "fill":
+            ax.add_collection(PolyCollection(out, facecolors="0.6", alpha=0.55, edgecolors="none"))
+        else:
+            ax.add_collection(PolyCollection(out, facecolors="none", edgecolors="0.55", linewidths=lw,
+                                             linestyles="--"))
+    if style == "fill":
+        segs = [np.stack([p, np.roll(p, -1, axis=0)], axis=1) for p in polys]
+        edges = np.concatenate(segs) if segs else np.zeros((0, 2, 2))
+        ax.add_collection(LineCollection(edges, colors="k", linewidths=lw))
     # Periodic cells are drawn unwrapped, so their centroids must be taken the same way.
     centroids = _unwrapped_centroids(net) if net.periodic else net.cell_centroid()
     vor = voronoi_segments(centroids, keep=inner, box=net.box if net.periodic else None)
-    ax.add_collection(LineCollection(vor, colors="tab:red", linewidths=lw, alpha=0.9))
-    ax.plot(centroids[inner, 0], centroids[inner, 1], ".", color="tab:red", ms=1.5)
+    ax.add_collection(LineCollection(vor, colors="tab:red", linewidths=lw * 0.8, alpha=0.8))
+    ax.plot(centroids[inner, 0], centroids[inner, 1], ".", color="tab:red", ms=max(0.5, min(2.5, 2 * px_pt)))
+    if cell_ids is not None:
+        ids = np.asarray(cell_ids)
+        typical = float(np.sqrt(np.nanmedian(np.abs(net.cell_area())))) if net.n_cells else 10.0
+        size = float(np.clip(0.35 * typical * px_pt, 2.0, 9.0))
+        for c in np.flatnonzero(inner):
+            ax.text(centroids[c, 0], centroids[c, 1], str(ids[c]), fontsize=size, ha="center", va="center",
+                    color="white", path_effects=_halo())
     ax.set_xlim(*xlim)
     ax.set_ylim(*ylim)
     ax.set_aspect("equal")
     ax.set_xticks([])
     ax.set_yticks([])
+    left_out = int((~inner).sum())
     ax.legend(
         handles=[
-            Line2D([], [], color="k", lw=1.2, label="segmented network"),
+            Line2D([], [], color=cmap(0.6) if style == "outline" else "k", lw=1.2, label="segmented network"),
             Line2D([], [], color="tab:red", lw=1.2, label="Voronoi of centroids"),
-            Patch(facecolor="0.6", alpha=0.55, label=f"left out ({int((~inner).sum())} cells)"),
+            (Patch(facecolor="0.6", alpha=0.55, label=f"left out ({left_out} cells)") if style == "fill" else
+             Line2D([], [], color="0.55", lw=1.2, ls="--", label=f"left out ({left_out} cells)")),
         ],
         loc="upper left", bbox_to_anchor=(0, -0.01), ncol=3, frameon=False, fontsize=8,
     )
-    ax.set_title(_title(title, observables, inference, int(inner.sum())), fontsize=9, loc="left")
+    ax.set_title(_title(title, observables, inference, int(inner.sum())), fontsize=9, loc="left",
+                 color="firebrick" if _distrusted(inference) else "black")
+    return fig
+
+
+def _halo():
+    from matplotlib import patheffects
+
+    return [patheffects.withStroke(linewidth=1.5, foreground="black")]
+
+
+def _distrusted(inf: Mapping[str, Any] | None) -> bool:
+    """True when the inference carries a reason not to trust it (out of distribution, inadequate)."""
+    if not inf:
+        return False
+    adequacy = inf.get("adequacy") if isinstance(inf.get("adequacy"), Mapping) else {}
+    return inf.get("in_distribution") is False or adequacy.get("ok") is False or inf.get("confident") is False
+
+
+def overlay_for_result(result: Any, *, width_in: float = 8.0, style: str = "outline", show_ids: bool | None = None):
+    """The overlay of an :class:`~cvtinfer.pipeline.AnalysisResult`.
+
+    Parameters
+    ----------
+    result : AnalysisResult
+    width_in : float, default 8
+    style : {"outline", "fill"}, default "outline"
+    show_ids : bool, optional
+        Write each cell's ``label`` at its centroid; default: when there are at most 300 cells.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from pathlib import Path
+
+    from cvtinfer.io.results import cell_labels
+
+    cells = result.cells
+    n = result.network.n_cells
+    cols = getattr(cells, "columns", ())
+    shape_index = np.asarray(cells["shape_index"], dtype=np.float64) if "shape_index" in cols else None
+    if shape_index is not None and shape_index.shape != (n,):
+        shape_index = None
+    used = np.asarray(cells["used"], bool) if "used" in cols and len(cells) == n else None
+    image = result.image if result.kind == "raw" else None
+    labels = result.labels if result.kind != "skeleton" else None
+    if result.kind == "skeleton" and result.image is not None:
+        image = (~np.asarray(result.image, bool)).astype(np.float32)
+    if show_ids is None:
+        show_ids = n <= 300
+    return overlay_figure(result.network, image=image, labels=labels, shape_index=shape_index,
+                          observables=result.observables, inference=result.inference,
+                          title=f"{Path(result.input).name}   ({result.kind})", width_in=width_in, style=style,
+                          used=used, cell_ids=cell_labels(result) if show_ids else None)
+
+
+def library_map_figure(observables: Mapping[str, Any], inference: Mapping[str, Any], table: Any, *,
+                       title: str | None = None, width_in: float = 11.0):
+    """The tissue on the calibration library's map, with the inferred point and its interval.
+
+    Three panels: ⟨p⟩ against P(6) with the library's tissues coloured by ``e``; ⟨p⟩ against
+    Δ_CVT coloured by ``p0_eff`` (the measured tissue as a star in both); and the library's
+    (``p0_eff``, ``e``) grid with the inferred point and its 90 % intervals. Only the library
+    rows measured like images (views other than ``exact``) are drawn.
+
+    Parameters
+    ----------
+    observables, inference : mapping
+        The analysis' dictionaries.
+    table : pandas.DataFrame
+        ``Library.table``.
+    title : str, optional
+    width_in : float, default 11
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    rows = table[table["view"] != "exact"] if "view" in table.columns else table
+    fig = Figure(figsize=(width_in, width_in * 0.36), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, 3)
+    star = dict(marker="*", s=260, color="red", edgecolor="k", zorder=5, label="this tissue")
+    for ax, (y, colour) in zip(axes[:2], (("p6", "e"), ("delta_cvt", "p0_eff"))):
+        sc = ax.scatter(rows["mean_p"], rows[y], c=rows[colour], s=6, cmap="viridis", alpha=0.7, lw=0)
+        fig.colorbar(sc, ax=ax, label=colour, shrink=0.85)
+        x0, y0 = observables.get("mean_p"), observables.get(y)
+        if x0 is not None and y0 is not None and np.isfinite([x0, y0]).all():
+            ax.scatter([x0], [y0], **star)
+        ax.set_xlabel("⟨p⟩")
+        ax.set_ylabel({"p6": "P(6)", "delta_cvt": "Δ_CVT"}[y])
+        ax.legend(loc="best", fontsize=7, frameon=False)
+    ax = axes[2]
+    grid = rows.drop_duplicates(["p0_eff", "e"]) if {"p0_eff", "e"} <= set(rows.columns) else rows
+    ax.scatter(grid["p0_eff"], grid["e"], s=5, color="0.6", lw=0, label="library grid")
+    pe, e = inference.get("p0_eff") or {}, inference.get("e") or {}
+    try:
+        x, y = float(pe["value"]), float(e["value"])
+        xerr = [[x - float(pe["low"])], [float(pe["high"]) - x]]
+        yerr = [[y - float(e["low"])], [float(e["high"]) - y]]
+        ax.errorbar([x], [y], xerr=xerr, yerr=yerr, fmt="*", ms=14, color="red", mec="k", ecolor="red", capsize=4,
+                    label="inferred (90 %)", zorder=5)
+    except (KeyError, TypeError, ValueError):
+        pass
+    ax.axvline(3.81, color="k", ls="--", lw=0.8)
+    ax.text(3.81, ax.get_ylim()[1], " solid | fluid", fontsize=7, va="top")
+    ax.set_xlabel("p0_eff")
+    ax.set_ylabel("e")
+    ax.legend(loc="best", fontsize=7, frameon=False)
+    head = title or ""
+    if _distrusted(inference):
+        head += "   — do not trust: " + str(inference.get("why_out_of_distribution") or "model check failed")
+    fig.suptitle(head.strip(), fontsize=9, color="firebrick" if _distrusted(inference) else "black")
     return fig
 
 
@@ -236,6 +393,11 @@ def _title(first: str | None, obs: Mapping[str, Any] | None, inf: Mapping[str, A
         e = inf.get("e") or {}
         p0e = inf.get("p0_eff") or {}
         ind = "" if inf.get("in_distribution", True) else "   (outside the library: do not trust)"
+        adequacy = inf.get("adequacy") if isinstance(inf.get("adequacy"), Mapping) else None
+        if adequacy is not None and adequacy.get("ok") is False:
+            ind += f"   (model inadequate: {adequacy.get('verdict', '')})"
+        elif inf.get("confident") is False:
+            ind += "   (not confident)"
         lines.append(
             f"e = {_fmt(e.get('value'), 2)} [{_fmt(e.get('low'), 2)}, {_fmt(e.get('high'), 2)}]   "
             f"p0_eff = {_fmt(p0e.get('value'), 2)}   {inf.get('phase', '?')} (P(solid) = {_fmt(inf.get('p_solid'), 2)})"
