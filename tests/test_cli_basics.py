@@ -121,3 +121,31 @@ def test_wrong_forced_kind_says_to_check_kind(tmp_path):
     raw = Path(__file__).resolve().parents[1] / "sample_data" / "synthetic_raw.tif"
     r = CliRunner().invoke(app, ["analyze", str(raw), "--kind", "labels", "--no-infer", "--out", str(tmp_path / "o")])
     assert r.exit_code == 2 and "check --kind" in r.output and "Traceback" not in r.output
+
+
+def test_help_shows_no_type_on_plain_flags():
+    from typer.testing import CliRunner
+
+    from cvtinfer.cli import app
+
+    res = CliRunner().invoke(app, ["analyze", "--help"], env={"COLUMNS": "120"})
+    assert res.exit_code == 0
+    flag_lines = [l for l in res.stdout.splitlines() if "--no-infer" in l or "--help" in l or "--resume" in l]
+    assert flag_lines and not any("<bool>" in l for l in flag_lines)
+    assert any("<float>" in l for l in res.stdout.splitlines() if "--pixel-size" in l)
+
+
+def test_ctrl_c_on_calibrate_says_how_to_resume(tmp_path, monkeypatch):
+    from typer.testing import CliRunner
+
+    import cvtinfer.calibration.build as build
+    from cvtinfer.cli import app
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(build, "calibrate", interrupted)
+    res = CliRunner().invoke(app, ["calibrate", "--out", str(tmp_path / "lib.csv"), "--p0", "3.9", "--e", "0",
+                                   "--seeds", "2"])
+    assert res.exit_code == 130
+    assert "--resume" in res.stderr and "Traceback" not in res.output

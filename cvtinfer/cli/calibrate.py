@@ -40,8 +40,17 @@ def register(app: typer.Typer) -> None:
             fail(f"--seeds {seeds}: fitting the model (its cross-validation is grouped by seed) needs at least 2 "
                  "seeds; pass --seeds 2 or more, or --no-fit to only write the table")
         overrides = {"n_cells": cells} if cells is not None else None
-        path = calibrate(scene, out, p0=p0, e=e, seeds=seeds, workers=workers, scheduler=scheduler,
-                         resume=resume, progress=progress, overrides=overrides)
+        try:
+            path = calibrate(scene, out, p0=p0, e=e, seeds=seeds, workers=workers, scheduler=scheduler,
+                             resume=resume, progress=progress, overrides=overrides)
+        except KeyboardInterrupt:
+            from cvtinfer.calibration.journal import journal_path
+
+            journal = journal_path(out)
+            hint = (f"the finished jobs are kept in {journal}; " if journal.exists() else "")
+            typer.echo(f"interrupted: {hint}run the same command again with --resume to go on from there",
+                       err=True)
+            raise typer.Exit(130) from None
         lib = Library.read(path)
         if fit:
             try:
