@@ -26,55 +26,12 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, Sequence
 
+from cvtinfer.options import AnalyzeOptions, library_for
+
 __all__ = ["AnalyzeOptions", "analyze_task", "run_tasks", "summarize"]
-
-
-@dataclass(frozen=True)
-class AnalyzeOptions:
-    """The options of ``cvtinfer analyze`` that shape an image's results (stored in its JSON)."""
-
-    kind: str = "auto"
-    scene: str = "static"
-    library: str | None = None
-    channel: int | None = None
-    project: str = "max"
-    axes: str | None = None
-    pixel_size: float | None = None
-    cell_diameter: float | None = None
-    reference_area: float | None = None
-    infer: bool = True
-    plot: bool = True
-    rois: bool = False
-    timelapse: bool = False
-
-    def params(self) -> dict:
-        """The options as a plain dict (what ``--resume`` compares)."""
-        return dataclasses.asdict(self)
-
-    @property
-    def library_source(self) -> str:
-        """What the inference loads: the library file, else the scene."""
-        return self.library if self.library is not None else self.scene
-
-
-# one library per process and source (a worker analyses many images with one library)
-_LIBRARIES: dict = {}
-
-
-def _library(opts: AnalyzeOptions) -> Any:
-    key = (opts.library_source, opts.reference_area is not None)
-    if key not in _LIBRARIES:
-        from cvtinfer.pipeline import load_library
-
-        lib = load_library(opts.library_source)
-        if callable(getattr(lib, "model", None)):
-            lib.model(condition_on_e=opts.reference_area is not None)
-        _LIBRARIES[key] = lib
-    return _LIBRARIES[key]
 
 
 def _one_line(path: str, exc: BaseException) -> str:
@@ -153,7 +110,7 @@ def analyze_task(task: Mapping[str, Any], opts: AnalyzeOptions, *, library: Any 
                              path=path)
         lib = None
         if opts.infer:
-            lib = library if library is not None else _library(opts)
+            lib = library if library is not None else library_for(opts)
         probe = probe_axes(path, axes=opts.axes) if frame_files is None else {"n_frames": len(frame_files)}
         if opts.timelapse or probe["n_frames"] > 1:
             from cvtinfer.timelapse import analyze_movie

@@ -60,7 +60,7 @@ def cell_features(result: Any) -> Any:
     """Per-cell features for napari layers: ``label, p, n_sides, elongation, area, border, used``."""
     import pandas as pd
 
-    from cvtinfer.io.results import cell_labels
+    from cvtinfer.io.cell_labels import cell_labels
 
     cells = result.cells
     return pd.DataFrame({
@@ -130,7 +130,7 @@ def result_layers(result: Any, *, name: str | None = None) -> list[tuple]:
     -------
     list of (data, kwargs, layer_type)
     """
-    from cvtinfer.io.results import label_image
+    from cvtinfer.io.cell_labels import label_image
 
     name = name or result.stem
     feats = cell_features(result)

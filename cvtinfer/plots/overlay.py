@@ -270,7 +270,7 @@ def overlay_for_result(result: Any, *, width_in: float = 8.0, style: str = "outl
     """
     from pathlib import Path
 
-    from cvtinfer.io.results import cell_labels
+    from cvtinfer.io.cell_labels import cell_labels
 
     cells = result.cells
     n = result.network.n_cells

@@ -56,7 +56,7 @@ class Movie:
 
     def track_labels(self) -> np.ndarray:
         """(T, H, W) int: every frame's cells painted with their track ID + 1 (0 elsewhere)."""
-        from cvtinfer.io.results import label_image
+        from cvtinfer.io.cell_labels import label_image
 
         out = []
         for t, res in enumerate(self.results):
@@ -125,7 +125,7 @@ def analyze_movie(source: Any, *, opts: Any = None, library: Any = None, pixel_s
     ----------
     source : path, sequence of paths or sequence of 2-D arrays
         A file with a time axis (TYX, TZCYX …; see ``--axes``), or the frames in order.
-    opts : cvtinfer.batch.AnalyzeOptions, optional
+    opts : cvtinfer.options.AnalyzeOptions, optional
         Reading, segmentation and inference options (default: ``AnalyzeOptions()``).
     library : Library, optional
         Used for the inference of every frame (default: the one ``opts`` names, if ``opts.infer``).
@@ -141,7 +141,7 @@ def analyze_movie(source: Any, *, opts: Any = None, library: Any = None, pixel_s
     Examples
     --------
     >>> import numpy as np
-    >>> from cvtinfer.batch import AnalyzeOptions
+    >>> from cvtinfer.options import AnalyzeOptions
     >>> from cvtinfer.front.render import render_network, voronoi_network
     >>> lab = render_network(voronoi_network(49, seed=3, lloyd=10), cell_diameter_px=20, seed=0).labels
     >>> movie = analyze_movie([lab, lab, lab], opts=AnalyzeOptions(kind="labels", infer=False))
@@ -151,12 +151,12 @@ def analyze_movie(source: Any, *, opts: Any = None, library: Any = None, pixel_s
     import pandas as pd
 
     import cvtinfer.pipeline as pipeline
-    from cvtinfer.batch import AnalyzeOptions, _library
+    from cvtinfer.options import AnalyzeOptions, library_for
 
     opts = AnalyzeOptions() if opts is None else opts
     pixel_size = opts.pixel_size if pixel_size is None else pixel_size
     if opts.infer and library is None:
-        library = _library(opts)
+        library = library_for(opts)
     images, info = _read(source, opts)
     results = []
     for img in images:
