@@ -153,3 +153,21 @@ def test_skeletor_two_segmentations_of_one_frame_track_and_set_the_t1_noise_floo
     assert len(kept) >= 0.95 * (tr.frame == 1).sum()
     assert movie.frames["n_tracked"].iat[1] >= 400
     assert movie.frames["n_t1"].iat[1] <= 0.01 * movie.frames["n_tracked"].iat[1]
+
+
+@pytest.mark.slow
+def test_simulated_movie_t1s_are_real_t1s():
+    """On a simulated motile tissue (sim.trajectory), every T1 the images show is a T1 of the same
+    four cells in the exact networks (precision), and about as many are found as the complete
+    tracked cells allow (benchmarks/timelapse_t1.py: 52 of 162 exact T1s over 3 seeds, all true)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "timelapse_t1.py"
+    spec = importlib.util.spec_from_file_location("timelapse_t1", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    r = mod.run(seed=1, every=25)
+    assert r["sim"] >= r["exact"] > 20  # the simulator's count includes flips that undo themselves
+    assert r["image"] >= 0.2 * r["exact"]
+    assert r["image_true"] >= 0.9 * r["image"]

@@ -38,7 +38,8 @@ def _neighbours(pairs: Iterable[tuple[int, int]]) -> dict[int, set[int]]:
     return nb
 
 
-def t1_events(before: set[tuple[int, int]], after: set[tuple[int, int]], *, eligible: set[int]) -> list[tuple]:
+def t1_events(before: set[tuple[int, int]], after: set[tuple[int, int]], *, eligible: set[int],
+              pending: dict | None = None, max_wait: int = 3) -> list[tuple]:
     """Neighbour exchanges between two frames: the lost pair (a, b), the gained pair (c, d).
 
     A T1 is an edge between ``a`` and ``b`` that disappears while an edge between ``c`` and
@@ -47,12 +48,21 @@ def t1_events(before: set[tuple[int, int]], after: set[tuple[int, int]], *, elig
     ``eligible`` (tracked in both frames, away from the image edge), so that cells entering the
     field of view or a segmentation slip at the border do not count.
 
+    In an image a T1 often passes through a four-fold vertex: the old edge is gone one frame
+    before the new one is long enough to be seen. With a ``pending`` dict (kept by the caller
+    from frame to frame), a lost edge with no new one waits up to ``max_wait`` frames for it; if
+    the old edge comes back first it was no T1 (a reversal).
+
     Parameters
     ----------
     before, after : set of (int, int)
         :func:`neighbour_pairs` of the two frames (track IDs).
     eligible : set of int
         Tracks that may take part.
+    pending : dict, optional
+        Lost edges still waiting for their new edge; updated in place.
+    max_wait : int, default 3
+        Frames a lost edge waits.
 
     Returns
     -------
@@ -66,24 +76,34 @@ def t1_events(before: set[tuple[int, int]], after: set[tuple[int, int]], *, elig
     >>> ring = {(0, 2), (1, 2), (0, 3), (1, 3)}
     >>> t1_events(ring | {(0, 1)}, ring | {(2, 3)}, eligible={0, 1, 2, 3})
     [((0, 1), (2, 3))]
+
+    and through a four-fold vertex (no edge between either pair in the middle frame):
+
+    >>> wait = {}
+    >>> t1_events(ring | {(0, 1)}, ring, eligible={0, 1, 2, 3}, pending=wait)
+    []
+    >>> t1_events(ring, ring | {(2, 3)}, eligible={0, 1, 2, 3}, pending=wait)
+    [((0, 1), (2, 3))]
     """
-    lost = sorted(p for p in before - after if p[0] in eligible and p[1] in eligible)
-    gained = {p for p in after - before if p[0] in eligible and p[1] in eligible}
+    pending = {} if pending is None else pending
     nb_before, nb_after = _neighbours(before), _neighbours(after)
+    for pair in list(pending):  # an old edge back, or waited too long: no T1
+        common, age = pending[pair]
+        if pair in after or age >= max_wait or not set(pair) <= eligible:
+            del pending[pair]
+        else:
+            pending[pair] = (common, age + 1)
+    for a, b in sorted(before - after):
+        if a in eligible and b in eligible:
+            pending[(a, b)] = (nb_before.get(a, set()) & nb_before.get(b, set()), 0)
+    gained = sorted(p for p in after - before if p[0] in eligible and p[1] in eligible)
     events = []
-    used: set[tuple[int, int]] = set()
-    for a, b in lost:
-        common = nb_before.get(a, set()) & nb_before.get(b, set())
-        for c in sorted(common):
-            for d in sorted(common):
-                if c < d and (c, d) in gained and (c, d) not in used:
-                    if {a, b} <= nb_after.get(c, set()) & nb_after.get(d, set()):
-                        events.append(((a, b), (c, d)))
-                        used.add((c, d))
-                        break
-            else:
-                continue
-            break
+    for c, d in gained:
+        for (a, b), (common, _) in sorted(pending.items()):
+            if {c, d} <= common and {a, b} <= nb_after.get(c, set()) & nb_after.get(d, set()):
+                events.append(((a, b), (c, d)))
+                del pending[(a, b)]
+                break
     return events
 
 

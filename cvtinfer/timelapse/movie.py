@@ -173,6 +173,7 @@ def analyze_movie(source: Any, *, opts: Any = None, library: Any = None, pixel_s
     track_rows, event_rows, frame_rows = [], [], []
     next_track = 0
     prev = None  # (labels, label -> track, track -> used, pairs)
+    pending: dict = {}  # lost edges waiting for their new edge (a T1 through a four-fold vertex)
     for t, res in enumerate(results):
         net = res.network
         labels_of_cell = np.asarray(net.meta.get("label", []), dtype=np.int64)
@@ -209,7 +210,7 @@ def analyze_movie(source: Any, *, opts: Any = None, library: Any = None, pixel_s
         if prev is not None:
             eligible = used_tracks & prev["used_tracks"]
             n_tracked = len(eligible)
-            for (a, b), (c, d) in t1_events(prev["pairs"], pairs, eligible=eligible):
+            for (a, b), (c, d) in t1_events(prev["pairs"], pairs, eligible=eligible, pending=pending):
                 event_rows.append({"frame": t, "event": "T1", "a": a, "b": b, "c": c, "d": d})
                 n_t1 += 1
         cells = res.cells
