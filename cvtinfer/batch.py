@@ -226,7 +226,7 @@ def run_tasks(tasks: Sequence[Mapping[str, Any]], opts: AnalyzeOptions, *, worke
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=limit_threads) as pool:
         futures = [pool.submit(fn, t) for t in tasks]
         try:
             for fut in as_completed(futures):
@@ -235,6 +235,23 @@ def run_tasks(tasks: Sequence[Mapping[str, Any]], opts: AnalyzeOptions, *, worke
             for f in futures:
                 f.cancel()
             raise
+
+
+def limit_threads() -> None:
+    """One thread per native pool (OpenMP, BLAS, numba) in a worker process.
+
+    Each worker of a pool analyses its own image; letting every worker's scikit-learn/BLAS
+    pools use every core oversubscribes the machine (measured on 2 cores: 2 workers ran at 0.48x
+    the speed of one without this, 1.84x with it; benchmarks/bench_batch.py).
+    """
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+        os.environ[var] = "1"
+    try:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1)
+    except ImportError:  # pragma: no cover - threadpoolctl comes with scikit-learn
+        pass
 
 
 def _on_dask(tasks: Sequence[Mapping[str, Any]], fn: Callable, scheduler: Any) -> Iterator[dict]:
@@ -252,6 +269,7 @@ def _on_dask(tasks: Sequence[Mapping[str, Any]], fn: Callable, scheduler: Any) -
         except (OSError, ValueError, TimeoutError) as exc:
             raise InputError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler ({exc})") from None
     try:
+        client.run(limit_threads)
         futures = [client.submit(fn, dict(t), pure=False, key=f"cvtinfer-analyze-{i}-{t['stem']}")
                    for i, t in enumerate(tasks)]
         for fut in as_completed(futures):
