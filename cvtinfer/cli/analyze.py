@@ -280,11 +280,11 @@ def register(app: typer.Typer) -> None:
 FILE_WIDTH = 14
 #: Marks of the batch table's ``check`` column, explained under the table.
 CHECK_LEGEND = {
-    "OOD": "out of distribution: unlike every library tissue, do not trust the inference",
-    "model": "the model cannot back its answer (adequacy check failed, or not confident)",
+    "OOD": "out of distribution: unlike every library tissue, do not trust it",
+    "model": "the model cannot back its answer (adequacy check failed)",
     "seg": "the segmentation is not a plausible epithelium",
     "?": "not identified: the image does not determine this quantity",
-    "done": "skipped: a complete output set made with these options is already there (--resume)",
+    "done": "skipped: its complete output set is already there (--resume)",
 }
 
 
