@@ -14,7 +14,7 @@ __all__ = ["register", "expand_inputs"]
 #: File suffixes picked up when a folder is given.
 IMAGE_SUFFIXES = (".tif", ".tiff", ".png", ".jpg", ".jpeg", ".bmp", ".npy", ".npz")
 _OUTPUT_ENDINGS = ("_overlay.png", "_network.npz", "_cells.csv", "_vertices.csv", "_edges.csv", "_rois.zip",
-                   "_map.png", "_frames.csv", "_tracks.csv", "_events.csv", "_timelapse.png")
+                   "_map.png", "_frames.csv", "_tracks.csv", "_events.csv", "_timelapse.png", "_tracks.tif")
 #: Output endings that a user's own file may also have: skipped only beside their ``<stem>.json``.
 _OUTPUT_IF_JSON = ("_labels.tif",)
 _TA_NAMES = ("handCorrection.tif", "handCorrection.tiff", "handCorrection.png")

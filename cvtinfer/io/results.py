@@ -221,6 +221,9 @@ def save_analysis(result: Any, out_dir: str | os.PathLike, *, stem: str | None =
                                    title=f"{Path(result.input).name} on library {result.inference.get('library', '')}"
                                    ).savefig(tmp["map"], dpi=dpi, format="png", bbox_inches="tight")
         doc = result.to_dict()
+        quality = getattr(result, "quality", None)  # the segmentation's plausibility, when checked
+        if quality is not None and "quality" not in doc:
+            doc["quality"] = quality
         doc["outputs"] = {k: {"file": p.name, "sha256": file_sha256(p)} for k, p in tmp.items() if k != "json"}
         if params is not None:
             doc["params"] = dict(params)
