@@ -204,10 +204,13 @@ def test_writers_killed_mid_write_leave_whole_files(tmp_path):
         _kill_group(proc)
         proc.stderr.close()
         _check_written(folder)
-        # whatever a kill leaves (a temporary at most) never shadows a real output name
-        names = [p.name for p in folder.rglob("*") if p.is_file()]
+        # whatever a kill leaves (a temporary, or an analysis' hidden staging folder, at most) never
+        # shadows a real output name
+        names = [p.name for p in folder.rglob("*")
+                 if p.is_file() and not any(part.startswith(".") for part in p.relative_to(folder).parts[:-1])]
         assert all(n.startswith(".") or n in {"ready", "net.npz", "tissue.npz", "scene.toml", "card.json", "a.json",
-                                              "a_cells.csv", "a_vertices.csv", "a_edges.csv", "a_network.npz"}
+                                              "a_cells.csv", "a_vertices.csv", "a_edges.csv", "a_network.npz",
+                                              "a_labels.tif"}
                    or re.fullmatch(r"scene\.toml\.tmp\d+", n) for n in names), names
 
 
