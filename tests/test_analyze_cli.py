@@ -128,7 +128,7 @@ def test_globs_and_folders_expand(inputs):
     assert [p.name for p in both] == ["a_labels.tif"]  # no duplicates
     res = invoke(str(inputs / "[ab]_*.tif"), "--no-infer")
     assert res.exit_code == 0, res.output
-    assert "a_labels.tif" in res.stdout and "b_skeleton.tif" in res.stdout
+    assert "a_labels" in res.stdout and "b_skeleton" in res.stdout  # the table shows the output stems
 
 
 def test_same_stem_in_two_folders_does_not_collide(inputs, tmp_path):

@@ -107,17 +107,23 @@ def test_batch_table_fits_80_columns_and_marks_what_not_to_trust():
                        "quality": {"plausible": False, "reasons": ["contrast"]}}),
         ("broken.tif", {"status": "failed", "error": "x"}),
         ("done.tif", {"status": "skipped"}),
+        _summary("wide_values_everywhere.tif", in_distribution=False, adequacy={"ok": False},
+                 e={"value": 0.22, "low": 0.0, "high": 0.5}, p0_eff={"value": 4.05, "low": 2.47, "high": 5.8},
+                 identifiable={"e": False, "p0_eff": False, "phase": False}),
     ]
+    rows[-1][1]["n_cells"] = 12345
     con = Console(width=80, record=True, highlight=False)
     _print_summary(con, rows)
     text = con.export_text()
     lines = text.splitlines()
     assert max(len(l) for l in lines) <= 80
     assert short_name("control_experiment_2024_03_01_fov_0001.tif") in text
-    assert len(short_name("x" * 40 + ".tif")) == 14 and short_name("x" * 40 + ".tif").endswith(".tif")
-    assert len(lines) == 14  # title, header, rule, 6 rows, 5 legend lines: nothing wrapped
-    row = {l.split()[0]: l for l in lines if l and l.split()[0] in ("b.tif", "c.tif", "noise.tif", "broken.tif",
-                                                                    "done.tif")}
+    assert len(short_name("x" * 40 + ".tif")) == 13 and short_name("x" * 40 + ".tif").endswith(".tif")
+    assert len(lines) == 15  # title, header, rule, 7 rows, 5 legend lines: nothing wrapped
+    # nothing cut by the table itself: the only ellipses are those of shortened file names
+    assert text.count("…") == 2 and "4.05 2.47–5.80?" in text and "OOD model" in text
+    row = {l.split()[0]: l for l in lines if l.split() and l.split()[0] in ("b.tif", "c.tif", "noise.tif",
+                                                                            "broken.tif", "done.tif")}
     assert row["b.tif"].rstrip().endswith("OOD")
     assert "model" in row["c.tif"] and "0.16 .11–.21?" in row["c.tif"]
     assert row["noise.tif"].rstrip().endswith("seg")

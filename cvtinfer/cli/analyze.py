@@ -187,13 +187,12 @@ def register(app: typer.Typer) -> None:
                               infer=not no_infer, plot=not no_plot, rois=rois, timelapse=timelapse)
         if timelapse and len(files) > 1:  # one movie, one file per frame
             tasks = [{"path": [os.fspath(f) for f in files], "stem": _common_stem(files), "out": out, "resume": resume}]
-            shown = [f"{files[0].name} … ({len(files)} frames)"]
+            shown = [tasks[0]["stem"]]
         else:
             stems = _stems(files)
             tasks = [{"path": os.fspath(f), "stem": s, "out": None if out is None else os.fspath(out),
                       "resume": resume} for f, s in zip(files, stems)]
-            unique_names = len({f.name for f in files}) == len(files)
-            shown = [f.name if unique_names else os.fspath(f) for f in files]
+            shown = stems  # unique, and the names of the outputs (the table shortens them)
         if out is not None:
             from cvtinfer.io.outputset import recover
 
@@ -277,7 +276,7 @@ def register(app: typer.Typer) -> None:
 
 
 #: Width of the file column of the batch table (longer names are shortened in the middle).
-FILE_WIDTH = 14
+FILE_WIDTH = 13
 #: Marks of the batch table's ``check`` column, explained under the table.
 CHECK_LEGEND = {
     "OOD": "out of distribution: unlike every library tissue, do not trust it",
@@ -358,8 +357,9 @@ def _print_summary(con, named_summaries) -> None:
     from rich import box
     from rich.table import Table
 
+    # one space of padding right of each column plus the box's separator: 2 characters between columns
     t = Table(title="cvtinfer analyze", title_justify="left", box=box.SIMPLE_HEAD, pad_edge=False,
-              padding=(0, 1), show_edge=False)
+              padding=(0, 1, 0, 0), show_edge=False)
     for name, just in (("file", "left"), ("cells", "right"), ("⟨p⟩", "right"), ("e (90 %)", "left"),
                        ("p0_eff (90 %)", "left"), ("phase", "left"), ("check", "left")):
         t.add_column(name, justify=just, no_wrap=True, overflow="ellipsis")
@@ -438,7 +438,7 @@ def _print_movie(con, movie, written) -> None:
 
     f = movie.frames
     t = Table(title=f"{movie.input}: time-lapse, {movie.n_frames} frames ({movie.results[0].kind})",
-              title_justify="left", box=box.SIMPLE_HEAD, pad_edge=False, show_edge=False)
+              title_justify="left", box=box.SIMPLE_HEAD, pad_edge=False, padding=(0, 1, 0, 0), show_edge=False)
     inferred = "e" in f
     cols = ["frame", "cells", "⟨p⟩", "P(6)"] + (["e (90 %)", "p0_eff", "phase"] if inferred else []) + [
         "T1s", "T1/cell", "div."]
