@@ -711,11 +711,12 @@ def _reduce(arr: np.ndarray, axes: str, info: dict, *, channel: int | None, proj
     unnamed = [a for a in axes if a not in _NAMED]
     if unnamed:
         n_planes = int(np.prod([arr.shape[i] for i, a in enumerate(axes) if a not in "YXS"]))
-        example = "ZYX" if len(axes) == 3 else "ZCYX"
+        advice = {3: "--axes ZYX for a z-stack, --axes TYX for a time-lapse",
+                  4: "--axes ZCYX for a multi-channel z-stack, --axes TZYX for a time-lapse of z-stacks",
+                  5: "--axes TZCYX"}.get(len(axes), "one letter per axis from T, Z, C, S, Y, X")
         raise InputError(
             f"is a stack of {n_planes} planes whose axes the file does not name (axes {axes}, shape {arr.shape}); "
-            f"say what they are with --axes (e.g. --axes {example} for a z-stack{', TYX for a time-lapse' if len(axes) == 3 else ''})",
-            path=path)
+            f"say what they are with --axes (e.g. {advice})", path=path)
     if arr.shape[axes.index("Y")] < 2 or arr.shape[axes.index("X")] < 2:
         shp = (arr.shape[axes.index("Y")], arr.shape[axes.index("X")])
         raise InputError(f"image is {shp[0]}x{shp[1]} pixels; at least 2x2 (in practice many cells) are needed",
