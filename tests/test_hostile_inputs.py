@@ -609,8 +609,6 @@ def test_errors_about_odd_file_names_are_one_line(tmp_path, name):
     _assert_one_safe_line(r.output.strip())
 
 
-@pytest.mark.xfail(strict=True, reason="cli/analyze.py prints its error lines itself: needs the lead's change to "
-                                       "cvtinfer.errors.error_line (requests-harden.md)")
 def test_analyze_batch_error_for_a_name_with_a_newline_is_one_line(tmp_path):
     p = tmp_path / "two\nlines.tif"
     p.write_bytes(b"not an image")
