@@ -49,6 +49,9 @@ class AnalysisResult:
         The plane that was analysed (raw intensities, label image or skeleton mask).
     info : dict
         Reading provenance (dtype, axes, channel, projection, notes) and parameters.
+    quality : dict or None
+        Whether the segmentation is a plausible epithelium
+        (:func:`cvtinfer.front.plausibility.assess`: ``plausible``, ``reasons``, ``metrics``).
     """
 
     input: str
@@ -61,6 +64,7 @@ class AnalysisResult:
     labels: np.ndarray | None = None
     image: np.ndarray | None = None
     info: dict = field(default_factory=dict)
+    quality: dict | None = None
 
     @property
     def stem(self) -> str:
@@ -80,6 +84,7 @@ class AnalysisResult:
             "kind_reason": self.kind_reason,
             "observables": dict(self.observables),
             "inference": None if self.inference is None else dict(self.inference),
+            "quality": None if self.quality is None else dict(self.quality),
             "n_cells_segmented": int(self.network.n_cells),
             "n_cells_border": int(np.count_nonzero(self.network.border)),
             "image_info": dict(self.info),
@@ -94,38 +99,39 @@ class AnalysisResult:
 
         return json.dumps(to_jsonable(self.to_dict()), indent=indent, allow_nan=False)
 
-    def plot(self, *, width_in: float = 8.0):
-        """The overlay figure (see :mod:`cvtinfer.plots.overlay`).
+    def plot(self, *, width_in: float = 8.0, style: str = "outline", show_ids: bool | None = None):
+        """The overlay figure, as written by :meth:`save` (see :mod:`cvtinfer.plots.overlay`).
+
+        Parameters
+        ----------
+        width_in : float, default 8
+        style : {"outline", "fill"}, default "outline"
+            Cell outlines over the stain, or cells filled by shape index.
+        show_ids : bool, optional
+            Write each cell's ``label`` (default: when there are at most 300 cells).
 
         Returns
         -------
         matplotlib.figure.Figure
         """
-        from cvtinfer.plots.overlay import overlay_figure
+        from cvtinfer.plots.overlay import overlay_for_result
 
-        shape_index = None
-        if "shape_index" in getattr(self.cells, "columns", ()):
-            shape_index = np.asarray(self.cells["shape_index"], dtype=np.float64)
-            if shape_index.shape != (self.network.n_cells,):
-                shape_index = None
-        image = self.image if self.kind == "raw" else None
-        backdrop_labels = self.labels if self.kind != "skeleton" else None
-        if self.kind == "skeleton" and self.image is not None:
-            image = (~np.asarray(self.image, bool)).astype(np.float32)
-        return overlay_figure(
-            self.network,
-            image=image,
-            labels=backdrop_labels,
-            shape_index=shape_index,
-            observables=self.observables,
-            inference=self.inference,
-            title=f"{Path(self.input).name}   ({self.kind})",
-            width_in=width_in,
-        )
+        return overlay_for_result(self, width_in=width_in, style=style, show_ids=show_ids)
 
-    def save(self, out_dir: str | os.PathLike, *, stem: str | None = None, plot: bool = True) -> dict[str, Path]:
+    def save(self, out_dir: str | os.PathLike, *, stem: str | None = None, plot: bool = True, **options) -> dict[str, Path]:
         """Write ``<stem>.json``, ``_cells.csv``, ``_vertices.csv``, ``_edges.csv``,
-        ``_network.npz`` and ``_overlay.png`` into ``out_dir``, all or nothing.
+        ``_network.npz``, ``_labels.tif`` and ``_overlay.png`` into ``out_dir``, as one set.
+
+        Parameters
+        ----------
+        out_dir : str or os.PathLike
+        stem : str, optional
+            Base name of the files (default :attr:`stem`).
+        plot : bool, default True
+            Also the overlay (and, with ``library=``, the library map).
+        **options
+            Passed to :func:`cvtinfer.io.results.save_analysis` (``rois``, ``library``, ``show_ids``,
+            ``dpi``, ``params``).
 
         Returns
         -------
@@ -134,7 +140,7 @@ class AnalysisResult:
         """
         from cvtinfer.io.results import save_analysis
 
-        return save_analysis(self, out_dir, stem=stem, plot=plot)
+        return save_analysis(self, out_dir, stem=stem, plot=plot, **options)
 
 
 def analyze(
@@ -201,14 +207,45 @@ def analyze(
         raise InputError(f"reference_area must be a positive number, got {reference_area!r}")
     m = measure_image(path, kind=kind, channel=channel, project=project, pixel_size=pixel_size,
                       cell_diameter=cell_diameter)
+    from cvtinfer.front.plausibility import assess
+
+    quality = assess(m.network, m.observables, image=m.image if m.kind == "raw" else None, labels=m.labels)
     inference = None
     if infer:
         lib = library if library is not None and hasattr(library, "infer") else load_library(
             library if library is not None else scene)
-        inference = dict(lib.infer(m.observables, reference_area=reference_area, pixel_size=pixel_size))
+        px = pixel_size if pixel_size is not None else m.info.get("pixel_size_um")
+        inference = dict(lib.infer(m.observables, reference_area=reference_area, pixel_size=px))
+        if not quality["plausible"]:
+            # not an epithelium the front end can trust: no answer may look backed
+            why = "not a plausible epithelium: " + "; ".join(quality["reasons"])
+            inference = _not_backed(inference, why, lib)
     return AnalysisResult(input=m.input, kind=m.kind, kind_reason=m.kind_reason, observables=m.observables,
                           inference=inference, cells=m.cells, network=m.network, labels=m.labels, image=m.image,
-                          info=m.info)
+                          info=m.info, quality=quality)
+
+
+def _not_backed(inference: dict, why: str, lib) -> dict:
+    """The answer marked out of distribution and not confident, intervals the library's range."""
+    out = dict(inference)
+    out["in_distribution"] = False
+    out["why_out_of_distribution"] = "; ".join(filter(None, [why, out.get("why_out_of_distribution")]))
+    if out.get("confident", True):
+        out["confident"] = False
+        ranges = lib.model().ranges if hasattr(lib, "model") else {}
+        for t, (lo, hi) in ranges.items():
+            if isinstance(out.get(t), dict) and not (t == "e" and out.get("e_source") == "reference_area"):
+                q = dict(out[t])
+                q["model_interval"] = [q["low"], q["high"]]
+                q["low"], q["high"] = min(lo, q["value"]), max(hi, q["value"])
+                out[t] = q
+        ident = dict(out.get("identifiable", {}))
+        for k in list(ident):
+            if k != "note" and not (k == "e" and out.get("e_source") == "reference_area"):
+                ident[k] = False
+        ident["note"] = f"not backed by the model ({why}): intervals are the library's whole range"
+        out["identifiable"] = ident
+    return out
 
 
 def load_library(source: Any, *, build: bool = False, progress: bool = True) -> Any:

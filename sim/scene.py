@@ -53,6 +53,11 @@ __all__ = ["Phase", "Scene", "STARTS"]
 
 STARTS = ("honeycomb", "voronoi")
 SCENE_FORMAT = 2
+#: Bounds on what a scene may ask for (a scene file may come from anyone).
+MAX_CELLS = 1_000_000
+MAX_CELL_STEPS = 10 ** 12          # n_cells x total steps: about a day of one core
+MAX_SCENE_FILE_BYTES = 1 << 20
+STEP_OVER_FRICTION = (1e-9, 1.0)   # dt / zeta of every phase with steps (above 0.05 every test became unstable)
 #: scene file formats that can be read (1: before tissue effects)
 READABLE_FORMATS = (1, 2)
 
@@ -201,7 +206,7 @@ class Scene:
         _check_number("scene", "e", self.e, lo=-1.0, lo_open=True)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise SceneError(f"scene.seed must be a non-negative integer, got {self.seed!r}")
-        _check_number("scene", "n_cells", self.n_cells, lo=4, integer=True)
+        _check_number("scene", "n_cells", self.n_cells, lo=4, hi=MAX_CELLS, integer=True)
         object.__setattr__(self, "n_cells", int(self.n_cells))
         if self.start not in STARTS:
             raise SceneError(f"scene.start must be one of {', '.join(STARTS)}, got {self.start!r}")
@@ -221,6 +226,16 @@ class Scene:
         if len(set(names)) != len(names):
             raise SceneError(f"phase names must be unique, got {names}")
         object.__setattr__(self, "phases", phases)
+        work = self.n_cells * sum(p.steps for p in phases)
+        if work > MAX_CELL_STEPS:
+            raise SceneError(f"the scene asks for {self.n_cells} cells x {sum(p.steps for p in phases)} steps "
+                             f"= {work:.3g} cell-steps; at most {MAX_CELL_STEPS:.0e} (days of computing)")
+        lo, hi = STEP_OVER_FRICTION
+        for p in phases:
+            r = self.dt / p.zeta
+            if p.steps and not (lo < r <= hi):
+                why = "too large: the dynamics would be unstable" if r > hi else "too small: the vertices could not move"
+                raise SceneError(f"phase {p.name!r}: dt / zeta = {r:.3g} is outside ({lo:g}, {hi:g}], {why}")
         tissue = tuple(self.tissue)
         for e in tissue:
             if not isinstance(e, Effect) or type(e) not in EFFECT_KINDS.values():
@@ -387,15 +402,20 @@ class Scene:
             If the file does not exist.
         """
         with open(path, "rb") as fh:
-            raw = fh.read()
+            raw = fh.read(MAX_SCENE_FILE_BYTES + 1)
+        if len(raw) > MAX_SCENE_FILE_BYTES:
+            raise SceneError(f"{os.fspath(path)}: larger than {MAX_SCENE_FILE_BYTES} bytes; not a scene file")
         try:
             d = tomllib.loads(raw.decode("utf-8"))
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise SceneError(f"{os.fspath(path)}: not a valid TOML scene file: {exc}") from None
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as exc:
+            why = "nested too deeply" if isinstance(exc, RecursionError) else str(exc)
+            raise SceneError(f"{os.fspath(path)}: not a valid TOML scene file: {why}") from None
         try:
             return cls.from_dict(d)
         except SceneError as exc:
             raise SceneError(f"{os.fspath(path)}: {exc}") from None
+        except (TypeError, ValueError, OverflowError, RecursionError) as exc:  # odd values in odd places
+            raise SceneError(f"{os.fspath(path)}: not a valid scene: {type(exc).__name__}: {exc}"[:400]) from None
 
 
 def _digest(d: dict) -> str:

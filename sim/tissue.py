@@ -122,8 +122,51 @@ class Tissue:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Tissue":
-        """Read a file written by :meth:`save` (no pickles)."""
+        """Read a file written by :meth:`save` (no pickles; only its five arrays are read, each
+        after its declared size is checked, and ``meta`` must be shallow JSON).
+
+        Raises
+        ------
+        ValueError
+            If the file is not a tissue file or is larger than a tissue of ``MAX_CELLS`` cells.
+        """
+        import zipfile
+
+        from .scene import MAX_CELLS
+
+        names = ("vertices", "cell_vertices", "cell_offsets", "box", "meta")
+        bound = 64 * MAX_CELLS * 8  # generous: a tissue is ~ 60 numbers per cell
+        try:
+            with zipfile.ZipFile(path) as zf:
+                sizes = {i.filename[:-4]: i.file_size for i in zf.infolist() if i.filename.endswith(".npy")}
+        except zipfile.BadZipFile as exc:
+            raise ValueError(f"{os.fspath(path)}: not a tissue file ({exc})") from None
+        missing = [n for n in names[:4] if n not in sizes]
+        if missing or sum(sizes.get(n, 0) for n in names) > bound:
+            raise ValueError(f"{os.fspath(path)}: not a tissue file (missing {missing} or too large)")
         with np.load(path, allow_pickle=False) as z:
-            meta = json.loads(str(z["meta"])) if "meta" in z else {}
+            meta = _shallow_json(str(z["meta"]), path) if "meta" in z.files else {}
             return cls(vertices=z["vertices"], cell_vertices=z["cell_vertices"],
                        cell_offsets=z["cell_offsets"], box=z["box"], meta=meta)
+
+
+def _shallow_json(text: str, path) -> dict:
+    """JSON of at most 64 levels of nesting (checked by a linear scan before parsing)."""
+    depth = top = 0
+    in_str = esc = False
+    for ch in text:
+        if in_str:
+            esc, in_str = (False, True) if esc else (ch == "\\", ch != '"')
+        elif ch == '"':
+            in_str = True
+        elif ch in "[{":
+            depth += 1
+            top = max(top, depth)
+        elif ch in "]}":
+            depth -= 1
+    if top > 64:
+        raise ValueError(f"{os.fspath(path)}: tissue meta is nested {top} levels deep")
+    meta = json.loads(text)
+    if not isinstance(meta, dict):
+        raise ValueError(f"{os.fspath(path)}: tissue meta must be a JSON object")
+    return meta

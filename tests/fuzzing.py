@@ -345,11 +345,11 @@ def check_library(a: SimpleNamespace, path: Path, infer: bool = True) -> str:
 
 
 def check_scene(a: SimpleNamespace, path: Path) -> str:
-    """Read a scene file the way the commands do (``cvtinfer.untrusted.read_scene``; 0.1.0: sim directly)."""
+    """Read a scene file the way the commands do (``cvtinfer.io.untrusted.read_scene``; 0.1.0: sim directly)."""
     import sim
 
     try:
-        from cvtinfer.untrusted import read_scene
+        from cvtinfer.io.untrusted import read_scene
     except ImportError:  # cvtinfer 0.1.0
         read_scene = sim.Scene.from_toml
     try:

@@ -14,7 +14,7 @@ from cvtinfer.geometry.network import load_network
 from cvtinfer.io.results import OUTPUT_SUFFIXES
 from cvtinfer.front.render import render_network, voronoi_network
 
-CELL_COLUMNS = ["cell", "n_sides", "area", "perimeter", "shape_index", "centroid_x", "centroid_y", "delta_cvt", "border"]
+CELL_COLUMNS = ["cell", "label", "n_sides", "area", "perimeter", "shape_index", "centroid_x", "centroid_y", "delta_cvt", "border"]
 
 
 class FakeLibrary:
@@ -129,7 +129,7 @@ def test_save_writes_every_file_with_the_documented_columns(files, tmp_path):
     assert doc["kind"] == "labels" and doc["observables"]["n_cells"] == res.observables["n_cells"]
     cells = pd.read_csv(written["cells"])
     # the CSV has DESIGN.md's order, with the input's label IDs second
-    assert list(cells.columns[: len(CELL_COLUMNS) + 1]) == ["cell", "label"] + CELL_COLUMNS[1:]
+    assert list(cells.columns[: len(CELL_COLUMNS)]) == CELL_COLUMNS
     net = load_network(written["network"])
     np.testing.assert_array_equal(net.vertices, res.network.vertices)
     np.testing.assert_array_equal(net.border, res.network.border)

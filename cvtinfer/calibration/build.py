@@ -14,7 +14,7 @@ done and finishes. The journal is tied to its run (protocol hash, grid or design
 versions: :mod:`cvtinfer.calibration.journal`) and refused whole when it cannot prove it belongs
 to this one. The final table is sorted by grid order and written atomically, so a rerun or a
 resumed run reproduces the uninterrupted table exactly. A scene, grid or design too large to
-simulate is refused before any job is made (:mod:`cvtinfer.workload`).
+simulate is refused before any job is made (:mod:`cvtinfer.calibration.workload`).
 
 Examples
 --------
@@ -42,8 +42,8 @@ from cvtinfer.calibration.views import DEFAULT_VIEWS, View
 from cvtinfer.errors import LibraryError
 from cvtinfer.inference.card import card_path, file_sha256, read_card, write_card
 from cvtinfer.io.atomic import atomic_path
-from cvtinfer.untrusted import read_scene
-from cvtinfer.workload import check_grid_work
+from cvtinfer.io.untrusted import read_scene
+from cvtinfer.calibration.workload import check_grid_work
 
 __all__ = ["calibrate", "View", "DEFAULT_VIEWS", "parse_grid", "derive_seed", "load_scene", "protocol_hash",
            "labels", "make_jobs", "run_job", "read_journal", "journal_path", "JOURNAL_SUFFIX",

@@ -63,6 +63,12 @@ def parse_grid(text: str | float | Sequence[float], *, name: str = "grid") -> np
     if stop < start:
         raise InputError(f"{name}: STOP ({stop:g}) is below START ({start:g}) in {text!r}")
     n = (stop - start) / step
+    from cvtinfer.io.untrusted import limit
+
+    most = limit("CVTINFER_MAX_JOBS", 100_000)
+    if n + 1 > most:
+        raise InputError(f"{name}: {text!r} has {n + 1:.3g} values; at most {most} "
+                         f"(set CVTINFER_MAX_JOBS to allow more)")
     if abs(n - round(n)) > 1e-6 * max(1.0, n):
         raise InputError(
             f"{name}: STOP - START = {stop - start:g} is not a whole number of steps of {step:g} in {text!r}; "

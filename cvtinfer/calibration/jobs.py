@@ -48,7 +48,9 @@ def load_scene(scene: Any, **overrides):
         if overrides:
             raise LibraryError(f"{text}: overrides apply to built-in scene names only; edit the TOML instead")
         try:
-            return sim.Scene.from_toml(text)
+            from cvtinfer.io.untrusted import read_scene
+
+            return read_scene(text, error=LibraryError)
         except sim.SceneError as exc:
             raise LibraryError(str(exc)) from None
     raise LibraryError(f"unknown scene {text!r}; valid scenes: {', '.join(sim.scenes.NAMES)}, or a scene TOML file")

@@ -29,7 +29,7 @@ from typing import Any, Iterable, Mapping
 
 from cvtinfer.errors import CvtinferError, LibraryError
 from cvtinfer.io.atomic import atomic_path
-from cvtinfer.untrusted import limit, loads_json
+from cvtinfer.io.untrusted import limit, loads_json
 
 __all__ = ["JOURNAL_SUFFIX", "JOURNAL_FORMAT", "Journal", "journal_path", "read_journal", "run_identity"]
 

@@ -36,9 +36,9 @@ def library_for_scene(scene_path: str | os.PathLike, *, build: bool = False, pro
         return found
     if not build:
         raise LibraryError(missing_scene_library(scene_path), path=scene_path)
-    import sim
+    from cvtinfer.calibration.jobs import load_scene
 
-    target = scene_cache_path(sim.Scene.from_toml(scene_path))
+    target = scene_cache_path(load_scene(scene_path))
     calibrate(scene_path, target, p0=DEFAULT_GRID["p0"], e=DEFAULT_GRID["e"], seeds=DEFAULT_GRID["seeds"],
               progress=progress, resume=True)
     lib = Library.read(target)

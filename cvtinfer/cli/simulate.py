@@ -62,8 +62,8 @@ def register(app: typer.Typer) -> None:
         """Simulate a vertex-model tissue (preparation + protocol) and write it to OUT."""
         import sim
 
-        from cvtinfer.untrusted import read_scene
-        from cvtinfer.workload import check_scene, format_duration
+        from cvtinfer.io.untrusted import read_scene
+        from cvtinfer.calibration.workload import check_scene, format_duration
 
         try:
             if scene_file is not None:

@@ -101,9 +101,10 @@ def measure_image(
 
     Parameters
     ----------
-    path : str, os.PathLike, ndarray or Network
+    path : str, os.PathLike, ndarray, ImageInput or Network
         An image file (TIFF, PNG, ``.npy``; label image, skeleton or raw stain), a Tissue
-        Analyzer folder, a network ``.npz``, a 2-D array or a :class:`Network`.
+        Analyzer folder, a network ``.npz``, a 2-D array, an image already read
+        (:func:`cvtinfer.io.images.read_image`, e.g. one frame of a time-lapse) or a :class:`Network`.
     kind : {"auto", "raw", "labels", "skeleton", "network"}, default "auto"
         What the image shows; ``"auto"`` detects it and says why in ``kind_reason``.
     channel : int, optional
@@ -111,7 +112,8 @@ def measure_image(
     project : {"max", "mean", "none"}, default "max"
         How to reduce a z-stack to one plane.
     pixel_size : float, optional
-        µm per pixel; adds µm columns to the cell table.
+        µm per pixel; adds µm columns to the cell table. Default: the file's metadata
+        (OME-XML or ImageJ, placeholders refused); ``info["pixel_size_source"]`` says which.
     cell_diameter : float, optional
         Typical cell diameter in pixels, the one segmentation knob most users need.
 
@@ -138,14 +140,19 @@ def measure_image(
         if value is not None and not (np.isfinite(float(value)) and float(value) > 0):
             raise InputError(f"{name} must be a positive number, got {value!r}")
 
+    from cvtinfer.io.images import ImageInput
+
     info: dict[str, Any] = {}
     image = labels = None
-    if isinstance(path, Network):
+    if isinstance(path, ImageInput):
+        img = path
+        where = os.fspath(img.path) if img.path is not None else "<array>"
+        kind_out, reason, image, info = img.kind, img.reason, img.data, dict(img.info)
+        net, labels = _network_from_image(img, where, cell_diameter, info)
+    elif isinstance(path, Network):
         where, net, kind_out, reason = "<network>", path, "network", "given a Network"
     elif isinstance(path, np.ndarray):
         where = "<array>"
-        from cvtinfer.io.images import ImageInput
-
         img = ImageInput.from_array(path, kind="auto" if kind in ("auto", "network") else kind)
         kind_out, reason, image, info = img.kind, img.reason, img.data, dict(img.info)
         net, labels = _network_from_image(img, where, cell_diameter, info)
@@ -167,6 +174,7 @@ def measure_image(
             info.update(img.info)
             net, labels = _network_from_image(img, where, cell_diameter, info)
 
+    pixel_size = _pixel_size(pixel_size, info)
     if pixel_size is not None:
         info["pixel_size_um"] = float(pixel_size)
         if not isinstance(path, Network):  # never edit a caller's network
@@ -199,8 +207,26 @@ def measure_image(
         if np.isfinite(areas).any():
             observables = dict(observables, mean_area=float(np.nanmean(areas)))
 
-    return Measurement(input=where, kind=kind_out, kind_reason=reason, observables=observables, cells=cells,
-                       network=net, labels=labels, image=image, info=info)
+    m = Measurement(input=where, kind=kind_out, kind_reason=reason, observables=observables, cells=cells,
+                    network=net, labels=labels, image=image, info=info)
+    from cvtinfer.io.cell_labels import cell_labels
+
+    cells.insert(1, "label", cell_labels(m))  # the user's own label IDs for a label image
+    return m
+
+
+def _pixel_size(given: float | None, info: dict) -> float | None:
+    """The pixel size to use: the caller's, else the file's metadata (recorded in ``info``)."""
+    if given is not None:
+        info["pixel_size_source"] = "given"
+        return float(given)
+    found = info.get("pixel_size")
+    if isinstance(found, dict) and found.get("um") is not None:
+        info["pixel_size_source"] = found.get("source")
+        return float(found["um"])
+    if isinstance(found, dict) and found.get("note"):
+        info["pixel_size_source"] = f"none ({found['note']})"
+    return None
 
 
 def _network_from_image(img: Any, where: str, cell_diameter: float | None, info: dict):

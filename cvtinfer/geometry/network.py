@@ -44,7 +44,7 @@ import numpy as np
 from cvtinfer.errors import InputError, NetworkError
 from cvtinfer.geometry.polygon import polygon_moments, polygon_perimeter, ring_coordinates, segment_sum
 from cvtinfer.io.atomic import atomic_path
-from cvtinfer.untrusted import ArraySpec, limit, loads_json, read_npz
+from cvtinfer.io.untrusted import ArraySpec, limit, loads_json, read_npz
 from sim.box import as_space
 
 __all__ = ["Network", "load_network"]

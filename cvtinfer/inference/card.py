@@ -55,7 +55,7 @@ import numpy as np
 
 from cvtinfer.errors import LibraryError
 from cvtinfer.io.atomic import atomic_path
-from cvtinfer.untrusted import read_json
+from cvtinfer.io.untrusted import read_json
 
 __all__ = ["card_path", "file_sha256", "write_card", "read_card", "validate_card", "validate_table",
            "CARD_SCHEMA", "TABLE_COLUMNS"]
@@ -265,7 +265,7 @@ def validate_card(card: Any, *, path: str | os.PathLike | None = None) -> dict:
 
 
 def read_card(path: str | os.PathLike) -> dict:
-    """Read a model card (bounded JSON, see :mod:`cvtinfer.untrusted`) and validate it."""
+    """Read a model card (bounded JSON, see :mod:`cvtinfer.io.untrusted`) and validate it."""
     card = read_json(path, what="model card", error=LibraryError)
     return validate_card(card, path=path)
 

@@ -29,7 +29,7 @@ import numpy as np
 from cvtinfer.errors import InputError, LibraryError
 from cvtinfer.inference.card import card_path, file_sha256, read_card, validate_table, write_card
 from cvtinfer.io.atomic import atomic_path
-from cvtinfer.untrusted import check_file_size, inside, path_component
+from cvtinfer.io.untrusted import check_file_size, inside, path_component
 
 __all__ = ["Library", "cache_dir", "shipped_card", "scene_cache_path", "DEFAULT_GRID", "missing_scene_library"]
 
@@ -51,11 +51,16 @@ def _models_dir():
 
 def shipped_card(name: str) -> dict:
     """The model card of a shipped library (``{}`` if it cannot be read)."""
+    from importlib.resources import as_file
+
+    from cvtinfer.errors import CvtinferError
+    from cvtinfer.inference.card import read_card
+
     try:
-        card = json.loads((_models_dir() / f"{name}.json").read_text())
-    except (OSError, ValueError):
+        with as_file(_models_dir() / f"{name}.json") as path:
+            return read_card(path)
+    except (OSError, CvtinferError):
         return {}
-    return card if isinstance(card, dict) else {}
 
 
 class Library:
@@ -254,8 +259,13 @@ class Library:
 
                 calibration = calibrate_intervals(table, **settings)
             trees = self._stored_trees(table, settings) if settings["method"] != "knn" else None
-            model = fit_model(table, **settings, calibration=calibration, weights=inf.get("weights" + suffix),
-                              trees=trees)
+            try:
+                model = fit_model(table, **settings, calibration=calibration, weights=inf.get("weights" + suffix),
+                                  trees=trees)
+            except LibraryError as exc:
+                if exc.path is not None or self.path is None:
+                    raise
+                raise LibraryError(exc.message, path=self.path) from None
             if trees is None and model.trees():
                 self._store_trees(table, settings, model.trees())
             self._models[condition_on_e] = model
@@ -397,8 +407,10 @@ def scene_cache_path(scene) -> Path:
 def _read_scene(path: str | os.PathLike):
     import sim
 
+    from cvtinfer.io.untrusted import read_scene
+
     try:
-        return sim.Scene.from_toml(path)
+        return read_scene(path, error=LibraryError)
     except sim.SceneError as exc:
         raise LibraryError(str(exc)) from None
 

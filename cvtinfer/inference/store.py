@@ -85,21 +85,29 @@ def write_trees(path: str | os.PathLike, trees: Mapping[str, TreeEnsemble], key:
 
 
 def read_trees(path: str | os.PathLike, key: str) -> dict[str, TreeEnsemble] | None:
-    """The ensembles of a tree file if it is intact and belongs to fingerprint ``key``, else None."""
+    """The ensembles of a tree file if it is intact and belongs to fingerprint ``key``, else None.
+
+    Read through the bounded reader (:func:`cvtinfer.io.untrusted.read_npz`): every member's
+    declared size, dtype and shape are checked before it is decompressed.
+    """
+    from cvtinfer.errors import CvtinferError
+    from cvtinfer.io.untrusted import ArraySpec, loads_json, read_npz
+
     path = Path(path)
     try:
         if not path.is_file() or path.stat().st_size > MAX_TREE_FILE_BYTES:
             return None
-        with np.load(path, allow_pickle=False) as z:
-            header = json.loads(str(z["header"]))
-            if not isinstance(header, dict) or header.get("format") != TREES_FORMAT or header.get("fingerprint") != key:
-                return None
-            names = header.get("names")
-            if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
-                return None
-            arrays = {n: z[n] for n in z.files if n != "header"}
+        arrays = read_npz(path, {"header": ArraySpec("U", (0,), 1, max_itemsize=4 << 20)},
+                          other=ArraySpec("biuf", (1,), MAX_TREE_FILE_BYTES // 8), max_total=4 * MAX_TREE_FILE_BYTES,
+                          what="tree file", error=LibraryError)
+        header = loads_json(str(arrays.pop("header")), what="tree file header", error=LibraryError)
+        if not isinstance(header, dict) or header.get("format") != TREES_FORMAT or header.get("fingerprint") != key:
+            return None
+        names = header.get("names")
+        if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+            return None
         if _arrays_sha(arrays) != header.get("sha256"):
             return None
         return {n: TreeEnsemble.from_arrays(arrays, f"{n}.") for n in names}
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile, LibraryError, EOFError):
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile, CvtinferError, EOFError):
         return None

@@ -83,7 +83,7 @@ def effect_from_dict(d: dict) -> Effect:
         raise SceneError(f"an effect must be a table with a 'kind', got {d!r}")
     d = dict(d)
     kind = d.pop("kind", None)
-    if kind not in EFFECT_KINDS:
+    if not isinstance(kind, str) or kind not in EFFECT_KINDS:
         raise SceneError(f"unknown effect kind {kind!r}; valid kinds: {', '.join(EFFECT_KINDS)}")
     cls = EFFECT_KINDS[kind]
     names = {f.name for f in fields(cls)}

@@ -53,10 +53,10 @@ def check_number(owner: str, name: str, value, *, lo=None, lo_open=False, hi=Non
     """Raise :class:`SceneError` unless ``value`` is a finite number (in range, whole if asked)."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise SceneError(f"{owner}.{name} must be a number, got {value!r}")
-    if integer and int(value) != value:
-        raise SceneError(f"{owner}.{name} must be a whole number of steps, got {value!r}")
     if not math.isfinite(value):
         raise SceneError(f"{owner}.{name} must be finite, got {value!r}")
+    if integer and int(value) != value:
+        raise SceneError(f"{owner}.{name} must be a whole number of steps, got {value!r}")
     if lo is not None and (value <= lo if lo_open else value < lo):
         rel = ">" if lo_open else ">="
         raise SceneError(f"{owner}.{name} must be {rel} {lo}, got {value!r}")

@@ -64,8 +64,10 @@ def test_errors_are_one_line_exit_2(tmp_path, fast_scene):
     assert r.exit_code == 2 and "p0" in r.output and "Traceback" not in r.output
     r = CliRunner().invoke(app, ["simulate", "--p0", "3.9", "--cells", "35", "--out", str(out)])
     assert r.exit_code == 2 and "voronoi" in r.output
-    s = sim.Scene.from_toml(fast_scene).replace(dt=3.0)
-    s.to_toml(bad)
+    bad.write_text(fast_scene.read_text().replace("dt = 0.01", "dt = 3.0"))  # refused before simulating
+    r = CliRunner().invoke(app, ["simulate", "--scene", str(bad), "--out", str(out)])
+    assert r.exit_code == 2 and "dt" in r.output and "Traceback" not in r.output
+    bad.write_text(fast_scene.read_text().replace("dt = 0.01", "dt = 0.9"))  # allowed, but blows up
     r = CliRunner().invoke(app, ["simulate", "--scene", str(bad), "--out", str(out)])
     assert r.exit_code == 2 and "step" in r.output and "Traceback" not in r.output
     assert not out.exists()

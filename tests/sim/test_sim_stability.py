@@ -9,7 +9,7 @@ from simhelpers import check_invariants, quick
 
 
 def test_too_large_dt_raises_with_step_phase_scene(tmp_path):
-    s = quick("static", p0=3.9, e=0.2, dt=2.0)
+    s = quick("static", p0=3.9, e=0.2, dt=0.9)  # allowed (dt / zeta <= 1), but far too large
     with pytest.raises(sim.SimulationError) as info:
         sim.simulate(s)
     msg = str(info.value)

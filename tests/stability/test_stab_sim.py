@@ -128,6 +128,10 @@ def test_too_large_dt_is_an_error_or_a_valid_tissue_never_nan(p0, e, tmp_path):
         out = tmp_path / f"dt{dt}.npz"
         try:
             t = _run("static", p0, e, dt=dt)
+        except sim.SceneError as exc:  # dt / zeta above 1 is refused before anything runs
+            assert dt > 1.0 and "dt / zeta" in str(exc), str(exc)
+            outcomes[dt] = "error"
+            continue
         except sim.SimulationError as exc:
             msg = str(exc)
             assert "scene 'static'" in msg and "phase '" in msg and "step" in msg, msg
@@ -175,7 +179,7 @@ def test_non_finite_or_impossible_scene_parameters_refused_up_front(bad):
 def test_failed_simulation_writes_nothing(tmp_path):
     """The error comes before any file: the caller has nothing NaN to save."""
     with pytest.raises(sim.SimulationError):
-        _run("static", 4.6, 0.6, dt=30.0).save(tmp_path / "never.npz")
+        _run("static", 4.6, 0.6, dt=0.9).save(tmp_path / "never.npz")
     assert list(tmp_path.iterdir()) == []
 
 

@@ -17,17 +17,21 @@ limit (environment variable)   default         what it bounds
 
 A time step is refused when ``dt / ζ`` exceeds 1 in a phase that runs (every tested scene became
 unstable above 0.05; ``docs/robustness.md``) or is below 10⁻⁹ (the vertices could not move).
+:class:`sim.Scene` enforces the same default bounds itself (it cannot import cvtinfer); the limits
+here can be lowered through their environment variables, and they price what they accept.
 
 Examples
 --------
->>> import sim
+>>> import os, sim
 >>> scene = sim.scenes.static(p0=3.9, e=0.1, n_cells=256)
 >>> round(estimate_seconds(scene), 1)
 0.2
->>> check_scene(scene.replace(n_cells=10**9))
+>>> os.environ["CVTINFER_MAX_CELLS"] = "10000"
+>>> check_scene(scene.replace(n_cells=100_000))
 Traceback (most recent call last):
 ...
-cvtinfer.errors.InputError: scene 'static' asks for 1000000000 cells; at most 1000000 are simulated ...
+cvtinfer.errors.InputError: scene 'static' asks for 100000 cells; at most 10000 are simulated ...
+>>> del os.environ["CVTINFER_MAX_CELLS"]
 """
 
 from __future__ import annotations
@@ -36,7 +40,7 @@ import os
 from typing import Any
 
 from cvtinfer.errors import CvtinferError, InputError
-from cvtinfer.untrusted import limit
+from cvtinfer.io.untrusted import limit
 
 __all__ = ["estimate_seconds", "check_scene", "check_grid_work", "format_duration", "SECONDS_PER_CELL_STEP"]
 
