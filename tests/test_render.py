@@ -184,7 +184,7 @@ def test_window_crops_a_sub_rectangle(tissue):
 
 def test_kernels_match_independent_numpy():
     segs = np.array([[2.3, 1.7, 9.6, 8.2], [9.6, 8.2, 3.1, 10.4]])
-    dist, signal = K.junction_field(np.array([14, 13], np.int64), segs, np.array([1.0, 2.0]), 1.5, 0.8, 30.0)
+    dist, signal = K.junction_field(np.array([14, 13], np.int64), segs, np.array([1.0, 2.0]), 1.5, np.full(2, 0.8), 30.0)
     rr, cc = np.mgrid[0:14, 0:13]
     p = np.stack([cc.ravel(), rr.ravel()], 1).astype(float)
     d = []

@@ -21,13 +21,14 @@ def junction_field(shape_hw, segments, brightness, line_width, sigma, reach):  #
     shape_hw : (2,) int64
         Image height and width.
     segments : (E, 4) float64
-        ``x0, y0, x1, y1`` of every junction in pixel coordinates.
+        ``x0, y0, x1, y1`` of every junction (or junction piece) in pixel coordinates.
     brightness : (E,) float64
-        Peak brightness of every junction.
+        Peak brightness of every segment.
     line_width : float
         Width of the junction (a box profile across the line) in pixels.
-    sigma : float
-        Standard deviation of the Gaussian blur in pixels (> 0).
+    sigma : (E,) float64
+        Standard deviation (> 0) of the Gaussian blur across every segment, in pixels (for an
+        anisotropic point-spread function, its s.d. along the segment's normal).
     reach : float
         Pixels farther than ``reach`` from a segment are not visited for it.
 
@@ -36,17 +37,17 @@ def junction_field(shape_hw, segments, brightness, line_width, sigma, reach):  #
     dist : (H, W) float64
         Distance from each pixel centre to the nearest segment (``inf`` beyond ``reach``).
     signal : (H, W) float64
-        ``max_e brightness_e * g(d_e) / g(0)`` where ``g`` is the box profile of width
-        ``line_width`` blurred by a Gaussian of s.d. ``sigma``.
+        ``max_e brightness_e * g_e(d_e) / g_e(0)`` where ``g_e`` is the box profile of width
+        ``line_width`` blurred by a Gaussian of s.d. ``sigma_e``.
     """
     h, w = shape_hw[0], shape_hw[1]
     dist = np.full((h, w), np.inf)
     signal = np.zeros((h, w))
     half = 0.5 * line_width
-    s2 = math.sqrt(2.0) * sigma
-    g0 = math.erf(half / s2)
     for e in range(segments.shape[0]):
         x0, y0, x1, y1 = segments[e, 0], segments[e, 1], segments[e, 2], segments[e, 3]
+        s2 = math.sqrt(2.0) * sigma[e]
+        g0 = math.erf(half / s2)
         dx, dy = x1 - x0, y1 - y0
         ll = dx * dx + dy * dy
         c0 = max(0, int(math.floor(min(x0, x1) - reach)))
@@ -72,6 +73,41 @@ def junction_field(shape_hw, segments, brightness, line_width, sigma, reach):  #
                 if v > signal[r, c]:
                     signal[r, c] = v
     return dist, signal
+
+
+@njit(cache=True)
+def add_spots(image, xy, amplitude, cov, reach):  # pragma: no cover - numba
+    """Add a Gaussian spot ``amplitude_k * exp(-d^T C^-1 d / 2)`` centred on every ``xy[k]``.
+
+    Parameters
+    ----------
+    image : (H, W) float64
+        Added to in place.
+    xy : (K, 2) float64
+        Spot centres (x = col, y = row).
+    amplitude : (K,) float64
+        Peak value of every spot.
+    cov : (3,) float64
+        ``cxx, cxy, cyy`` of the spot's covariance matrix C (positive definite), px².
+    reach : float
+        Pixels farther than ``reach`` (px) from a centre, along either axis, are left as they are.
+    """
+    h, w = image.shape
+    det = cov[0] * cov[2] - cov[1] * cov[1]
+    ixx, ixy, iyy = cov[2] / det, -cov[1] / det, cov[0] / det
+    for k in range(xy.shape[0]):
+        x0, y0, a = xy[k, 0], xy[k, 1], amplitude[k]
+        c0 = max(0, int(math.floor(x0 - reach)))
+        c1 = min(w - 1, int(math.ceil(x0 + reach)))
+        r0 = max(0, int(math.floor(y0 - reach)))
+        r1 = min(h - 1, int(math.ceil(y0 + reach)))
+        for r in range(r0, r1 + 1):
+            dy = r - y0
+            for c in range(c0, c1 + 1):
+                dx = c - x0
+                q = ixx * dx * dx + 2.0 * ixy * dx * dy + iyy * dy * dy
+                image[r, c] += a * math.exp(-0.5 * q)
+    return image
 
 
 @njit(cache=True)

@@ -323,14 +323,18 @@ def first_pixels(padded, n_cells):
 
 
 @njit(cache=True)
-def refine_normal_equations(v0, loop_ids, loop_off, crack_xy, crack_cell, crack_seg, keep, exclude, whole_edge):
+def refine_normal_equations(v0, loop_ids, loop_off, crack_xy, crack_cell, crack_seg, keep, exclude, f_curve):
     """Normal equations of the least-squares intersection of the edge lines at every vertex.
 
-    For every loop segment (cell c, segment s from vertex ka to kb) a line is fitted (total
-    least squares) to its boundary points, once per end: with ``whole_edge`` all points
-    farther than ``exclude`` from both ends, otherwise only those nearer that end. Every
-    fitted line (unit normal n, offset n.x = q) adds ``w n n^T`` and ``w q n`` to its
-    vertex, w = points x anisotropy of the scatter (0 for < 3 points or a round scatter).
+    For every loop segment (cell c, segment s from vertex ka to kb) the boundary points
+    farther than ``exclude`` from both ends are fitted twice: by a straight line (total least
+    squares) and, in the frame of the chord ka -> kb, by a parabola ``h(s)``. Where the
+    parabola fits significantly better (F statistic ``(RSS_line - RSS_parabola) /
+    (RSS_parabola / (n - 3)) > f_curve``, at least 6 points) each end takes the parabola's
+    tangent line there, so curved junctions give the direction they have at the vertex;
+    otherwise both ends take the straight line. Every line (unit normal n, offset n.x = q)
+    adds ``w n n^T`` and ``w q n`` to its vertex, w = points x anisotropy of the scatter (0 for
+    fewer than 3 points or a round scatter).
 
     Returns
     -------
@@ -338,7 +342,9 @@ def refine_normal_equations(v0, loop_ids, loop_off, crack_xy, crack_cell, crack_
     """
     m = loop_ids.size
     n_v = v0.shape[0]
-    acc = np.zeros((2 * m, 6))  # n, sx, sy, sxx, sxy, syy per (loop entry, end)
+    # per loop entry: n, sx, sy, sxx, sxy, syy (image frame) and in the chord frame
+    # (u = (s - L/2) / L, h): su, su2, su3, su4, sh, suh, su2h, shh
+    acc = np.zeros((m, 14))
     for q in range(crack_xy.shape[0]):
         c = crack_cell[q]
         s = crack_seg[q]
@@ -355,17 +361,29 @@ def refine_normal_equations(v0, loop_ids, loop_off, crack_xy, crack_cell, crack_
         db = np.hypot(x - v0[kb, 0], y - v0[kb, 1])
         if da < exclude or db < exclude:
             continue
-        for e in range(2):
-            if not whole_edge:
-                if (e == 0) != (da <= db):
-                    continue
-            r = 2 * g + e
-            acc[r, 0] += 1.0
-            acc[r, 1] += x
-            acc[r, 2] += y
-            acc[r, 3] += x * x
-            acc[r, 4] += x * y
-            acc[r, 5] += y * y
+        tx = v0[kb, 0] - v0[ka, 0]
+        ty = v0[kb, 1] - v0[ka, 1]
+        ll = np.hypot(tx, ty)
+        if ll == 0.0:
+            continue
+        tx /= ll
+        ty /= ll
+        u = (((x - v0[ka, 0]) * tx + (y - v0[ka, 1]) * ty) - 0.5 * ll) / ll
+        h = -(x - v0[ka, 0]) * ty + (y - v0[ka, 1]) * tx
+        acc[g, 0] += 1.0
+        acc[g, 1] += x
+        acc[g, 2] += y
+        acc[g, 3] += x * x
+        acc[g, 4] += x * y
+        acc[g, 5] += y * y
+        acc[g, 6] += u
+        acc[g, 7] += u * u
+        acc[g, 8] += u * u * u
+        acc[g, 9] += u * u * u * u
+        acc[g, 10] += h
+        acc[g, 11] += u * h
+        acc[g, 12] += u * u * h
+        acc[g, 13] += h * h
     out = np.zeros((n_v, 5))
     for c in range(loop_off.size - 1):
         if not keep[c]:
@@ -374,31 +392,86 @@ def refine_normal_equations(v0, loop_ids, loop_off, crack_xy, crack_cell, crack_
         n_sides = loop_off[c + 1] - start
         for s in range(n_sides):
             g = start + s
+            n = acc[g, 0]
+            if n < 3:
+                continue
+            mx = acc[g, 1] / n
+            my = acc[g, 2] / n
+            sxx = acc[g, 3] - n * mx * mx
+            sxy = acc[g, 4] - n * mx * my
+            syy = acc[g, 5] - n * my * my
+            tr = sxx + syy
+            if tr <= 0:
+                continue
+            aniso = np.sqrt((sxx - syy) ** 2 + 4 * sxy * sxy) / tr
+            if aniso <= 0.5:
+                continue
+            w = n * aniso
+            ka = loop_ids[g]
+            kb = loop_ids[start + (s + 1) % n_sides]
+            # straight line (total least squares)
+            theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)
+            lnx = -np.sin(theta)
+            lny = np.cos(theta)
+            lq = lnx * mx + lny * my
+            curved = False
+            if n >= 6 and f_curve > 0:
+                curved, c0, c1, c2 = _parabola_if_better(acc[g], f_curve)
             for e in range(2):
-                r = 2 * g + e
-                n = acc[r, 0]
-                if n < 3:
-                    continue
-                mx = acc[r, 1] / n
-                my = acc[r, 2] / n
-                sxx = acc[r, 3] - n * mx * mx
-                sxy = acc[r, 4] - n * mx * my
-                syy = acc[r, 5] - n * my * my
-                tr = sxx + syy
-                if tr <= 0:
-                    continue
-                aniso = np.sqrt((sxx - syy) ** 2 + 4 * sxy * sxy) / tr
-                if aniso <= 0.5:
-                    continue
-                theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)
-                nx = -np.sin(theta)
-                ny = np.cos(theta)
-                w = n * aniso
-                cst = nx * mx + ny * my
-                k = loop_ids[g] if e == 0 else loop_ids[start + (s + 1) % n_sides]
+                k = ka if e == 0 else kb
+                nx, ny, qq = lnx, lny, lq
+                if curved:
+                    nx, ny, qq = _tangent_line(v0[ka], v0[kb], c0, c1, c2, -0.5 if e == 0 else 0.5)
                 out[k, 0] += w * nx * nx
                 out[k, 1] += w * nx * ny
                 out[k, 2] += w * ny * ny
-                out[k, 3] += w * nx * cst
-                out[k, 4] += w * ny * cst
+                out[k, 3] += w * nx * qq
+                out[k, 4] += w * ny * qq
     return out
+
+
+@njit(cache=True)
+def _parabola_if_better(a, f_curve):
+    """Least-squares h = c0 + c1 u + c2 u^2 from the sums of one edge; used if F > f_curve."""
+    n, su, su2, su3, su4 = a[0], a[6], a[7], a[8], a[9]
+    sh, suh, su2h, shh = a[10], a[11], a[12], a[13]
+    # straight line h = b0 + b1 u (ordinary least squares in the chord frame)
+    dl = n * su2 - su * su
+    if dl <= 0:
+        return False, 0.0, 0.0, 0.0
+    b1 = (n * suh - su * sh) / dl
+    b0 = (sh - b1 * su) / n
+    rss_line = shh - b0 * sh - b1 * suh
+    m = np.array([[n, su, su2], [su, su2, su3], [su2, su3, su4]])
+    r = np.array([sh, suh, su2h])
+    det = np.linalg.det(m)
+    if not abs(det) > 1e-12 * n * n * n:
+        return False, 0.0, 0.0, 0.0
+    c = np.linalg.solve(m, r)
+    rss_quad = shh - c[0] * sh - c[1] * suh - c[2] * su2h
+    if rss_quad < 0:
+        rss_quad = 0.0
+    if (rss_line - rss_quad) > f_curve * max(rss_quad, 1e-12) / (n - 3):
+        return True, c[0], c[1], c[2]
+    return False, 0.0, 0.0, 0.0
+
+
+@njit(cache=True)
+def _tangent_line(pa, pb, c0, c1, c2, u):
+    """Unit normal and offset (n.x = q) of the parabola's tangent at chord coordinate u."""
+    tx = pb[0] - pa[0]
+    ty = pb[1] - pa[1]
+    ll = np.hypot(tx, ty)
+    tx /= ll
+    ty /= ll
+    # point: a + (u + 1/2) L t + h(u) nrm,  nrm = (-ty, tx);  dh/ds = (c1 + 2 c2 u) / L
+    h = c0 + c1 * u + c2 * u * u
+    slope = (c1 + 2.0 * c2 * u) / ll
+    px = pa[0] + (u + 0.5) * ll * tx - h * ty
+    py = pa[1] + (u + 0.5) * ll * ty + h * tx
+    dx = tx - slope * ty
+    dy = ty + slope * tx
+    dn = np.hypot(dx, dy)
+    nx = -dy / dn
+    ny = dx / dn
+    return nx, ny, nx * px + ny * py

@@ -19,10 +19,13 @@ Method
    counter-clockwise in x/y); the clusters passed, in order, are its polygon, and the
    cracks between two clusters are the boundary points of that edge.
 4. **Sub-pixel positions.** For every vertex, a line is fitted (total least squares) to
-   the boundary points of each incident edge (the whole edge, leaving out the pixel next to
-   either vertex: edges are straight in the vertex model); the vertex is the least-squares
-   intersection of those lines. This removes the pixel-corner floor that vertices on the pixel grid put under
-   Δ_CVT (about 0.5 px / √A).
+   the boundary points of each incident edge (the whole edge, leaving out the points next to
+   either vertex); where the edge is curved (a parabola fits significantly better) its
+   tangent at the vertex replaces the line. The vertex is the least-squares intersection of
+   those lines. This removes the pixel-corner floor that vertices on the pixel grid put under
+   Δ_CVT (about 0.5 px / √A). The cells stay straight-edged polygons through these vertices,
+   the geometry the vertex model describes. (For raw images,
+   :func:`cvtinfer.front.vertices.refine_vertices` refines them further from the image.)
 5. **Short edges.** Edges shorter than ``min_edge * sqrt(<A>)`` (default 0.05) are collapsed (their
    vertices merged, positions refitted); 4-fold vertices are kept and counted, or split.
 6. **Border.** Cells touching the image edge or the background are flagged ``border``, as
@@ -41,7 +44,7 @@ Examples
 from __future__ import annotations
 
 import os
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -51,9 +54,10 @@ from cvtinfer.geometry.network import Network
 __all__ = ["network_from_labels", "fill_junctions", "label_vertices"]
 
 _EXCLUDE_NEAR_VERTEX = 0.5  # px: boundary points closer than this to a vertex are not fitted
-# Fit each edge's line to the whole edge (True; best for straight edges) or only to the
-# half next to the vertex (False; follows curved junctions, ~2x noisier on straight ones).
-_WHOLE_EDGE = True
+# An edge's boundary points are fitted by a parabola instead of a line where it fits better by
+# an F statistic above this (about 4 sigma): curved junctions then meet at their own angle,
+# while straight ones keep the lower noise of the line (benchmarks/results/real/FINDINGS.md).
+_CURVE_F = 16.0
 
 
 def network_from_labels(
@@ -64,6 +68,7 @@ def network_from_labels(
     junction_radius: float | None = None,
     subpixel: bool = True,
     vertex_exclusion: float | None = None,
+    curvature: bool = True,
     path: str | os.PathLike | None = None,
 ) -> Network:
     """Build the polygon network of a label image.
@@ -95,6 +100,12 @@ def network_from_labels(
         of a raw image pass ``info["vertex_exclusion"]`` (``0.5 + ridge sigma``): the ridge
         filter rounds the corners of the watershed boundaries within about one sigma of a
         vertex, which otherwise shortens perimeters (Δ⟨p⟩ ≈ -0.02 on fluid tissues at 40 px).
+    curvature : bool, default True
+        Let an edge's boundary points bend: where a parabola fits them significantly better
+        than a line (F > 16), its tangents at the two ends are intersected instead of the line,
+        so that the vertices of curved junctions are found where the junctions meet (on
+        rendered tissues with curved junctions and 40 px cells, median vertex error 1.3 -> 0.5
+        px; straight ones unchanged). False: always a line.
     path : path-like, optional
         File the labels came from, named in error messages.
 
@@ -141,7 +152,7 @@ def network_from_labels(
                          path=where)
     cells, vertices, cell_vertices, cell_offsets, border, meta = _build(
         filled, src, k, min_edge=min_edge, subpixel=subpixel, split_4fold=split_4fold, where=where,
-        exclusion=excl)
+        exclusion=excl, curvature=bool(curvature))
     if cell_offsets.size < 2:
         raise InputError("no closed cells found: no cell is surrounded by at least three vertices", path=where)
     meta.update(
@@ -259,90 +270,38 @@ def label_vertices(filled: np.ndarray, *, merge: bool = True) -> tuple[np.ndarra
     return corner, padded, int(n_clusters)
 
 
+class _Loops(NamedTuple):
+    """Every cell's boundary walk: the vertex clusters it passes and the boundary points between them."""
+
+    ids: np.ndarray  # (L,) vertex of every loop entry, cell after cell
+    offsets: np.ndarray  # (K+1,)
+    crack_xy: np.ndarray  # (N, 2) boundary points (x, y), on the junction mid-line where gaps were filled
+    crack_cell: np.ndarray  # (N,) cell walking each point
+    crack_seg: np.ndarray  # (N,) loop segment of each point (-2: inside a vertex cluster)
+    touches: np.ndarray  # (K,) cell touches the background or the image edge
+    simple: np.ndarray  # (K,) loop is a polygon: >= 3 vertices, none repeated
+
+
 def _build(filled: np.ndarray, src: np.ndarray | None, k: int, *, min_edge: float, subpixel: bool,
-           split_4fold: bool, where: Any, exclusion: float):
-    from scipy import ndimage as ndi
-
-    from cvtinfer.front._seg_kernels import first_pixels, trace_cells
-
-    h, w = filled.shape
+           split_4fold: bool, where: Any, exclusion: float, curvature: bool):
+    """Vertices and cells of a gap-free label image: the steps 2-6 of the module docstring."""
     corner, padded, n_clusters = label_vertices(filled, merge=src is not None)
     if n_clusters < 3:
         raise InputError("no closed cells found: fewer than three points where three labels meet", path=where)
-    hp, wp = padded.shape
-    if src is not None:
-        psrc = np.empty((hp, wp, 2), dtype=np.int32)
-        psrc[1:-1, 1:-1] = src + 1
-        for rows, cols in ((0, slice(None)), (hp - 1, slice(None)), (slice(None), 0), (slice(None), wp - 1)):
-            rr, cc = np.meshgrid(np.arange(hp)[rows], np.arange(wp)[cols], indexing="ij")
-            psrc[rows, cols, 0] = rr.reshape(psrc[rows, cols, 0].shape)
-            psrc[rows, cols, 1] = cc.reshape(psrc[rows, cols, 1].shape)
-    else:
-        psrc = np.zeros((1, 1, 2), dtype=np.int32)
-    starts = first_pixels(padded, k)
-    n_diff = int((padded[:, 1:] != padded[:, :-1]).sum() + (padded[1:, :] != padded[:-1, :]).sum())
-    loop_ids, loop_off, crack_xy, crack_cell, crack_seg, touches, _ = trace_cells(
-        padded, psrc, src is not None, corner, starts, k, 2 * n_diff + 8)
-    crack_xy -= 1.0  # padded pixel centres -> image pixel centres (x = col, y = row)
-
-    # initial vertex positions: centre of each corner cluster (corner (i, j) at x = j - 1.5, y = i - 1.5)
-    ci, cj = np.nonzero(corner >= 0)
-    cid = corner[ci, cj]
-    cnt = np.bincount(cid, minlength=n_clusters).astype(np.float64)
-    v0 = np.stack([np.bincount(cid, cj - 1.5, n_clusters) / cnt, np.bincount(cid, ci - 1.5, n_clusters) / cnt], 1)
-
-    sides = np.diff(loop_off)
-    # cells whose loop repeats a vertex (spikes, non-simple walks) cannot be polygons
-    simple = (sides >= 3) & ~_has_repeats(loop_ids, loop_off)
-
-    vpos = v0.copy()
+    loops = _trace(padded, src, corner, k)
+    f_curve = _CURVE_F if curvature else 0.0
+    vpos = _cluster_centres(corner, n_clusters)
     if subpixel:
-        vpos = _refine(vpos, loop_ids, loop_off, crack_xy, crack_cell, crack_seg, simple, exclusion)
-
-    # short-edge collapse
-    cells_area = np.bincount(filled.ravel(), minlength=k + 1)[1:].astype(np.float64)
-    # typical cell area: median over complete cells away from the border (robust to a huge
-    # background-like cell); the threshold is min_edge * sqrt of it
-    inner = simple & ~touches.astype(bool)
-    pool = cells_area[inner] if inner.any() else (cells_area[simple] if simple.any() else cells_area)
-    mean_area = float(np.median(pool))
+        vpos = _refine(vpos, loops, exclusion, f_curve)
+    typical_area = _typical_area(filled, k, loops)
     merged = 0
-    root = np.arange(n_clusters)
     if min_edge > 0:
-        a, b = _loop_edges(loop_ids, loop_off, simple)
-        length = np.hypot(*(vpos[a] - vpos[b]).T)
-        short = length < min_edge * np.sqrt(mean_area)
-        if short.any():
-            from scipy.sparse import coo_matrix
-            from scipy.sparse.csgraph import connected_components
-
-            g = coo_matrix((np.ones(int(short.sum())), (a[short], b[short])), shape=(n_clusters, n_clusters))
-            _, root = connected_components(g, directed=False)
-            merged = int(np.unique(np.stack([np.minimum(a[short], b[short]), np.maximum(a[short], b[short])]),
-                                   axis=1).shape[1])
-            n_roots = int(root.max()) + 1
-            cnt = np.bincount(root, minlength=n_roots).astype(np.float64)
-            vmerged = np.stack([np.bincount(root, vpos[:, 0], n_roots), np.bincount(root, vpos[:, 1], n_roots)], 1)
-            vmerged /= cnt[:, None]
-            loop_ids, loop_off, crack_seg, keep = _relabel_loops(root, loop_ids, loop_off, crack_cell, crack_seg)
-            simple &= keep
-            vpos = vmerged
-            if subpixel:
-                vpos = _refine(vmerged, loop_ids, loop_off, crack_xy, crack_cell, crack_seg, simple, exclusion)
-    n_v = vpos.shape[0]
-    # compact: only vertices used by kept cells
-    cells = np.flatnonzero(simple)
-    sides = np.diff(loop_off)[cells]
-    cell_of_entry = np.repeat(np.arange(loop_off.size - 1), np.diff(loop_off))
-    cv = loop_ids[simple[cell_of_entry]].astype(np.int64)
-    used = np.unique(cv)
-    remap = np.full(n_v, -1, dtype=np.int64)
-    remap[used] = np.arange(used.size)
-    cell_vertices = remap[cv]
-    offsets = np.concatenate([[0], np.cumsum(sides)]).astype(np.int64)
-    vertices = vpos[used]
-    border = touches[cells].astype(bool)
-    n_cells_at = np.bincount(cell_vertices, minlength=used.size)
+        loops, vpos, merged = _collapse_short_edges(loops, vpos, min_edge * np.sqrt(typical_area))
+        if merged and subpixel:
+            vpos = _refine(vpos, loops, exclusion, f_curve)
+    cells, vertices, cell_vertices, offsets = _compact(loops, vpos)
+    border = loops.touches[cells].astype(bool)
+    n_cells_at = np.bincount(cell_vertices, minlength=vertices.shape[0])
     meta: dict[str, Any] = {
         "n_4fold": int((n_cells_at >= 4).sum()),
         "merged_short_edges": merged,
@@ -350,25 +309,109 @@ def _build(filled: np.ndarray, src: np.ndarray | None, k: int, *, min_edge: floa
         "min_edge": float(min_edge),
         "subpixel": bool(subpixel),
         "vertex_exclusion": float(exclusion),
-        "typical_area_px": mean_area,
+        "curvature": bool(curvature),
+        "typical_area_px": typical_area,
+        "split_4fold": 0,
     }
     if split_4fold and meta["n_4fold"]:
-        vertices, cell_vertices, offsets, n_split = _split_4fold(vertices, cell_vertices, offsets, mean_area)
-        meta["split_4fold"] = n_split
-    else:
-        meta["split_4fold"] = 0
-    # a polygon whose area is far from the cell's pixel area has lost vertices (a thin or
-    # tangled region whose outline visits few junctions): keep it, but out of the statistics
-    poly = vertices[cell_vertices]
-    nxt = np.arange(1, cell_vertices.size + 1)
-    nxt[offsets[1:] - 1] = offsets[:-1]
-    cross = poly[:, 0] * poly[nxt, 1] - poly[nxt, 0] * poly[:, 1]
-    poly_area = np.abs(0.5 * np.add.reduceat(cross, offsets[:-1])) if cells.size else np.zeros(0)
-    ratio = poly_area / np.maximum(cells_area[cells], 1.0)
-    mismatch = (ratio < 0.5) | (ratio > 2.0)
+        vertices, cell_vertices, offsets, meta["split_4fold"] = _split_4fold(vertices, cell_vertices, offsets,
+                                                                             typical_area)
+    mismatch = _area_mismatch(vertices, cell_vertices, offsets, filled, cells)
     meta["area_mismatch"] = int((mismatch & ~border).sum())
-    border = border | mismatch
-    return cells, vertices, cell_vertices, offsets, border, meta
+    return cells, vertices, cell_vertices, offsets, border | mismatch, meta
+
+
+def _trace(padded: np.ndarray, src: np.ndarray | None, corner: np.ndarray, k: int) -> _Loops:
+    """Walk every cell's outer boundary (step 3), boundary points on the junction mid-lines."""
+    from cvtinfer.front._seg_kernels import first_pixels, trace_cells
+
+    hp, wp = padded.shape
+    if src is not None:
+        # source pixel of every padded pixel, in padded coordinates (the ring is its own source)
+        psrc = np.empty((hp, wp, 2), dtype=np.int32)
+        psrc[..., 0] = np.arange(hp)[:, None]
+        psrc[..., 1] = np.arange(wp)[None, :]
+        psrc[1:-1, 1:-1] = src + 1
+    else:
+        psrc = np.zeros((1, 1, 2), dtype=np.int32)
+    starts = first_pixels(padded, k)
+    n_diff = int((padded[:, 1:] != padded[:, :-1]).sum() + (padded[1:, :] != padded[:-1, :]).sum())
+    loop_ids, loop_off, crack_xy, crack_cell, crack_seg, touches, _ = trace_cells(
+        padded, psrc, src is not None, corner, starts, k, 2 * n_diff + 8)
+    crack_xy -= 1.0  # padded pixel centres -> image pixel centres (x = col, y = row)
+    # cells whose loop repeats a vertex (spikes, non-simple walks) cannot be polygons
+    simple = (np.diff(loop_off) >= 3) & ~_has_repeats(loop_ids, loop_off)
+    return _Loops(loop_ids, loop_off, crack_xy, crack_cell, crack_seg, touches, simple)
+
+
+def _cluster_centres(corner: np.ndarray, n_clusters: int) -> np.ndarray:
+    """(n, 2) centre of every corner cluster (corner (i, j) of the padded image at x = j - 1.5, y = i - 1.5)."""
+    ci, cj = np.nonzero(corner >= 0)
+    cid = corner[ci, cj]
+    cnt = np.bincount(cid, minlength=n_clusters).astype(np.float64)
+    return np.stack([np.bincount(cid, cj - 1.5, n_clusters) / cnt, np.bincount(cid, ci - 1.5, n_clusters) / cnt], 1)
+
+
+def _typical_area(filled: np.ndarray, k: int, loops: _Loops) -> float:
+    """Median pixel area of the complete cells off the border (robust to a huge background-like cell)."""
+    cells_area = np.bincount(filled.ravel(), minlength=k + 1)[1:].astype(np.float64)
+    inner = loops.simple & ~loops.touches.astype(bool)
+    pool = cells_area[inner] if inner.any() else (cells_area[loops.simple] if loops.simple.any() else cells_area)
+    return float(np.median(pool))
+
+
+def _collapse_short_edges(loops: _Loops, vpos: np.ndarray, min_length: float) -> tuple[_Loops, np.ndarray, int]:
+    """Merge the vertices of every edge shorter than ``min_length`` px (step 5)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n_clusters = vpos.shape[0]
+    a, b = _loop_edges(loops.ids, loops.offsets, loops.simple)
+    length = np.hypot(*(vpos[a] - vpos[b]).T)
+    short = length < min_length
+    if not short.any():
+        return loops, vpos, 0
+    g = coo_matrix((np.ones(int(short.sum())), (a[short], b[short])), shape=(n_clusters, n_clusters))
+    _, root = connected_components(g, directed=False)
+    merged = int(np.unique(np.stack([np.minimum(a[short], b[short]), np.maximum(a[short], b[short])]),
+                           axis=1).shape[1])
+    n_roots = int(root.max()) + 1
+    cnt = np.bincount(root, minlength=n_roots).astype(np.float64)
+    vmerged = np.stack([np.bincount(root, vpos[:, 0], n_roots), np.bincount(root, vpos[:, 1], n_roots)], 1)
+    vmerged /= cnt[:, None]
+    ids, off, crack_seg, keep = _relabel_loops(root, loops.ids, loops.offsets, loops.crack_cell, loops.crack_seg)
+    loops = loops._replace(ids=ids, offsets=off, crack_seg=crack_seg, simple=loops.simple & keep)
+    return loops, vmerged, merged
+
+
+def _compact(loops: _Loops, vpos: np.ndarray):
+    """The polygon cells and only the vertices they use, renumbered."""
+    cells = np.flatnonzero(loops.simple)
+    sides = np.diff(loops.offsets)[cells]
+    cell_of_entry = np.repeat(np.arange(loops.offsets.size - 1), np.diff(loops.offsets))
+    cv = loops.ids[loops.simple[cell_of_entry]].astype(np.int64)
+    used = np.unique(cv)
+    remap = np.full(vpos.shape[0], -1, dtype=np.int64)
+    remap[used] = np.arange(used.size)
+    offsets = np.concatenate([[0], np.cumsum(sides)]).astype(np.int64)
+    return cells, vpos[used], remap[cv], offsets
+
+
+def _area_mismatch(vertices: np.ndarray, cell_vertices: np.ndarray, offsets: np.ndarray, filled: np.ndarray,
+                   cells: np.ndarray) -> np.ndarray:
+    """Cells whose polygon area is under half or over twice their pixel area (step 6).
+
+    Such a polygon has lost vertices (a thin or tangled region whose outline visits few
+    junctions): the cell is kept, but out of the statistics.
+    """
+    from cvtinfer.geometry.polygon import polygon_moments
+
+    if not cells.size:
+        return np.zeros(0, dtype=bool)
+    area, _, _ = polygon_moments(vertices[cell_vertices], offsets)
+    pixel_area = np.bincount(filled.ravel(), minlength=int(cells.max()) + 2)[cells + 1]
+    ratio = np.abs(area) / np.maximum(pixel_area, 1.0)
+    return (ratio < 0.5) | (ratio > 2.0)
 
 
 def _loop_edges(loop_ids: np.ndarray, loop_off: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -419,15 +462,15 @@ def _relabel_loops(root, loop_ids, loop_off, crack_cell, crack_seg):
     return loop_ids_new, new_off, crack_seg_new.astype(np.int32), keep
 
 
-def _refine(v0, loop_ids, loop_off, crack_xy, crack_cell, crack_seg, keep, exclusion):
-    """Least-squares intersection of lines fitted to the edges around every vertex."""
+def _refine(v0: np.ndarray, loops: _Loops, exclusion: float, f_curve: float) -> np.ndarray:
+    """Least-squares intersection of the lines (or curve tangents) fitted to the edges around every vertex."""
     from cvtinfer.front._seg_kernels import refine_normal_equations
 
-    if crack_xy.shape[0] == 0:
+    if loops.crack_xy.shape[0] == 0:
         return v0
-    eq = refine_normal_equations(np.ascontiguousarray(v0, dtype=np.float64), loop_ids.astype(np.int64),
-                                 loop_off.astype(np.int64), crack_xy, crack_cell, crack_seg,
-                                 np.ascontiguousarray(keep, dtype=np.bool_), exclusion, _WHOLE_EDGE)
+    eq = refine_normal_equations(np.ascontiguousarray(v0, dtype=np.float64), loops.ids.astype(np.int64),
+                                 loops.offsets.astype(np.int64), loops.crack_xy, loops.crack_cell, loops.crack_seg,
+                                 np.ascontiguousarray(loops.simple, dtype=np.bool_), exclusion, f_curve)
     a11, a12, a22, b1, b2 = eq.T
     # weak pull towards the cluster centre keeps the system regular when lines are parallel
     lam = 1e-3 * (a11 + a22) + 1e-9
