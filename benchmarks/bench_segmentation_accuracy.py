@@ -4,8 +4,17 @@
 
 Simulated vertex-model tissues (``sim``, static scene) and Voronoi tilings (Poisson and
 Lloyd-relaxed, near a CVT) are rendered with :func:`cvtinfer.front.render.render_network` over
-cell diameters 10-40 px, SNR 2-20 and blur 0.5-2 px, then analysed exactly as a user's file
-would be (:func:`cvtinfer.analyze`: ``segment`` + ``network_from_labels`` + ``measure``) as
+cell diameters 10-40 px, SNR 2-20 and blur 0.5-2 px, then analysed by the front end
+(``segment`` + ``network_from_labels`` + ``measure``, what :func:`cvtinfer.analyze` runs) in
+every front-end variant side by side on the same images:
+
+* ``lines``  -- edges fitted by lines through the whole edge (the front end before the
+  curvature-aware fits; bit-identical to it);
+* ``curves`` -- ``network_from_labels`` defaults: parabola tangents where an edge bends;
+* ``image``  -- raw images only: ``curves`` then :func:`cvtinfer.front.vertices.refine_vertices`
+  on the micrograph (what ``analyze`` runs once the lead wires it in),
+
+each as
 
 * ``labels``   -- the exact label image (junction band 1.5 px),
 * ``labels_min_edge0`` -- the same, with ``network_from_labels(min_edge=0)`` (no short-edge
@@ -21,8 +30,9 @@ cells left out by the observables' own rule). Errors: ``d_mean_p``, ``d_var_p``,
 ``|d_mean_p| <= 0.01``, ``|d_p6| <= 0.02``; raw with cells >= 20 px and SNR >= 5
 ``|d_mean_p| <= 0.02``, ``|d_p6| <= 0.04``, ``|rel_dcvt| <= 0.15``.
 
-Writes ``accuracy.csv`` (one row per image), ``summary.md`` (target tables, breakdown),
-``accuracy_vs_diameter.png`` and ``accuracy_vs_blur.png``.
+Writes ``accuracy.csv`` (one row per image and variant), ``summary.md`` (target tables per
+variant, the before/after table, breakdown), ``accuracy_vs_diameter.png`` and
+``accuracy_vs_blur.png`` (variant ``curves`` for labels/skeletons, ``image`` for raw).
 """
 
 from __future__ import annotations
@@ -66,11 +76,37 @@ def tissues(quick: bool, *, resimulate: bool = False):
     out["voronoi_poisson"] = voronoi_network(256, seed=7, lloyd=0)
     if not quick:
         out["voronoi_cvt"] = voronoi_network(256, seed=7, lloyd=60)
+        out["voronoi_cvt15"] = voronoi_network(256, seed=11, lloyd=15)  # true Δ_CVT ~ 0.01, like a held-out CVT
     return out
 
 
-def run_one(net, kind: str, *, diameter: float, snr: float, blur: float, seed: int) -> dict:
-    from cvtinfer.pipeline import analyze
+VARIANTS = ("lines", "curves", "image")
+
+
+def front_end(data, kind: str, *, diameter: float | None, min_edge: float | None = None) -> dict:
+    """Observables of one image in every front-end variant (one segmentation, several networks)."""
+    from cvtinfer.front.labels import network_from_labels
+    from cvtinfer.front.segmentation import segment
+    from cvtinfer.front.vertices import refine_vertices
+    from cvtinfer.io.images import ImageInput
+    from cvtinfer.observables.summary import measure
+
+    img = ImageInput.from_array(data, kind=kind)
+    labels, info = segment(img, cell_diameter=diameter if kind == "raw" else None, return_info=True)
+    kw = {} if min_edge is None else {"min_edge": min_edge}
+    out = {}
+    for variant in VARIANTS:
+        if variant == "image" and kind != "raw":
+            continue
+        net = network_from_labels(labels, vertex_exclusion=info.get("vertex_exclusion"), curvature=variant != "lines",
+                                  **kw)
+        if variant == "image":
+            net = refine_vertices(net, img.data, line_sigma=info["ridge_sigma"])
+        out[variant] = measure(net, extended=False)
+    return out
+
+
+def run_one(net, kind: str, *, diameter: float, snr: float, blur: float, seed: int) -> list[dict]:
     from cvtinfer.observables.summary import measure
     from cvtinfer.front.render import render_network
 
@@ -84,27 +120,24 @@ def run_one(net, kind: str, *, diameter: float, snr: float, blur: float, seed: i
         data = expand_labels(r.labels, distance=3)
     else:
         data = {"raw": r.image, "labels": r.labels, "labels_min_edge0": r.labels, "skeleton": r.skeleton}[kind]
-    row = {"kind": kind, "diameter_px": diameter, "snr": snr, "blur_px": blur, "image_h": r.image.shape[0],
-           "image_w": r.image.shape[1], "render_seconds": render_s}
-    row.update({f"true_{k}": truth[k] for k in KEYS})
+    base = {"kind": kind, "diameter_px": diameter, "snr": snr, "blur_px": blur, "image_h": r.image.shape[0],
+            "image_w": r.image.shape[1], "render_seconds": render_s}
+    base.update({f"true_{k}": truth[k] for k in KEYS})
     t0 = time.perf_counter()
+    as_kind = {"labels_touching": "labels", "labels_min_edge0": "labels"}.get(kind, kind)
     try:
-        if kind == "labels_min_edge0":  # the same labels, no short-edge collapse
-            from cvtinfer.front.labels import network_from_labels
-
-            obs = measure(network_from_labels(r.labels, min_edge=0.0), extended=False)
-        else:
-            as_kind = "labels" if kind == "labels_touching" else kind
-            res = analyze(data, kind=as_kind, infer=False, cell_diameter=diameter if kind == "raw" else None)
-            obs = res.observables
-        row.update({f"meas_{k}": obs[k] for k in KEYS})
-        row["frac_4fold"] = obs.get("frac_4fold", np.nan)
-        row["error"] = ""
+        results = front_end(data, as_kind, diameter=diameter, min_edge=0.0 if kind == "labels_min_edge0" else None)
+        error = ""
     except Exception as exc:  # noqa: BLE001 - a failure is a result here
-        row.update({f"meas_{k}": np.nan for k in KEYS})
-        row["error"] = f"{type(exc).__name__}: {exc}"[:200]
-    row["seconds"] = time.perf_counter() - t0
-    return row
+        results, error = {v: None for v in VARIANTS if v != "image" or kind == "raw"}, f"{type(exc).__name__}: {exc}"[:200]
+    seconds = (time.perf_counter() - t0) / max(1, len(results))
+    rows = []
+    for variant, obs in results.items():
+        row = dict(base, variant=variant, error=error, seconds=seconds)
+        row.update({f"meas_{k}": (obs[k] if obs else np.nan) for k in KEYS})
+        row["frac_4fold"] = obs.get("frac_4fold", np.nan) if obs else np.nan
+        rows.append(row)
+    return rows
 
 
 def grid(quick: bool):
@@ -120,10 +153,10 @@ def collect(quick: bool, resimulate: bool = False) -> pd.DataFrame:
     for ti, (name, net) in enumerate(tissues(quick, resimulate=resimulate).items()):
         for d in diam:
             for kind in ("labels", "labels_min_edge0", "labels_touching", "skeleton"):  # no noise or blur here
-                rows.append({"tissue": name, **run_one(net, kind, diameter=d, snr=10.0, blur=1.0, seed=ti)})
+                rows += [{"tissue": name, **r} for r in run_one(net, kind, diameter=d, snr=10.0, blur=1.0, seed=ti)]
             for s in snrs:
                 for b in blurs:
-                    rows.append({"tissue": name, **run_one(net, "raw", diameter=d, snr=s, blur=b, seed=ti)})
+                    rows += [{"tissue": name, **r} for r in run_one(net, "raw", diameter=d, snr=s, blur=b, seed=ti)]
         print(f"  {name}: done ({len(rows)} images so far)", flush=True)
     df = pd.DataFrame(rows)
     df["d_n_cells"] = df.meas_n_cells - df.true_n_cells
@@ -162,6 +195,39 @@ def target_table(df: pd.DataFrame) -> pd.DataFrame:
                 "worst": float(v.max()), "mean_signed": float(sub[col].mean()),
             })
     return pd.DataFrame(out)
+
+
+def select(df: pd.DataFrame, which: str) -> pd.DataFrame:
+    """Rows of one front end: ``before`` (variant lines), ``labels-only`` (curves, what analyze runs
+    without an image fit), ``after`` (curves; raw images also with the image vertex fit)."""
+    if "variant" not in df:
+        return df
+    if which == "before":
+        return df[df.variant == "lines"]
+    if which == "labels-only":
+        return df[df.variant == "curves"]
+    return df[((df.kind == "raw") & (df.variant == "image")) | ((df.kind != "raw") & (df.variant == "curves"))]
+
+
+def before_after(df: pd.DataFrame) -> pd.DataFrame:
+    """The target table of every front end side by side: pass rate and median |error|."""
+    tabs = {w: target_table(select(df, w)).set_index(["domain", "metric"]) for w in ("before", "labels-only", "after")}
+    out = tabs["before"][["target", "images"]].copy()
+    for w, t in tabs.items():
+        out[f"pass {w}"] = t.pass_rate
+        out[f"median {w}"] = t["median"]
+        out[f"mean signed {w}"] = t.mean_signed
+    return out.reset_index()
+
+
+def floor_table(df: pd.DataFrame) -> pd.DataFrame:
+    """Δ_CVT of the near-CVT tilings (raw, SNR >= 5, mean over blur) in every variant, against the truth."""
+    sel = df[df.tissue.str.startswith("voronoi_cvt") & (df.kind == "raw") & (df.snr >= 5)]
+    if not len(sel):
+        return pd.DataFrame()
+    t = sel.pivot_table(index=["tissue", "diameter_px"], columns="variant", values="meas_delta_cvt", aggfunc="mean")
+    t.insert(0, "true", sel.groupby(["tissue", "diameter_px"]).true_delta_cvt.mean())
+    return t.reset_index()
 
 
 def breakdown(df: pd.DataFrame) -> pd.DataFrame:
@@ -307,18 +373,29 @@ def main() -> None:
     else:
         df = collect(args.quick, args.resimulate)
         df.to_csv(args.out / "accuracy.csv", index=False, float_format="%.6g")
+    ba = before_after(df)
+    ft = floor_table(df)
+    full = df
+    df = select(df, "after")
     tt = target_table(df)
     bd = breakdown(df)
     bt = by_tissue(df)
     floor = df[(df.tissue == "voronoi_cvt") & (df.kind != "raw")][["kind", "diameter_px", "true_delta_cvt", "meas_delta_cvt"]]
-    failures = df[df.error != ""][["tissue", "kind", "diameter_px", "snr", "blur_px", "error"]]
+    failures = full[full.error != ""][["tissue", "kind", "variant", "diameter_px", "snr", "blur_px", "error"]]
     pd.set_option("display.width", 200)
     with open(args.out / "summary.md", "w") as f:
         f.write(f"# Front-end accuracy ({'quick' if args.quick else 'full'} grid, {len(df)} images, "
                 f"{time.perf_counter() - t0:.0f} s)\n\n")
         f.write("Generated by `python benchmarks/bench_segmentation_accuracy.py"
                 + (" --quick" if args.quick else "") + (f"` on {version()}.\n\n" if not args.from_csv else "`; tables recomputed from accuracy.csv "
-                                           "(`--from-csv`).\n\n") + "## Targets\n\n")
+                                           "(`--from-csv`).\n\n"))
+        f.write("## Before / after, same images (front ends: `before` = lines through whole edges, the front end "
+                "before this change; `labels-only` = curvature-aware edge fits, what `analyze` runs; `after` = "
+                "that plus the image vertex fit for raw images)\n\n" + markdown(ba) + "\n\n")
+        if len(ft):
+            f.write("## Δ_CVT of near-CVT tilings from raw images (SNR >= 5, mean over blur), per variant\n\n"
+                    + markdown(ft) + "\n\n")
+        f.write("## Targets (front end `after`)\n\n")
         f.write(markdown(tt) + "\n\n## Mean |error| by kind and cell diameter "
                 "(raw: SNR >= 5, all blurs)\n\n")
         f.write(markdown(bd) + "\n\n")
@@ -329,6 +406,12 @@ def main() -> None:
         f.write(f"## Failed runs ({len(failures)})\n\n")
         f.write((markdown(failures) if len(failures) else "none") + "\n")
     plots(df, args.out)
+    df = full
+    print(ba.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    print()
+    if len(ft):
+        print(ft.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+        print()
     print(tt.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     print()
     print(bd.to_string(index=False, float_format=lambda v: f"{v:.4g}"))

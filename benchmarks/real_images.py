@@ -1,18 +1,30 @@
 """The front end on every image of ../shared/data/real, next to what the sources publish.
 
-Writes (numbers only; no image, overlay or crop of the unlicensed data) under
+    python benchmarks/real_images.py [--root ../shared/data/real] [--no-figure]
+
+Front-end variants, measured side by side in one run (the first is the front end as it was
+before curvature-aware edge fits and image vertex fits; its output is bit-identical to it):
+
+* ``lines`` -- ``network_from_labels(curvature=False)``: lines fitted to whole edges;
+* ``curves`` -- ``network_from_labels()`` (default): parabola tangents where edges bend;
+* ``image`` -- ``curves`` then :func:`cvtinfer.front.vertices.refine_vertices` on the raw image
+  (raw images only).
+
+Writes (numbers only, except ``mdck_overlay.png``, drawn on the MIT-licensed 8-bit composite of
+Image53 that the source repository ships under ``scripts/Example/``) under
 ``benchmarks/results/real/``:
 
-* ``real_images.csv``: per file: kind chosen, cell diameter, cells / interior cells, ⟨p⟩,
+* ``real_images.csv``: per file and variant: kind, cell diameter, cells / interior cells, ⟨p⟩,
   var(p), P(6), Δ_CVT, 4-fold vertices, seconds;
 * ``epitools_vs_published.csv``: EpiTools' own per-cell stats (area, perimeter, neighbours)
   against ours on its label image, matched by label;
-* ``mdck_vs_published.csv``: the published MDCK polygons (Armengol-Collado et al. 2023,
-  ``derived/*_Polygon.json``, 1-based [x, y]) as a Network, against our segmentation of the
-  raw stack (channel 1, z-max), cells matched by centroid;
-* ``summary.md``: the tables in words.
-
-Run: ``python benchmarks/real_images.py [--root ../shared/data/real]``
+* ``mdck_vs_published.csv``: per MDCK image and variant, our segmentation of the raw stack
+  (channel 1, z-max) against the published polygons (Armengol-Collado et al. 2023,
+  ``derived/*_Polygon.json``, 1-based [x, y]), cells matched by centroid: per-cell Δp (mean,
+  median |Δp|), side agreement, vertex distances, and the diagnostics of ``FINDINGS.md``;
+* ``cross_reference.csv``: raw-image segmentations against other tools' segmentations of the
+  same field (EpiTools' labels of its projection, Skeletor's final skeletons of its frames);
+* ``summary.md``: the tables in words; ``mdck_overlay.png`` (with ``--figure``, the default).
 """
 
 from __future__ import annotations
@@ -25,49 +37,57 @@ from pathlib import Path
 
 import numpy as np
 
-from cvtinfer.io.images import read_image
 from cvtinfer.front.labels import network_from_labels
-from cvtinfer.geometry.network import Network
 from cvtinfer.front.segmentation import segment
+from cvtinfer.front.vertices import refine_vertices
+from cvtinfer.geometry.network import Network
+from cvtinfer.io.images import ImageInput, read_image
 
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "results" / "real"
+VARIANTS = ("lines", "curves", "image")
+MDCK = (("Image1", 35.0), ("Image53", 43.0))
 
 
-def _root(arg: str | None) -> Path:
-    for cand in [arg, os.environ.get("CVTINFER_REAL_DATA"), HERE.parent / ".." / "shared" / "data" / "real"]:
+def find_root(arg: str | None) -> Path:
+    """The real-data folder: ``--root``, ``$CVTINFER_REAL_DATA`` or ``shared/data/real`` next to a parent folder."""
+    for cand in [arg, os.environ.get("CVTINFER_REAL_DATA")] + [p / "shared" / "data" / "real" for p in HERE.parents]:
         if cand and Path(cand).is_dir():
             return Path(cand).resolve()
     raise SystemExit("real data folder not found; pass --root")
 
 
-def _stats(net: Network) -> dict:
-    try:
-        from cvtinfer.observables.summary import measure
+def front_end(img, variant: str, *, cell_diameter: float | None = None):
+    """Labels and network of one image with one front-end variant."""
+    labels, info = segment(img, cell_diameter=cell_diameter, return_info=True)
+    net = network_from_labels(labels, vertex_exclusion=info.get("vertex_exclusion"), curvature=variant != "lines")
+    if variant == "image" and img.kind == "raw":
+        net = refine_vertices(net, img.data, line_sigma=info["ridge_sigma"])
+    return labels, info, net
 
-        m = measure(net, extended=False)
-        return {k: m[k] for k in ("n_cells", "mean_p", "var_p", "p6", "delta_cvt")}
-    except Exception as exc:  # noqa: BLE001 - report what the observables module says, keep going
-        inner = ~net.border
-        p = net.cell_perimeter()[inner] / np.sqrt(net.cell_area()[inner])
-        return {"n_cells": int(inner.sum()), "mean_p": float(p.mean()), "var_p": float(p.var()),
-                "p6": float(np.mean(net.cell_sides[inner] == 6)), "delta_cvt": float("nan"),
-                "note": f"measure failed: {exc}"}
+
+def _stats(net: Network) -> dict:
+    from cvtinfer.observables.summary import measure
+
+    m = measure(net, extended=False)
+    return {k: m[k] for k in ("n_cells", "mean_p", "var_p", "p6", "delta_cvt")}
 
 
 def run_all(root: Path) -> list[dict]:
     rows = []
     for f in sorted(root.rglob("*.tif")):
         rel = str(f.relative_to(root))
-        t = time.perf_counter()
         img = read_image(f)
-        lab, info = segment(img, return_info=True)
-        net = network_from_labels(lab, path=f, vertex_exclusion=info.get("vertex_exclusion"))
-        s = _stats(net)
-        rows.append({"file": rel, "kind": img.kind, "cell_diameter": info.get("cell_diameter", ""),
-                     "cells": net.n_cells, "interior": int((~net.border).sum()), **s,
-                     "n_4fold": net.meta["n_4fold"], "seconds": round(time.perf_counter() - t, 2)})
-        print(rows[-1])
+        for variant in VARIANTS:
+            if variant == "image" and img.kind != "raw":
+                continue
+            t = time.perf_counter()
+            _, info, net = front_end(img, variant)
+            rows.append({"file": rel, "variant": variant, "kind": img.kind,
+                         "cell_diameter": info.get("cell_diameter", ""), "cells": net.n_cells,
+                         "interior": int((~net.border).sum()), **_stats(net), "n_4fold": net.meta["n_4fold"],
+                         "seconds": round(time.perf_counter() - t, 2)})
+            print(rows[-1], flush=True)
     return rows
 
 
@@ -77,99 +97,301 @@ def epitools(root: Path) -> tuple[list[dict], dict]:
     d = root / "epitools" / "sample_data" / "8bitDataset"
     pub = pd.read_csv(d / "test_image-projected-segmented-stats.csv")
     img = read_image(d / "test_image-projected-segmented.tif")
-    net = network_from_labels(segment(img), min_edge=0)
-    ours = pd.DataFrame({"label": net.meta["label"], "our_area": net.cell_area(),
-                         "our_perimeter": net.cell_perimeter(), "our_sides": net.cell_sides,
-                         "our_neighbours": np.diff(net.cell_neighbours[1]), "border": net.border})
-    # the label image is relabelled 1..K in order, which keeps EpiTools' 1..94 ids
-    m = pub.merge(ours, on="label")
-    inner = m[~m.border]
-    summ = {
-        "cells": int(len(m)), "interior": int(len(inner)),
-        "area_ratio_median": float(np.median(inner.our_area / inner.area)),
-        "perimeter_ratio_median": float(np.median(inner.our_perimeter / inner.perimeter)),
-        "neighbours_equal": float(np.mean(inner.our_neighbours == inner.neighbours)),
-        "published_mean_p": float(np.mean(inner.perimeter / np.sqrt(inner.area))),
-        "our_mean_p": float(np.mean(inner.our_perimeter / np.sqrt(inner.our_area))),
-        "published_p6": float(np.mean(inner.neighbours == 6)),
-        "our_p6": float(np.mean(inner.our_sides == 6)),
-    }
+    summ = {}
+    for variant in ("lines", "curves"):
+        net = network_from_labels(segment(img), min_edge=0, curvature=variant == "curves")
+        ours = pd.DataFrame({"label": net.meta["label"], "our_area": net.cell_area(),
+                             "our_perimeter": net.cell_perimeter(), "our_sides": net.cell_sides,
+                             "our_neighbours": np.diff(net.cell_neighbours[1]), "border": net.border})
+        # the label image is relabelled 1..K in order, which keeps EpiTools' 1..94 ids
+        m = pub.merge(ours, on="label")
+        inner = m[~m.border]
+        summ[variant] = {
+            "cells": int(len(m)), "interior": int(len(inner)),
+            "area_ratio_median": float(np.median(inner.our_area / inner.area)),
+            "perimeter_ratio_median": float(np.median(inner.our_perimeter / inner.perimeter)),
+            "neighbours_equal": float(np.mean(inner.our_neighbours == inner.neighbours)),
+            "published_mean_p": float(np.mean(inner.perimeter / np.sqrt(inner.area))),
+            "our_mean_p": float(np.mean(inner.our_perimeter / np.sqrt(inner.our_area))),
+            "published_p6": float(np.mean(inner.neighbours == 6)),
+            "our_p6": float(np.mean(inner.our_sides == 6)),
+        }
     cols = ["label", "area", "our_area", "perimeter", "our_perimeter", "neighbours", "our_neighbours",
             "our_sides", "border"]
     return m[cols].to_dict("records"), summ
 
 
-def mdck(root: Path) -> list[dict]:
+# ------------------------------------------------------------------ comparing two segmentations
+def match_cells(ref: Network, net: Network, ref_use: np.ndarray | None = None):
+    """Cells of ``ref`` with a complete cell of ``net`` within 0.3 sqrt(median area) of their centroid."""
     from scipy.spatial import cKDTree
 
+    d, j = cKDTree(net.cell_centroid()).query(ref.cell_centroid())
+    ok = (d < 0.3 * np.sqrt(np.median(ref.cell_area()))) & ~net.border[j]
+    if ref_use is not None:
+        ok &= ref_use
+    return ok, j
+
+
+def shape_index(net: Network) -> np.ndarray:
+    return net.cell_perimeter() / np.sqrt(net.cell_area())
+
+
+def mutual_vertices(ref: Network, net: Network, rmax: float = 5.0):
+    """Vertices of ``ref`` and ``net`` that are each other's nearest, closer than ``rmax`` px."""
+    from scipy.spatial import cKDTree
+
+    d, i = cKDTree(net.vertices).query(ref.vertices)
+    _, back = cKDTree(ref.vertices).query(net.vertices)
+    return (back[i] == np.arange(ref.n_vertices)) & (d < rmax), i, d
+
+
+def fermat_pull(ref: Network, net: Network) -> float:
+    """Mean first-order change of the summed length of the three edges at a 3-fold ``ref`` vertex
+    when it moves to its ``net`` counterpart (px): 0 for displacements that do not favour a
+    direction, > 0 when ``net`` sits farther from the length-minimising (Fermat) point."""
+    mut, i, _ = mutual_vertices(ref, net)
+    nb = [[] for _ in range(ref.n_vertices)]
+    for a, b in ref.edge_vertices:
+        nb[a].append(b)
+        nb[b].append(a)
     out = []
-    for name in ("Image1", "Image53"):
-        pub = json.loads((root / "armengol2023_mdck" / "derived" / f"{name}_Polygon.json").read_text())
-        polys = [np.asarray(c["vertices"], float) - 1.0 for c in pub["cells"]]
-        pnet = Network.from_polygons(polys, tol=1e-6)
-        img = read_image(root / "armengol2023_mdck" / "data" / "tif" / f"{name}.tif", channel=1, project="max")
-        lab, info = segment(img, return_info=True)
-        net = network_from_labels(lab, vertex_exclusion=info["vertex_exclusion"])
-        inner = ~net.border
-        pc = pnet.cell_centroid()
-        oc = net.cell_centroid()
-        tree = cKDTree(oc)
-        d, j = tree.query(pc)
-        scale = np.sqrt(np.median(pnet.cell_area()))
-        ok = (d < 0.3 * scale) & inner[j]
-        pp = pnet.cell_perimeter() / np.sqrt(pnet.cell_area())
-        op = net.cell_perimeter() / np.sqrt(net.cell_area())
-        row = {
-            "image": name, "published_cells": pnet.n_cells, "our_interior_cells": int(inner.sum()),
-            "cell_diameter": info["cell_diameter"], "matched": int(ok.sum()),
-            "sides_equal": float(np.mean(pnet.cell_sides[ok] == net.cell_sides[j[ok]])),
-            "sides_within_1": float(np.mean(np.abs(pnet.cell_sides[ok] - net.cell_sides[j[ok]]) <= 1)),
-            "published_mean_p": float(pp.mean()), "our_mean_p_matched": float(op[j[ok]].mean()),
-            "published_mean_p_matched": float(pp[ok].mean()),
-            "our_mean_p_all_interior": float(op[inner].mean()),
-            "area_ratio_median": float(np.median(net.cell_area()[j[ok]] / pnet.cell_area()[ok])),
-            "centroid_offset_median_px": float(np.median(d[ok])),
-        }
-        for n in (4, 5, 6, 7, 8):
-            row[f"published_P{n}"] = float(np.mean(pnet.cell_sides == n))
-            row[f"our_P{n}"] = float(np.mean(net.cell_sides[inner] == n))
-        out.append(row)
-        print(row)
+    for v in np.flatnonzero(mut & (ref.vertex_n_cells == 3)):
+        if len(nb[v]) != 3:
+            continue
+        e = ref.vertices[nb[v]] - ref.vertices[v]
+        u = e / np.linalg.norm(e, axis=1)[:, None]
+        out.append(-(u @ (net.vertices[i[v]] - ref.vertices[v])).sum())
+    return float(np.mean(out)) if out else float("nan")
+
+
+def compare(ref: Network, net: Network, ref_use: np.ndarray | None = None) -> dict:
+    """Per-cell agreement of ``net`` with the reference ``ref``."""
+    ok, j = match_cells(ref, net, ref_use)
+    dp = shape_index(net)[j[ok]] - shape_index(ref)[ok]
+    mut, _, dv = mutual_vertices(ref, net)
+    ds = net.cell_sides[j[ok]] - ref.cell_sides[ok]
+    return {"matched": int(ok.sum()), "dp_mean": float(dp.mean()), "dp_median_abs": float(np.median(np.abs(dp))),
+            "dp_within_0.015": float(np.mean(np.abs(dp) <= 0.015)), "sides_equal": float(np.mean(ds == 0)),
+            "sides_within_1": float(np.mean(np.abs(ds) <= 1)), "sides_more": float(np.mean(ds > 0)),
+            "sides_fewer": float(np.mean(ds < 0)), "vertex_dist_median": float(np.median(dv[mut])),
+            "vertex_dist_p90": float(np.quantile(dv[mut], 0.9)), "fermat_pull_px": fermat_pull(ref, net),
+            "area_ratio_median": float(np.median(net.cell_area()[j[ok]] / ref.cell_area()[ok]))}
+
+
+def with_reference_vertices(ref: Network, net: Network) -> Network:
+    """``net`` with every vertex that has a mutual counterpart in ``ref`` moved onto it (topology kept)."""
+    mut, i, _ = mutual_vertices(ref, net)
+    back = np.full(net.n_vertices, -1)
+    back[i[mut]] = np.flatnonzero(mut)
+    v = net.vertices.copy()
+    moved = back >= 0
+    v[moved] = ref.vertices[back[moved]]
+    return Network(v, net.cell_vertices, net.cell_offsets, border=net.border)
+
+
+def topology_causes(ref: Network, net: Network) -> dict:
+    """Why matched cells differ in side count: a short edge present in one network only, or a
+    neighbour that the other network splits or merges (a segmentation difference)."""
+    ok, j = match_cells(ref, net)
+    m = {int(c): int(j[c]) for c in np.flatnonzero(ok)}
+    matched_ours = set(m.values())
+
+    def neighbours(n, c):
+        ec, length = n.edge_cells, n.edge_length()
+        s = (ec[:, 0] == c) | (ec[:, 1] == c)
+        return {int(b if a == c else a): float(L) for (a, b), L in zip(ec[s], length[s])}
+
+    out = {"same": 0, "short_edge_only": 0, "segmentation": 0}
+    short = []
+    for c, oc in m.items():
+        if ref.cell_sides[c] == net.cell_sides[oc]:
+            out["same"] += 1
+            continue
+        hn, on = neighbours(ref, c), neighbours(net, oc)
+        hset = {m.get(a, -1 - a) for a in hn}
+        extra = [on[a] for a in set(on) - hset]
+        lost = [hn[a] for a in hn if m.get(a, -1 - a) not in on]
+        if any(a not in matched_ours for a in set(on) - hset) or any(a not in m for a in hn if m.get(a, -1 - a)
+                                                                   not in on):
+            out["segmentation"] += 1
+        else:
+            out["short_edge_only"] += 1
+            short += extra + lost
+    out["short_edge_lengths_median_px"] = float(np.median(short)) if short else float("nan")
     return out
 
 
+def hand_polygons(root: Path, name: str) -> Network:
+    pub = json.loads((root / "armengol2023_mdck" / "derived" / f"{name}_Polygon.json").read_text())
+    return Network.from_polygons([np.asarray(c["vertices"], float) - 1.0 for c in pub["cells"]], tol=1e-6)
+
+
+def mdck(root: Path) -> tuple[list[dict], dict]:
+    """Every variant against the published polygons, and the diagnostics of FINDINGS.md."""
+    import tifffile
+
+    rows, nets = [], {}
+    for name, diameter in MDCK:
+        pnet = hand_polygons(root, name)
+        path = root / "armengol2023_mdck" / "data" / "tif" / f"{name}.tif"
+        img = read_image(path, channel=1, project="max")
+        for variant in VARIANTS:
+            labels, info, net = front_end(img, variant)
+            nets[name, variant] = net
+            row = {"image": name, "variant": variant, "cell_diameter": info["cell_diameter"],
+                   **compare(pnet, net), **topology_causes(pnet, net)}
+            # what is left when our vertices are put where the hand placed them (topology only)
+            swapped = compare(pnet, with_reference_vertices(pnet, net))
+            row["dp_mean_with_hand_vertices"] = swapped["dp_mean"]
+            row["sides_equal_short_edges_resolved"] = _sides_if_short_resolved(row)
+            rows.append(row)
+            print({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}, flush=True)
+        # repeatability: the three z-planes segmented one by one (same settings)
+        stack = tifffile.imread(path)
+        zn = []
+        for z in range(stack.shape[0]):
+            zi = ImageInput.from_array(stack[z, 1].astype(np.float32), kind="raw")
+            zn.append(front_end(zi, "image", cell_diameter=diameter)[2])
+        for a, b in ((0, 1), (1, 2)):
+            _, _, d = mutual_vertices(zn[a], zn[b])
+            rows[-1][f"z{a}{b}_vertex_dist_median"] = float(np.median(d[d < 5]))
+    return rows, nets
+
+
+def _sides_if_short_resolved(row: dict) -> float:
+    """Side agreement if every short-edge-only disagreement agreed (segmentation ones kept)."""
+    n = row["same"] + row["short_edge_only"] + row["segmentation"]
+    return (row["same"] + row["short_edge_only"]) / n if n else float("nan")
+
+
+def cross_reference(root: Path) -> list[dict]:
+    """Raw-image segmentations against another tool's segmentation of the same field."""
+    pairs = [("epitools/sample_data/8bitDataset/test_image-projected.tif",
+              "epitools/sample_data/8bitDataset/test_image-projected-segmented.tif", "EpiTools labels"),
+             ("skeletor_pupal_abdomen/Images/Frame_1.tif",
+              "skeletor_pupal_abdomen/Final_Skeleton/Final_Skeleton_Frame_1.tif", "Skeletor final skeleton"),
+             ("skeletor_pupal_abdomen/Images/Frame_4.tif",
+              "skeletor_pupal_abdomen/Final_Skeleton/Final_Skeleton_Frame_4.tif", "Skeletor final skeleton")]
+    rows = []
+    for raw, ref, what in pairs:
+        ref_img = read_image(root / ref)
+        rnet = network_from_labels(segment(ref_img), curvature=False)
+        img = read_image(root / raw)
+        for variant in VARIANTS:
+            _, info, net = front_end(img, variant)
+            row = {"raw": raw, "reference": what, "variant": variant, **compare(rnet, net, ~rnet.border)}
+            rows.append(row)
+            print({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}, flush=True)
+    return rows
+
+
+# ------------------------------------------------------------------ the figure
+def figure(root: Path, nets: dict, out: Path) -> None:
+    """Ours against the hand polygons on the MIT-licensed composite of Image53: a crop and vertex close-ups."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import tifffile
+
+    comp = tifffile.imread(root / "armengol2023_mdck" / "scripts" / "Example" / "Image.tif")[..., 1]
+    pnet = hand_polygons(root, "Image53")
+    ours = nets["Image53", "image"]
+    old = nets["Image53", "lines"]
+    fig = plt.figure(figsize=(15, 7.6), layout="constrained")
+    grid = fig.add_gridspec(2, 4, width_ratios=[2, 1, 1, 1])
+    ax = fig.add_subplot(grid[:, 0])
+    x0, y0, s = 150, 150, 150
+    _draw(ax, comp, [(pnet, "c", "published (hand)"), (ours, "r", "cvtinfer")], (x0, y0, s))
+    ax.legend(loc="lower left", fontsize=8)
+    ax.set_title("Image53 (MIT-licensed composite): hand vs ours", fontsize=10)
+    mut, i, d = mutual_vertices(pnet, ours)
+    pick = np.flatnonzero(mut & (pnet.vertex_n_cells == 3) & (d > 1.5) & (d < 4))[:6]
+    for k, v in enumerate(pick):
+        a = fig.add_subplot(grid[k // 3, 1 + k % 3])
+        x, y = pnet.vertices[v]
+        _draw(a, comp, [(pnet, "c", None), (old, "y", None), (ours, "r", None)], (x - 12, y - 12, 24), marker=True)
+        a.set_title(f"vertex {v}: hand-ours {d[v]:.1f} px", fontsize=8)
+    fig.suptitle("cyan: published hand polygons; red: cvtinfer (variant image); yellow: cvtinfer before "
+                 "(variant lines)", fontsize=10)
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+
+
+def _draw(ax, img, nets, box, marker=False):
+    x0, y0, s = box
+    ax.imshow(img, cmap="gray", vmin=np.percentile(img, 1), vmax=np.percentile(img, 99.7), interpolation="nearest")
+    for net, col, label in nets:
+        first = True
+        for a, b in net.edge_vertices:
+            p, q = net.vertices[a], net.vertices[b]
+            if min(p.min(), q.min()) < -1:
+                continue
+            ax.plot([p[0], q[0]], [p[1], q[1]], "-", color=col, lw=1.0, label=label if first else None)
+            first = False
+        if marker:
+            ax.plot(net.vertices[:, 0], net.vertices[:, 1], "o", mfc="none", color=col, ms=6)
+    ax.set_xlim(x0, x0 + s)
+    ax.set_ylim(y0 + s, y0)
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+
+# ------------------------------------------------------------------ output
 def _write_csv(path: Path, rows: list[dict]) -> None:
     import pandas as pd
 
     pd.DataFrame(rows).to_csv(path, index=False, float_format="%.4f")
 
 
+def _md_table(rows: list[dict], cols: list[str]) -> list[str]:
+    def f(v):
+        return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+    return ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)] + [
+        "| " + " | ".join(f(r.get(c, "")) for c in cols) + " |" for r in rows]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--root", default=None)
+    ap.add_argument("--no-figure", action="store_true")
     args = ap.parse_args()
-    root = _root(args.root)
+    root = find_root(args.root)
     OUT.mkdir(parents=True, exist_ok=True)
+    md_rows, nets = mdck(root)
+    _write_csv(OUT / "mdck_vs_published.csv", md_rows)
+    if not args.no_figure:
+        figure(root, nets, OUT / "mdck_overlay.png")
+    xref = cross_reference(root)
+    _write_csv(OUT / "cross_reference.csv", xref)
     rows = run_all(root)
     _write_csv(OUT / "real_images.csv", rows)
     epi_rows, epi = epitools(root)
     _write_csv(OUT / "epitools_vs_published.csv", epi_rows)
-    md_rows = mdck(root)
-    _write_csv(OUT / "mdck_vs_published.csv", md_rows)
     lines = ["# Real images: cvtinfer front end vs published numbers", "",
-             "Default settings (kind auto, cell diameter estimated). Numbers only; the images are not shipped.", "",
-             "| file | kind | d (px) | cells | interior | <p> | var(p) | P(6) | Δ_CVT | 4-fold | s |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        lines.append(f"| {r['file']} | {r['kind']} | {r['cell_diameter']} | {r['cells']} | {r['interior']} | "
-                     f"{r['mean_p']:.3f} | {r['var_p']:.4f} | {r['p6']:.3f} | {r['delta_cvt']:.4f} | "
-                     f"{r['n_4fold']} | {r['seconds']} |")
+             "Generated by `python benchmarks/real_images.py`. Variants: `lines` (the front end before this "
+             "change: lines through whole edges), `curves` (curvature-aware edge fits, the label-only default), "
+             "`image` (curves, then vertices fitted in the raw image). Numbers only; the images are not shipped.",
+             "", "## MDCK: our segmentation of the raw stack vs the published hand polygons", ""]
+    lines += _md_table(md_rows, ["image", "variant", "matched", "dp_mean", "dp_median_abs", "dp_within_0.015",
+                                 "sides_equal", "sides_within_1", "vertex_dist_median", "fermat_pull_px",
+                                 "dp_mean_with_hand_vertices", "short_edge_only", "segmentation",
+                                 "sides_equal_short_edges_resolved"])
+    lines += ["", "z-plane repeatability (variant `image`, median vertex distance between planes, px): " + ", ".join(
+        f"{r['image']}: z0-z1 {r.get('z01_vertex_dist_median', float('nan')):.2f}, z1-z2 "
+        f"{r.get('z12_vertex_dist_median', float('nan')):.2f}" for r in md_rows if r["variant"] == "image"), "",
+        "## Raw images against other tools' segmentations of the same field", ""]
+    lines += _md_table(xref, ["raw", "reference", "variant", "matched", "dp_mean", "dp_median_abs", "sides_equal",
+                              "vertex_dist_median", "fermat_pull_px"])
+    lines += ["", "## Every file", ""]
+    lines += _md_table(rows, ["file", "variant", "kind", "cell_diameter", "cells", "interior", "mean_p", "var_p", "p6",
+                              "delta_cvt", "n_4fold", "seconds"])
     lines += ["", "## EpiTools label image vs its published per-cell stats (interior cells)", ""]
-    lines += [f"- {k}: {v:.4g}" if isinstance(v, float) else f"- {k}: {v}" for k, v in epi.items()]
-    lines += ["", "## MDCK: published polygons vs our segmentation of the raw stack (channel 1, z-max)", ""]
-    for r in md_rows:
-        lines += [f"### {r['image']}", ""] + [f"- {k}: {v:.4g}" if isinstance(v, float) else f"- {k}: {v}"
-                                              for k, v in r.items() if k != "image"] + [""]
+    for variant, s in epi.items():
+        lines += [f"- {variant}: " + ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
+                                               for k, v in s.items())]
     (OUT / "summary.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

@@ -83,3 +83,25 @@ def test_skeletor_short_stack_and_epitools_labels():
     assert lab.data.min() == 1 and lab.data.max() == 94
     net = network_from_labels(segment(lab))
     assert net.n_cells == 94
+
+
+@needs_data
+def test_mdck_vertices_are_reproducible_across_z_planes():
+    """Each z-plane of the MDCK stack segmented alone gives the same vertices to a few tenths of a pixel:
+    the ~1.5 px disagreement with the published hand polygons is not our noise (FINDINGS.md)."""
+    import tifffile
+    from scipy.spatial import cKDTree
+
+    from cvtinfer.front.segmentation import segment_raw
+    from cvtinfer.front.vertices import refine_vertices
+
+    stack = tifffile.imread(ROOT / "armengol2023_mdck/data/tif/Image53.tif")
+    nets = []
+    for z in (0, 1):
+        plane = stack[z, 1].astype(np.float32)
+        labels, info = segment_raw(plane, cell_diameter=43)
+        net = network_from_labels(labels, vertex_exclusion=info["vertex_exclusion"])
+        nets.append(refine_vertices(net, plane, line_sigma=info["ridge_sigma"]))
+    d = cKDTree(nets[1].vertices).query(nets[0].vertices)[0]
+    assert np.median(d[d < 5]) < 0.5
+    assert (d < 5).mean() > 0.9

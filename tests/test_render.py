@@ -244,3 +244,176 @@ def test_voronoi_tissue_is_a_valid_periodic_tiling():
     # Lloyd steps move the tiling towards a CVT: seeds near centroids, more regular cells.
     p = lambda n: n.cell_perimeter() / np.sqrt(n.cell_area())  # noqa: E731
     assert p(voronoi_network(60, seed=2, lloyd=20)).mean() < p(voronoi_network(60, seed=2)).mean()
+
+
+# ---------------------------------------------------------------------------- nuisances
+from cvtinfer.front import render as R  # noqa: E402
+
+
+def test_nuisances_switched_off_explicitly_change_nothing(tissue):
+    a = render_network(tissue, cell_diameter_px=18, seed=5, noise="poisson")
+    b = render_network(tissue, cell_diameter_px=18, seed=5, noise="poisson", **R.NUISANCES,
+                       junction_texture_px=1.0, cytoplasm_cv=0.9, nucleus_radius=0.2, psf_angle_deg=33.0)
+    np.testing.assert_array_equal(a.image, b.image)
+    np.testing.assert_array_equal(a.labels, b.labels)
+    np.testing.assert_array_equal(a.skeleton, b.skeleton)
+    assert a.meta == b.meta
+
+
+def test_nuisances_keep_the_default_random_draws(tissue):
+    # the nuisances draw from a child generator: the noise of the default draws is unchanged
+    kw = dict(cell_diameter_px=18, seed=5, intensity_cv=0.0, illumination=0.0)
+    plain = render_network(tissue, **kw)
+    ref = render_network(tissue, snr=None, **kw)
+    off = render_network(tissue, offset=0.25, **kw)
+    ref_off = render_network(tissue, snr=None, offset=0.25, **kw)
+    np.testing.assert_allclose(off.image - ref_off.image, plain.image - ref.image, atol=1e-6)
+    np.testing.assert_allclose(ref_off.image, ref.image + 0.25, atol=1e-6)
+
+
+def test_curved_junctions_bend_the_cells_but_not_the_network(tissue):
+    straight = clean(tissue, cell_diameter_px=30, seed=3)
+    bent = clean(tissue, cell_diameter_px=30, seed=3, junction_curvature=0.1)
+    # the polygons drawn (the vertex model's geometry) are the same: a cell that is complete in
+    # the straight rendering is there with the same vertices (curves only change which cells
+    # near the image edge are visible)
+    src_s = np.asarray(straight.network.meta["source_cell"])
+    src_b = list(bent.network.meta["source_cell"])
+    inner = np.flatnonzero(~straight.network.border)
+    assert inner.size > 40
+    for c in inner:
+        np.testing.assert_array_equal(straight.network.cell_coordinates(c),
+                                      bent.network.cell_coordinates(src_b.index(src_s[c])))
+    # the stain and the labels follow curves: skeleton pixels leave the chords
+    net = bent.network
+    ev = net.edge_vertices
+    a, b = net.vertices[ev[:, 0]], net.vertices[ev[:, 1]]
+    rr, cc = np.nonzero(bent.skeleton)
+    pts = np.stack([cc, rr], 1).astype(float)
+
+    def dist_to_chords(p):
+        d = b - a
+        t = np.clip(((p[:, None, :] - a[None]) * d[None]).sum(-1) / (d * d).sum(1)[None], 0, 1)
+        q = a[None] + t[..., None] * d[None]
+        return np.sqrt(((p[:, None, :] - q) ** 2).sum(-1)).min(1)
+
+    far_bent = np.quantile(dist_to_chords(pts), 0.9)
+    rr, cc = np.nonzero(straight.skeleton)
+    far_straight = np.quantile(dist_to_chords(np.stack([cc, rr], 1).astype(float)), 0.9)
+    assert far_straight < 1.0 < far_bent
+    assert (straight.labels != bent.labels).mean() > 0.01
+    # every label still one 4-connected piece
+    for k in range(1, bent.labels.max() + 1, 5):
+        assert ndimage.label(bent.labels == k)[1] == 1
+
+
+def test_curved_periodic_rendering_is_seamless(tissue):
+    d = 16 * 2 / math.sqrt(math.pi)
+    lx = tissue.box[0]
+    two = clean(tissue, cell_diameter_px=d, window=(0, 0, 2 * lx, lx), junction_curvature=0.08,
+                junction_angle_relax=0.7)
+    np.testing.assert_allclose(two.image[:, :160], two.image[:, 160:], atol=1e-6)
+    assert ((two.labels[:, :160] > 0) == (two.labels[:, 160:] > 0)).all()
+
+
+def test_tension_balance_turns_three_junctions_to_120_degrees():
+    rng = np.random.default_rng(0)
+    ang = np.concatenate([np.sort(rng.uniform(-np.pi, np.pi, 3)) for _ in range(20)])
+    vert = np.repeat(np.arange(20), 3)
+    perm = rng.permutation(60)  # the helper must not depend on the order of its input
+    turn = R._tension_balance_turn(vert[perm], ang[perm], 21)
+    new = np.empty(60)
+    new[perm] = ang[perm] + turn
+    for v in range(20):
+        t = np.sort(np.mod(new[3 * v:3 * v + 3], 2 * np.pi))
+        gaps = np.diff(np.r_[t, t[0] + 2 * np.pi])
+        np.testing.assert_allclose(gaps, 2 * np.pi / 3, atol=1e-9)
+    # a vertex with four junctions is left alone
+    assert np.all(R._tension_balance_turn(np.zeros(4, int), np.array([0.0, 1.0, 2.0, 3.0]), 1) == 0)
+
+
+def test_vertex_brightness_adds_a_spot_of_that_height(tissue):
+    kw = dict(cell_diameter_px=30, seed=3, background=0.0)
+    ref = clean(tissue, **kw)
+    spot = clean(tissue, vertex_brightness=0.6, **kw)
+    v = spot.network.vertices
+    from scipy.spatial import cKDTree
+
+    lonely = cKDTree(v).query(v, k=2)[0][:, 1] > 6  # one spot per pixel (no short edge nearby)
+    inside = lonely & (v[:, 0] > 3) & (v[:, 1] > 3) & (v[:, 0] < spot.image.shape[1] - 4) & \
+        (v[:, 1] < spot.image.shape[0] - 4)
+    assert inside.sum() > 50
+    rr, cc = np.rint(v[inside, 1]).astype(int), np.rint(v[inside, 0]).astype(int)
+    extra = spot.image[rr, cc] - ref.image[rr, cc]
+    # a Gaussian of peak 0.6 and variance blur^2 + w^2/12, sampled within half a pixel of its centre
+    var = 1.0 + 1.5**2 / 12
+    off2 = (v[inside, 0] - cc) ** 2 + (v[inside, 1] - rr) ** 2
+    np.testing.assert_allclose(extra, 0.6 * np.exp(-0.5 * off2 / var), atol=0.02)
+
+
+def test_cytoplasm_and_nuclei_levels(tissue):
+    kw = dict(cell_diameter_px=40, seed=3, background=0.2, cytoplasm_cv=0.0, blur_px=0.6)
+    ref = clean(tissue, **kw)
+    img = clean(tissue, cytoplasm=0.1, nuclei=0.2, nucleus_radius=0.4, **kw).image
+    far = far_from_junctions(ref.labels, 5)
+    diff = (img - ref.image)[far]
+    amplitude = 0.8
+    # far from junctions a pixel is cytoplasm (0.1 A), cytoplasm plus nucleus (0.3 A), or on the
+    # blurred rim of a nucleus in between
+    levels = diff / amplitude
+    assert levels.min() > 0.1 - 1e-4 and levels.max() < 0.3 + 1e-4
+    cyto, nucleus = np.abs(levels - 0.1) < 0.005, np.abs(levels - 0.3) < 0.005
+    assert (cyto | nucleus).mean() > 0.7
+    assert 0.05 < nucleus.mean() < 0.4  # nuclei cover ~(0.4)^2 of the interiors
+
+
+def test_texture_has_the_requested_spread(tissue):
+    kw = dict(cell_diameter_px=30, seed=3, background=0.0)
+    ref = clean(tissue, **kw)
+    tex = clean(tissue, junction_texture=0.3, **kw)
+    on = ref.image > 0.9  # junction centres
+    ratio = tex.image[on] / ref.image[on]
+    assert abs(ratio.mean() - 1) < 0.05
+    assert 0.2 < ratio.std() < 0.4
+
+
+def test_anisotropic_psf_blurs_across_junctions_by_orientation():
+    p = R._validated(dict(cell_diameter_px=20, junction_width_px=1.5, blur_px=1.0, intensity_cv=0, illumination=0,
+                          snr=None, background=0.1, noise="gaussian", junction_curvature=0, junction_angle_relax=0,
+                          junction_texture=0, junction_texture_px=3, vertex_brightness=0, cytoplasm=0, cytoplasm_cv=0.3,
+                          nuclei=0, nucleus_radius=0.45, offset=0, psf_anisotropy=0.5, psf_angle_deg=30.0))
+    segs = np.array([[0.0, 0.0, math.cos(math.radians(30)), math.sin(math.radians(30))],  # along the long axis
+                     [0.0, 0.0, -math.sin(math.radians(30)), math.cos(math.radians(30))]])  # across it
+    np.testing.assert_allclose(R._segment_sigma(segs, p), [1.0, 1.5], rtol=1e-12)
+    # and the rendered image: a horizontal and a vertical junction of a square grid differ in width
+    polys = [[[i, j], [i + 1, j], [i + 1, j + 1], [i, j + 1]] for i in range(4) for j in range(4)]
+    grid = Network.from_polygons(polys)
+    img = render_network(grid, cell_diameter_px=2 * 20 / math.sqrt(math.pi), snr=None, illumination=0,
+                         intensity_cv=0, background=0.0, psf_anisotropy=1.0, psf_angle_deg=0.0).image
+    col = img[30, 15:25]  # across the vertical junction at x = 19.5: blur along x is 2 px
+    row = img[15:25, 30]  # across the horizontal junction at y = 19.5: blur 1 px
+    width = lambda prof: (prof > 0.5 * prof.max()).sum()  # noqa: E731
+    assert width(col) > width(row) + 1
+
+
+def test_add_spots_matches_numpy():
+    img = np.zeros((15, 17))
+    xy = np.array([[4.3, 6.1], [11.7, 9.4]])
+    cov = np.array([2.0, 0.5, 1.2])
+    K.add_spots(img, xy, np.array([1.0, 0.5]), cov, 20.0)
+    rr, cc = np.mgrid[0:15, 0:17]
+    c = np.array([[cov[0], cov[1]], [cov[1], cov[2]]])
+    inv = np.linalg.inv(c)
+    ref = np.zeros_like(img)
+    for (x, y), a in zip(xy, (1.0, 0.5)):
+        d = np.stack([cc - x, rr - y], -1)
+        ref += a * np.exp(-0.5 * np.einsum("...i,ij,...j->...", d, inv, d))
+    np.testing.assert_allclose(img, ref, atol=1e-12)
+
+
+@pytest.mark.parametrize("kw", [dict(junction_curvature=0.3), dict(junction_angle_relax=1.5), dict(nucleus_radius=1.0),
+                                dict(nuclei=-0.2, cytoplasm=0.1), dict(junction_texture=-0.1), dict(offset=float("nan")),
+                                dict(psf_anisotropy=-1), dict(junction_texture_px=0), dict(psf_angle_deg=float("inf"))])
+def test_bad_nuisances_are_refused(tissue, kw):
+    with pytest.raises(ValueError):
+        render_network(tissue, **kw)

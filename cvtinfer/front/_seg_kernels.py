@@ -12,6 +12,9 @@ from sim.jit import njit
 # Direction d: 0 = +col (right), 1 = +row (down), 2 = -col (left), 3 = -row (up).
 _DI = np.array([0, 1, 0, -1], dtype=np.int64)
 _DJ = np.array([1, 0, -1, 0], dtype=np.int64)
+# An edge needs this many boundary points before a parabola may replace its line: shorter edges
+# barely bow, and on 10 px cells the parabola followed the pixel staircase (Δ⟨p⟩ +0.002).
+_CURVE_MIN_POINTS = 10
 
 
 @njit(cache=True)
@@ -330,7 +333,7 @@ def refine_normal_equations(v0, loop_ids, loop_off, crack_xy, crack_cell, crack_
     farther than ``exclude`` from both ends are fitted twice: by a straight line (total least
     squares) and, in the frame of the chord ka -> kb, by a parabola ``h(s)``. Where the
     parabola fits significantly better (F statistic ``(RSS_line - RSS_parabola) /
-    (RSS_parabola / (n - 3)) > f_curve``, at least 6 points) each end takes the parabola's
+    (RSS_parabola / (n - 3)) > f_curve``, at least ``_CURVE_MIN_POINTS`` points) each end takes the parabola's
     tangent line there, so curved junctions give the direction they have at the vertex;
     otherwise both ends take the straight line. Every line (unit normal n, offset n.x = q)
     adds ``w n n^T`` and ``w q n`` to its vertex, w = points x anisotropy of the scatter (0 for
@@ -415,7 +418,7 @@ def refine_normal_equations(v0, loop_ids, loop_off, crack_xy, crack_cell, crack_
             lny = np.cos(theta)
             lq = lnx * mx + lny * my
             curved = False
-            if n >= 6 and f_curve > 0:
+            if n >= _CURVE_MIN_POINTS and f_curve > 0:
                 curved, c0, c1, c2 = _parabola_if_better(acc[g], f_curve)
             for e in range(2):
                 k = ka if e == 0 else kb
@@ -442,17 +445,25 @@ def _parabola_if_better(a, f_curve):
     b1 = (n * suh - su * sh) / dl
     b0 = (sh - b1 * su) / n
     rss_line = shh - b0 * sh - b1 * suh
-    m = np.array([[n, su, su2], [su, su2, su3], [su2, su3, su4]])
-    r = np.array([sh, suh, su2h])
-    det = np.linalg.det(m)
+    # normal equations [[n, su, su2], [su, su2, su3], [su2, su3, su4]] c = [sh, suh, su2h], by Cramer's rule
+    m11, m12, m13, m22, m23, m33 = n, su, su2, su2, su3, su4
+    a11 = m22 * m33 - m23 * m23
+    a12 = m13 * m23 - m12 * m33
+    a13 = m12 * m23 - m13 * m22
+    det = m11 * a11 + m12 * a12 + m13 * a13
     if not abs(det) > 1e-12 * n * n * n:
         return False, 0.0, 0.0, 0.0
-    c = np.linalg.solve(m, r)
-    rss_quad = shh - c[0] * sh - c[1] * suh - c[2] * su2h
+    a22 = m11 * m33 - m13 * m13
+    a23 = m12 * m13 - m11 * m23
+    a33 = m11 * m22 - m12 * m12
+    c0 = (a11 * sh + a12 * suh + a13 * su2h) / det
+    c1 = (a12 * sh + a22 * suh + a23 * su2h) / det
+    c2 = (a13 * sh + a23 * suh + a33 * su2h) / det
+    rss_quad = shh - c0 * sh - c1 * suh - c2 * su2h
     if rss_quad < 0:
         rss_quad = 0.0
     if (rss_line - rss_quad) > f_curve * max(rss_quad, 1e-12) / (n - 3):
-        return True, c[0], c[1], c[2]
+        return True, c0, c1, c2
     return False, 0.0, 0.0, 0.0
 
 

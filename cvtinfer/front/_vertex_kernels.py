@@ -54,10 +54,11 @@ def fit_vertices(image, vertices, nbr_off, nbr, sigma, radius, max_shift, n_iter
 
     Around vertex ``v`` (pixel centres within ``radius[v]``) the image is modelled as
     ``b + a exp(-d^2 / (2 s^2))`` with ``d`` the distance to the nearest of ``k`` rays leaving
-    ``v`` in directions ``theta_1..theta_k`` (one per junction, started along the chords to the
-    neighbours). ``v``, ``s`` and the directions are fitted by damped Gauss-Newton
-    (Levenberg-Marquardt), with ``a`` and ``b`` solved linearly at every step (variable
-    projection). Fitting the directions locally lets curved junctions meet at their own angle.
+    ``v``, one per junction, each aimed at its neighbour and turned from that chord by an angle
+    ``t_j`` (a Gaussian prior of s.d. ``angle_sd`` holds it near 0). ``v``, ``s`` and the turns
+    are fitted by damped Gauss-Newton (Levenberg-Marquardt; the chords' own dependence on ``v``
+    is left out of the Jacobian), with ``a`` and ``b`` solved linearly at every step (variable
+    projection). The turns let curved junctions meet at their own angle.
 
     Parameters
     ----------
@@ -115,8 +116,7 @@ def fit_vertices(image, vertices, nbr_off, nbr, sigma, radius, max_shift, n_iter
             continue
         x0, y0 = vertices[v, 0], vertices[v, 1]
         for j in range(nk):
-            theta[j] = math.atan2(vertices[nbr[k0 + j], 1] - y0, vertices[nbr[k0 + j], 0] - x0)
-            theta0[j] = theta[j]
+            theta[j] = 0.0  # turn of every ray away from the chord to its neighbour (fitted)
         r = radius[v]
         c0 = max(0, int(math.ceil(x0 - r)))
         c1 = min(w - 1, int(math.floor(x0 + r)))
@@ -141,8 +141,10 @@ def fit_vertices(image, vertices, nbr_off, nbr, sigma, radius, max_shift, n_iter
         cost = -1.0
         for it in range(n_iter + 1):
             for j in range(nk):
-                ux[j] = math.cos(theta[j])
-                uy[j] = math.sin(theta[j])
+                # rays aim at the neighbours from where the vertex is now, turned by theta
+                theta0[j] = math.atan2(vertices[nbr[k0 + j], 1] - vy, vertices[nbr[k0 + j], 0] - vx)
+                ux[j] = math.cos(theta0[j] + theta[j])
+                uy[j] = math.sin(theta0[j] + theta[j])
             inv = 1.0 / (s * s)
             sg = 0.0
             sgg = 0.0
@@ -220,8 +222,8 @@ def fit_vertices(image, vertices, nbr_off, nbr, sigma, radius, max_shift, n_iter
                 wp = (c_now / n_px) / (angle_sd * angle_sd)
                 for j in range(nk):
                     hess[3 + j, 3 + j] += wp
-                    grad[3 + j] += wp * (theta[j] - theta0[j])
-                    c_now += wp * (theta[j] - theta0[j]) ** 2
+                    grad[3 + j] += wp * theta[j]
+                    c_now += wp * theta[j] ** 2
             if cost >= 0.0 and c_now > cost:
                 vx, vy, s = pvx, pvy, ps  # the last step made it worse: undo, damp more
                 for j in range(nk):
