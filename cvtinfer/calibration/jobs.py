@@ -14,7 +14,7 @@ from cvtinfer.calibration.grid import derive_seed
 from cvtinfer.calibration.views import DEFAULT_VIEWS, View, measure_views
 from cvtinfer.errors import LibraryError
 
-__all__ = ["load_scene", "scene_at", "protocol_hash", "effective_stretch", "make_jobs", "run_job"]
+__all__ = ["load_scene", "scene_at", "protocol_hash", "labels", "make_jobs", "run_job"]
 
 
 def load_scene(scene: Any, **overrides):
@@ -55,14 +55,9 @@ def load_scene(scene: Any, **overrides):
 
 
 def scene_at(template, p0: float, e: float, seed: int):
-    """The template scene at grid point ``(p0, e)`` with simulator seed ``seed``.
-
-    Uses :func:`sim.scenes.retarget`: every stretch effect takes the grid ``e`` (``sqrt(1 + e) - 1``
-    in a scene named ``static_surrogate``) and a quench's ``p0_final`` becomes ``p0 / (1 + e)``.
-    """
-    import sim
-
-    return sim.scenes.retarget(template, p0=float(p0), e=float(e), seed=int(seed))
+    """The template scene at grid point ``(p0, e)`` with simulator seed ``seed``
+    (:meth:`sim.Scene.retarget`: every effect that follows the grid takes the point)."""
+    return template.retarget(p0=float(p0), e=float(e), seed=int(seed))
 
 
 def protocol_hash(template) -> str:
@@ -70,49 +65,55 @@ def protocol_hash(template) -> str:
     return template.protocol_hash()
 
 
-def effective_stretch(scene_name: str, e: float) -> float:
-    """The stretch that sets ``p0_eff = p0 / (1 + e_eff)`` under a scene's protocol.
+def labels(scene) -> dict:
+    """The truth columns of a library row for a scene at its grid point, from its meaning.
 
-    ``static``: ``e``. ``cyclic`` and ``static_surrogate``: the fast-cycle average
-    ``sqrt(1 + e) - 1`` (the paper's time average ``e/2`` differs by < 1.5 % in ``1 + e_eff`` for
-    ``e <= 0.5``). ``quench``: ``e`` (p0 is lowered to ``p0 / (1 + e)``). ``none``: 0.
+    ``e_eff`` and ``p0_eff = p0 / (1 + e_eff)`` come from :meth:`sim.Scene.meaning` (the effects),
+    never from the scene's name.
     """
-    if scene_name == "none":
-        return 0.0
-    if scene_name in ("cyclic", "static_surrogate"):
-        return math.sqrt(1.0 + e) - 1.0
-    return float(e)
+    m = scene.meaning()
+    return {"p0": float(scene.p0), "e": float(scene.e), "e_eff": float(m.e_eff), "p0_eff": float(m.p0_eff)}
 
 
-def make_jobs(template, p0s: Iterable[float], es: Iterable[float], seeds: int | Sequence[int],
-              *, views: Sequence[View] = DEFAULT_VIEWS) -> list[dict]:
-    """The job specs (plain dicts, picklable) of a grid, in canonical order (p0, e, seed)."""
+def make_jobs(template, design: Sequence, *, views: Sequence[View] = DEFAULT_VIEWS) -> list[dict]:
+    """The job specs (plain dicts, picklable) of a design, in its order.
+
+    Parameters
+    ----------
+    template : sim.Scene
+        The protocol.
+    design : sequence of DesignPoint
+        The tissues (:mod:`cvtinfer.calibration.design`).
+    views : sequence of View
+        How tissues without drawn microscope settings are measured.
+    """
+    from cvtinfer.calibration.nuisance import apply, views_for
+
     proto = protocol_hash(template)
-    seed_list = list(range(int(seeds))) if isinstance(seeds, (int, np.integer)) else [int(s) for s in seeds]
     jobs = []
-    for p0 in p0s:
-        for e in es:
-            for s in seed_list:
-                sim_seed = derive_seed(proto, p0, e, s)
-                jobs.append({
-                    "key": [round(float(p0), 10), round(float(e), 10), int(s)],
-                    "scene": scene_at(template, p0, e, sim_seed).to_dict(),
-                    "scene_name": template.name,
-                    "protocol": proto,
-                    "views": [asdict(v) for v in views],
-                    "measure_seed": derive_seed(proto + "/measure", p0, e, s),
-                })
+    for pt in design:
+        sim_seed = derive_seed(proto, pt.p0, pt.e, pt.replicate)
+        scene = apply(scene_at(template, pt.p0, pt.e, sim_seed), pt.nuisance)
+        nuisance = {k: v for k, v in pt.nuisance.items() if k != "views"}
+        jobs.append({
+            "key": list(pt.key),
+            "scene": scene.to_dict(),
+            "protocol": proto,
+            "views": [asdict(v) for v in views_for(pt.nuisance, views)],
+            "measure_seed": derive_seed(proto + "/measure", pt.p0, pt.e, pt.replicate),
+            "truth": {"p0": pt.p0, "e": pt.e, "seed": pt.replicate, **nuisance},
+        })
     return jobs
 
 
 def run_job(job: Mapping[str, Any]) -> dict:
-    """Simulate and measure one grid point (runs in a worker process).
+    """Simulate and measure one tissue of a design (runs in a worker process).
 
     Returns
     -------
     dict
-        ``{"key": [p0, e, seed], "rows": [...], "cpu_s": float}`` or, when the simulation or
-        a measurement fails, ``{"key": ..., "rows": [], "error": "..."}``.
+        ``{"key": [...], "rows": [...], "cpu_s": float}`` or, when the simulation or every
+        measurement fails, ``{"key": ..., "rows": [], "error": "..."}``.
     """
     import sim
 
@@ -121,18 +122,20 @@ def run_job(job: Mapping[str, Any]) -> dict:
     from cvtinfer.geometry.network import Network
 
     t0 = time.process_time()
-    p0, e, s = job["key"]
     scene = sim.Scene.from_dict(job["scene"])
     try:
         tissue = sim.simulate(scene)
         net = Network.from_tissue(tissue)
-        rows = measure_views(net, [View(**v) for v in job["views"]], job["measure_seed"])
+        rows = measure_views(net, [View(**{**v, "extra": tuple(map(tuple, v.get("extra", ())))}) for v in job["views"]],
+                             job["measure_seed"])
     except (sim.SimulationError, CvtinferError) as exc:
         return {"key": job["key"], "rows": [], "error": f"{type(exc).__name__}: {exc}",
                 "cpu_s": time.process_time() - t0}
-    e_eff = effective_stretch(job["scene_name"], e)
-    base = {"scene": job["scene_name"], "p0": p0, "e": e, "seed": s, "e_eff": e_eff,
-            "p0_eff": p0 / (1.0 + e_eff), "sim_seed": scene.seed, "n_cells_sim": scene.n_cells}
+    if not rows:
+        return {"key": job["key"], "rows": [], "error": "no view of the tissue could be segmented",
+                "cpu_s": time.process_time() - t0}
+    truth = {**job["truth"], **labels(scene)}
+    base = {**truth, "start": scene.start, "sim_seed": scene.seed, "n_cells_sim": scene.n_cells}
     tail = {"version": __version__, "sim_version": sim.__version__, "scene_hash": scene.hash(),
             "protocol_hash": job["protocol"]}
     out = [{**base, **r, **tail} for r in rows]
