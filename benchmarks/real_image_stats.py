@@ -164,6 +164,22 @@ def markdown(real: pd.DataFrame, rend: pd.DataFrame) -> str:
             cells.append(f"{fmt(r[k])} ({fmt(truth)})")
         lines.append(f"| {r['image']} | " + " | ".join(cells) + f" | {fmt(r['junction_bend_deg'])} | "
                      f"{fmt(r['noise_ratio_peak'])} |")
+    lines += ["", "### How far each estimate is from its truth (rows where the truth is not 0)", "",
+              "| estimate | rows | median estimate / truth | range |", "|---|---|---|---|"]
+    for k in keys:
+        if k == "psf_angle_deg":
+            continue
+        truth = rend.get(f"true_{PAIRS.get(k, k)}")
+        if truth is None:
+            continue
+        t = pd.to_numeric(truth, errors="coerce")
+        sel = t.notna() & (t != 0) & rend[k].notna()
+        if k == "illumination":
+            sel &= rend.image.ne("MDCK-like")
+        if sel.sum() < 2:
+            continue
+        ratio = rend.loc[sel, k] / t[sel]
+        lines.append(f"| {k} | {int(sel.sum())} | {ratio.median():.3g} | {ratio.min():.3g}-{ratio.max():.3g} |")
     lines += ["", "Truth of `profile_sd_px` is `sqrt(junction_width_px² / 12 + blur_px²)`; `nuclei` rows also have "
               "cytoplasm; `noise_ratio_peak` should read 1 for Gaussian noise and `sqrt(1 / background)` "
               "(3.2 here) for `noise=\"poisson\"`. `junction_width_px` and `blur_px` separately are only "

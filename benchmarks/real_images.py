@@ -8,7 +8,8 @@ before curvature-aware edge fits and image vertex fits; its output is bit-identi
 * ``lines`` -- ``network_from_labels(curvature=False)``: lines fitted to whole edges;
 * ``curves`` -- ``network_from_labels()`` (default): parabola tangents where edges bend;
 * ``image`` -- ``curves`` then :func:`cvtinfer.front.vertices.refine_vertices` on the raw image
-  (raw images only).
+  (raw images only);
+* ``corners`` (MDCK diagnostics only) -- the watershed's pixel-corner triple points, no sub-pixel fit.
 
 Writes (numbers only, except ``mdck_overlay.png``, drawn on the MIT-licensed 8-bit composite of
 Image53 that the source repository ships under ``scripts/Example/``) under
@@ -165,6 +166,40 @@ def fermat_pull(ref: Network, net: Network) -> float:
     return float(np.mean(out)) if out else float("nan")
 
 
+def stem_fraction(ref: Network, net: Network, max_angle: float = 20.0) -> float:
+    """Of the ``ref`` 3-fold vertices that sit along one of ``net``'s junctions from ``net``'s vertex
+    (offset within ``max_angle`` degrees of a branch, offset > 0.7 px), the fraction that sit along
+    the stem (the branch opposite the widest angle). Isotropic offsets give 1/3; our own errors on
+    rendered MDCK-like images read 0.45-0.50 (benchmarks/results/real/summary.md)."""
+    from scipy.spatial import cKDTree
+
+    d, i = cKDTree(ref.vertices).query(net.vertices)
+    _, back = cKDTree(net.vertices).query(ref.vertices)
+    mut = (back[i] == np.arange(net.n_vertices)) & (d < 6) & (net.vertex_n_cells == 3)
+    nb = [[] for _ in range(net.n_vertices)]
+    for a, b in net.edge_vertices:
+        nb[a].append(b)
+        nb[b].append(a)
+    along = []
+    for v in np.flatnonzero(mut):
+        off = ref.vertices[i[v]] - net.vertices[v]
+        r = np.hypot(*off)
+        if len(nb[v]) != 3 or r < 0.7:
+            continue
+        e = net.vertices[nb[v]] - net.vertices[v]
+        e /= np.linalg.norm(e, axis=1)[:, None]
+        cos = e @ off / r
+        k = int(np.argmax(cos))
+        if np.degrees(np.arccos(np.clip(cos[k], -1, 1))) > max_angle:
+            continue
+        ang = np.arctan2(e[:, 1], e[:, 0])
+        order = np.argsort(ang)
+        gaps = np.diff(np.r_[ang[order], ang[order][0] + 2 * np.pi])
+        stem = order[(int(np.argmax(gaps)) + 2) % 3]
+        along.append(k == stem)
+    return float(np.mean(along)) if along else float("nan")
+
+
 def compare(ref: Network, net: Network, ref_use: np.ndarray | None = None) -> dict:
     """Per-cell agreement of ``net`` with the reference ``ref``."""
     ok, j = match_cells(ref, net, ref_use)
@@ -176,6 +211,7 @@ def compare(ref: Network, net: Network, ref_use: np.ndarray | None = None) -> di
             "sides_within_1": float(np.mean(np.abs(ds) <= 1)), "sides_more": float(np.mean(ds > 0)),
             "sides_fewer": float(np.mean(ds < 0)), "vertex_dist_median": float(np.median(dv[mut])),
             "vertex_dist_p90": float(np.quantile(dv[mut], 0.9)), "fermat_pull_px": fermat_pull(ref, net),
+            "stem_fraction": stem_fraction(ref, net),
             "area_ratio_median": float(np.median(net.cell_area()[j[ok]] / ref.cell_area()[ok]))}
 
 
@@ -190,11 +226,21 @@ def with_reference_vertices(ref: Network, net: Network) -> Network:
     return Network(v, net.cell_vertices, net.cell_offsets, border=net.border)
 
 
+def surrounded(ref: Network) -> np.ndarray:
+    """(C,) cells of ``ref`` with a ``ref`` cell across every edge (inside the traced region)."""
+    ec = ref.edge_cells
+    out = np.ones(ref.n_cells, bool)
+    out[ec[ec[:, 1] < 0, 0]] = False
+    return out
+
+
 def topology_causes(ref: Network, net: Network) -> dict:
-    """Why matched cells differ in side count: a short edge present in one network only, or a
-    neighbour that the other network splits or merges (a segmentation difference)."""
-    ok, j = match_cells(ref, net)
-    m = {int(c): int(j[c]) for c in np.flatnonzero(ok)}
+    """Why matched cells surrounded by reference cells differ in side count: a short edge present
+    in one network only (the cells' neighbours are otherwise the same), or a neighbour that the
+    other network splits or merges (a segmentation difference)."""
+    inside = surrounded(ref)
+    ok, j = match_cells(ref, net, inside)
+    m = {int(c): int(j[c]) for c in np.flatnonzero(match_cells(ref, net)[0])}
     matched_ours = set(m.values())
 
     def neighbours(n, c):
@@ -202,22 +248,22 @@ def topology_causes(ref: Network, net: Network) -> dict:
         s = (ec[:, 0] == c) | (ec[:, 1] == c)
         return {int(b if a == c else a): float(L) for (a, b), L in zip(ec[s], length[s])}
 
-    out = {"same": 0, "short_edge_only": 0, "segmentation": 0}
+    out = {"surrounded": int(ok.sum()), "same": 0, "short_edge_only": 0, "segmentation": 0}
     short = []
-    for c, oc in m.items():
+    for c in np.flatnonzero(ok):
+        oc = m[int(c)]
         if ref.cell_sides[c] == net.cell_sides[oc]:
             out["same"] += 1
             continue
-        hn, on = neighbours(ref, c), neighbours(net, oc)
+        hn, on = neighbours(ref, int(c)), neighbours(net, oc)
         hset = {m.get(a, -1 - a) for a in hn}
-        extra = [on[a] for a in set(on) - hset]
-        lost = [hn[a] for a in hn if m.get(a, -1 - a) not in on]
-        if any(a not in matched_ours for a in set(on) - hset) or any(a not in m for a in hn if m.get(a, -1 - a)
-                                                                   not in on):
+        split = any(a not in matched_ours for a in set(on) - hset) or any(a not in m for a in hn)
+        if split:
             out["segmentation"] += 1
         else:
             out["short_edge_only"] += 1
-            short += extra + lost
+            short += [on[a] for a in set(on) - hset] + [hn[a] for a in hn if m[a] not in on]
+    out["sides_equal_surrounded"] = out["same"] / out["surrounded"] if out["surrounded"] else float("nan")
     out["short_edge_lengths_median_px"] = float(np.median(short)) if short else float("nan")
     return out
 
@@ -236,8 +282,11 @@ def mdck(root: Path) -> tuple[list[dict], dict]:
         pnet = hand_polygons(root, name)
         path = root / "armengol2023_mdck" / "data" / "tif" / f"{name}.tif"
         img = read_image(path, channel=1, project="max")
-        for variant in VARIANTS:
-            labels, info, net = front_end(img, variant)
+        for variant in VARIANTS + ("corners",):
+            if variant == "corners":  # diagnostic: pixel-corner triple points of the watershed, no sub-pixel fit
+                net = network_from_labels(labels, subpixel=False)
+            else:
+                labels, info, net = front_end(img, variant)
             nets[name, variant] = net
             row = {"image": name, "variant": variant, "cell_diameter": info["cell_diameter"],
                    **compare(pnet, net), **topology_causes(pnet, net)}
@@ -253,16 +302,45 @@ def mdck(root: Path) -> tuple[list[dict], dict]:
         for z in range(stack.shape[0]):
             zi = ImageInput.from_array(stack[z, 1].astype(np.float32), kind="raw")
             zn.append(front_end(zi, "image", cell_diameter=diameter)[2])
+        image_row = next(r for r in rows if r["image"] == name and r["variant"] == "image")
         for a, b in ((0, 1), (1, 2)):
             _, _, d = mutual_vertices(zn[a], zn[b])
-            rows[-1][f"z{a}{b}_vertex_dist_median"] = float(np.median(d[d < 5]))
+            image_row[f"z{a}{b}_vertex_dist_median"] = float(np.median(d[d < 5]))
     return rows, nets
 
 
 def _sides_if_short_resolved(row: dict) -> float:
-    """Side agreement if every short-edge-only disagreement agreed (segmentation ones kept)."""
-    n = row["same"] + row["short_edge_only"] + row["segmentation"]
+    """Side agreement of the surrounded cells if every short-edge-only disagreement agreed."""
+    n = row["surrounded"]
     return (row["same"] + row["short_edge_only"]) / n if n else float("nan")
+
+
+#: rendering settings that read like the MDCK images (benchmarks/results/real/imaging_stats.md)
+MDCK_LIKE = dict(cell_diameter_px=42.0, junction_width_px=2.0, blur_px=1.3, snr=6.0, background=0.15,
+                 illumination=0.5, intensity_cv=0.35, junction_texture=0.25, junction_curvature=0.07,
+                 junction_angle_relax=0.5, noise="poisson")
+
+
+def mdck_like_rendered() -> list[dict]:
+    """The same comparison on rendered tissues imaged like the MDCK stacks, against their exact polygons."""
+    from cvtinfer.front.render import render_network
+    from cvtinfer.geometry.network import load_network
+
+    rows = []
+    for name in ("vm_p3.90_e0.2", "vm_p4.10_e0"):
+        tissue = load_network(HERE / "results" / "segmentation" / "tissues" / f"{name}.npz")
+        for seed in (1, 2):
+            r = render_network(tissue, seed=seed, **MDCK_LIKE)
+            img = ImageInput.from_array(r.image, kind="raw")
+            for variant in VARIANTS:
+                _, _, net = front_end(img, variant, cell_diameter=MDCK_LIKE["cell_diameter_px"])
+                rows.append({"tissue": name, "seed": seed, "variant": variant, **compare(r.network, net,
+                                                                                      ~r.network.border)})
+    import pandas as pd
+
+    df = pd.DataFrame(rows).groupby(["tissue", "variant"], sort=False).mean(numeric_only=True).reset_index()
+    print(df.to_string())
+    return df.drop(columns="seed").to_dict("records")
 
 
 def cross_reference(root: Path) -> list[dict]:
@@ -364,6 +442,8 @@ def main() -> None:
     _write_csv(OUT / "mdck_vs_published.csv", md_rows)
     if not args.no_figure:
         figure(root, nets, OUT / "mdck_overlay.png")
+    rend = mdck_like_rendered()
+    _write_csv(OUT / "mdck_like_rendered.csv", rend)
     xref = cross_reference(root)
     _write_csv(OUT / "cross_reference.csv", xref)
     rows = run_all(root)
@@ -377,12 +457,18 @@ def main() -> None:
              "", "## MDCK: our segmentation of the raw stack vs the published hand polygons", ""]
     lines += _md_table(md_rows, ["image", "variant", "matched", "dp_mean", "dp_median_abs", "dp_within_0.015",
                                  "sides_equal", "sides_within_1", "vertex_dist_median", "fermat_pull_px",
-                                 "dp_mean_with_hand_vertices", "short_edge_only", "segmentation",
-                                 "sides_equal_short_edges_resolved"])
+                                 "stem_fraction",
+                                 "dp_mean_with_hand_vertices", "surrounded", "sides_equal_surrounded",
+                                 "short_edge_only", "segmentation", "sides_equal_short_edges_resolved",
+                                 "short_edge_lengths_median_px"])
     lines += ["", "z-plane repeatability (variant `image`, median vertex distance between planes, px): " + ", ".join(
         f"{r['image']}: z0-z1 {r.get('z01_vertex_dist_median', float('nan')):.2f}, z1-z2 "
         f"{r.get('z12_vertex_dist_median', float('nan')):.2f}" for r in md_rows if r["variant"] == "image"), "",
-        "## Raw images against other tools' segmentations of the same field", ""]
+        "## The same comparison on rendered tissues imaged like the MDCK stacks (truth: the exact polygons)",
+        "", "Settings: " + ", ".join(f"{k}={v}" for k, v in MDCK_LIKE.items()) + "; two seeds each.", ""]
+    lines += _md_table(rend, ["tissue", "variant", "matched", "dp_mean", "dp_median_abs", "dp_within_0.015",
+                              "sides_equal", "vertex_dist_median", "fermat_pull_px", "stem_fraction"])
+    lines += ["", "## Raw images against other tools' segmentations of the same field", ""]
     lines += _md_table(xref, ["raw", "reference", "variant", "matched", "dp_mean", "dp_median_abs", "sides_equal",
                               "vertex_dist_median", "fermat_pull_px"])
     lines += ["", "## Every file", ""]
