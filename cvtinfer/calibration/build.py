@@ -10,8 +10,11 @@ for diagnostics; inference does not use it by default).
 Jobs run on a local process pool (default) or on a Dask cluster (``scheduler=ADDRESS``). Each
 finished job is appended to a journal ``<out>.partial.jsonl`` in a single ``write`` of one line,
 so a killed run loses only the jobs in flight; ``resume=True`` reads the journal, skips what is
-done and finishes. The final table is sorted by grid order and written atomically, so a rerun or
-a resumed run reproduces the uninterrupted table exactly.
+done and finishes. The journal is tied to its run (protocol hash, grid or design, views,
+versions: :mod:`cvtinfer.calibration.journal`) and refused whole when it cannot prove it belongs
+to this one. The final table is sorted by grid order and written atomically, so a rerun or a
+resumed run reproduces the uninterrupted table exactly. A scene, grid or design too large to
+simulate is refused before any job is made (:mod:`cvtinfer.workload`).
 
 Examples
 --------
@@ -23,27 +26,24 @@ array([0.1])
 
 from __future__ import annotations
 
-import hashlib
 import json
-import math
 import os
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
-
-import numpy as np
+from typing import Any, Callable, Mapping, Sequence
 
 from cvtinfer.calibration.design import design_hash, grid_design
 from cvtinfer.calibration.executors import run_jobs
 from cvtinfer.calibration.grid import derive_seed, parse_grid
 from cvtinfer.calibration.jobs import labels, load_scene, make_jobs, protocol_hash, run_job, scene_at
-from cvtinfer.calibration.journal import (JOURNAL_FORMAT, JOURNAL_SUFFIX, append_line, drop_torn_tail,
-                                          journal_path, read_journal)
+from cvtinfer.calibration.journal import JOURNAL_FORMAT, JOURNAL_SUFFIX, Journal, journal_path, read_journal
 from cvtinfer.calibration.views import DEFAULT_VIEWS, View
 from cvtinfer.errors import LibraryError
-from cvtinfer.inference.card import card_path, file_sha256, write_card
+from cvtinfer.inference.card import card_path, file_sha256, read_card, write_card
 from cvtinfer.io.atomic import atomic_path
+from cvtinfer.untrusted import read_scene
+from cvtinfer.workload import check_grid_work
 
 __all__ = ["calibrate", "View", "DEFAULT_VIEWS", "parse_grid", "derive_seed", "load_scene", "protocol_hash",
            "labels", "make_jobs", "run_job", "read_journal", "journal_path", "JOURNAL_SUFFIX",
@@ -112,44 +112,36 @@ def calibrate(
 
     out = Path(out)
     if out.suffix.lower() != ".csv":
-        raise LibraryError(f"{out}: a library is written as CSV; give a path ending in .csv")
-    template = load_scene(scene, **dict(overrides or {}))
+        raise LibraryError("a library is written as CSV; give a path ending in .csv", path=out)
+    template = _template(scene, dict(overrides or {}))
     if design is None:
         p0s = parse_grid(p0, name="--p0")
         es = parse_grid(e, name="--e")
         if int(seeds) < 1:
             raise LibraryError(f"--seeds must be at least 1, got {seeds}")
+        check_grid_work(template, len(p0s) * len(es) * int(seeds), error=LibraryError)  # before any job exists
         design = grid_design(p0s, es, int(seeds))
         grid = {"p0": p0s.tolist(), "e": es.tolist(), "seeds": int(seeds)}
     else:
         design = list(design)
+        check_grid_work(template, len(design), error=LibraryError)
         grid = {"design": design_hash(design), "n_tissues": len(design), **dict(design_info or {})}
+    grid = json.loads(json.dumps(grid))  # as it reads back from a journal or card (tuples become lists)
     jobs = make_jobs(template, design, views=views)
-    header = {
-        "format": JOURNAL_FORMAT, "scene": template.name, "protocol_hash": protocol_hash(template),
-        **grid, "views": [asdict(v) for v in views],
-    }
-    header = json.loads(json.dumps(header))  # as it reads back from the journal (tuples become lists)
-    jpath = journal_path(out)
+    header = run_header(template, grid, views)
+    journal = Journal(journal_path(out), header)
     done: dict[tuple, dict] = {}
-    if resume:
-        drop_torn_tail(jpath)
-        old, done = read_journal(jpath)
-        if old is None and out.exists() and card_path(out).exists():
-            card = json.loads(card_path(out).read_text())
-            if card.get("protocol_hash") == header["protocol_hash"] and card.get("grid") == grid:
-                return out  # finished earlier: nothing left to do
-            raise LibraryError(f"{out}: exists and was built from a different grid or scene; "
-                               f"rerun without --resume to rebuild it")
-        if old is not None and old != header:
-            raise LibraryError(
-                f"{jpath}: journal is from a different grid or scene; rerun without --resume to start over"
-            )
-    else:
-        jpath.unlink(missing_ok=True)
-    if not jpath.exists():
-        jpath.parent.mkdir(parents=True, exist_ok=True)
-        append_line(jpath, {"header": header})
+    if resume and journal.exists():
+        # refuses a journal of another run; each job's rows must be of that job's views
+        done = journal.resume({tuple(j["key"]): {v["name"] for v in j["views"]} for j in jobs})
+    elif resume and out.exists() and card_path(out).exists():
+        if _finished_build(out, header, grid):
+            return out  # finished earlier: nothing left to do
+        raise LibraryError("exists and was built from a different grid, scene or views; rerun without "
+                           "--resume to rebuild it", path=out)
+    # a fresh journal is begun when the first job finishes, so a run that fails to start (a bad
+    # --scheduler, a pool that cannot spawn) leaves no journal behind
+    started = resume and journal.exists()
     todo = [j for j in jobs if tuple(j["key"]) not in done]
     if workers is None:
         workers = max(1, min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))
@@ -162,7 +154,10 @@ def calibrate(
     with bar:
         task = bar.add_task(template.name, total=len(jobs), completed=len(jobs) - len(todo))
         for n, res in enumerate(run_jobs(todo, workers, scheduler, _job_fn)):
-            append_line(jpath, res)
+            if not started:
+                journal.start()
+                started = True
+            journal.append(res)
             done[tuple(res["key"])] = res
             bar.advance(task)
             if _stop_after is not None and n + 1 >= _stop_after:
@@ -191,5 +186,36 @@ def calibrate(
         "csv_sha256": file_sha256(out), "version": str(table["version"].iloc[0]),
     }
     write_card(card_path(out), card)
-    jpath.unlink(missing_ok=True)
+    journal.path.unlink(missing_ok=True)
     return out
+
+
+def _template(scene: Any, overrides: dict):
+    """The scene template; a scene file is read through the bounded reader first."""
+    import sim
+
+    if isinstance(scene, (str, os.PathLike)) and os.fspath(scene) not in sim.scenes.NAMES \
+            and os.path.isfile(scene) and not overrides:
+        try:
+            scene = read_scene(scene, error=LibraryError)
+        except sim.SceneError as exc:
+            raise LibraryError(str(exc)) from None
+    return load_scene(scene, **overrides)
+
+
+def run_header(template, grid: Mapping[str, Any], views: Sequence[View]) -> dict:
+    """What identifies a run in its journal: protocol, scene, grid or design, views and versions."""
+    import sim
+
+    from cvtinfer import __version__
+
+    return {"format": JOURNAL_FORMAT, "scene": template.name, "protocol_hash": template.protocol_hash(),
+            **grid, "views": [asdict(v) for v in views], "version": __version__, "sim_version": sim.__version__}
+
+
+def _finished_build(out: Path, header: Mapping[str, Any], grid: Mapping[str, Any]) -> bool:
+    """True when ``out`` and its card are a finished build of exactly this run."""
+    card = read_card(card_path(out))
+    return (card.get("protocol_hash") == header["protocol_hash"] and card.get("scene") == header["scene"]
+            and card.get("grid") == grid and card.get("views") == json.loads(json.dumps(header["views"]))
+            and card.get("csv_sha256") == file_sha256(out))
