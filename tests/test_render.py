@@ -417,3 +417,29 @@ def test_add_spots_matches_numpy():
 def test_bad_nuisances_are_refused(tissue, kw):
     with pytest.raises(ValueError):
         render_network(tissue, **kw)
+
+
+def test_relaxed_junctions_leave_their_vertices_near_120_degrees():
+    net = voronoi_network(60, seed=3, lloyd=2)  # irregular: chords meet 21 degrees off 120 (median)
+    kw = dict(cell_diameter_px=40, junction_width_px=1.5, blur_px=1.0, intensity_cv=0, illumination=0, snr=None,
+              background=0.1, noise="gaussian", junction_curvature=0, junction_texture=0, junction_texture_px=3,
+              vertex_brightness=0, cytoplasm=0, cytoplasm_cv=0.3, nuclei=0, nucleus_radius=0.45, offset=0,
+              psf_anisotropy=0, psf_angle_deg=0)
+
+    def worst_gap(relax):
+        p = R._validated(dict(kw, junction_angle_relax=relax))
+        scene = R._layout(net, p, None)
+        paths = R._junction_paths(net, scene, p, np.random.default_rng(0))
+        dirs = {}
+        for e, (a, b) in enumerate(scene.edges):
+            pts = paths.points[paths.point_offsets[e]:paths.point_offsets[e + 1]]
+            for v, d in ((a, pts[1] - pts[0]), (b, pts[-2] - pts[-1])):
+                dirs.setdefault(v, []).append(math.atan2(d[1], d[0]))
+        dev = []
+        for ang in dirs.values():
+            if len(ang) == 3:
+                t = np.sort(np.mod(ang, 2 * np.pi))
+                dev.append(np.abs(np.degrees(np.diff(np.r_[t, t[0] + 2 * np.pi])) - 120).max())
+        return float(np.median(dev))
+
+    assert worst_gap(0.0) > 15 and worst_gap(1.0) < 6

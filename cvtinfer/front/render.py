@@ -555,7 +555,7 @@ def _source_bends(net: Network, p: _Imaging, aux: np.random.Generator) -> tuple[
         turn = _tension_balance_turn(vert.ravel(), ang.ravel(), net.n_vertices).reshape(n_e, 2)
         turn = np.clip(p.junction_angle_relax * turn, -np.radians(40), np.radians(40))
         # at the lower end the outgoing tangent turns by t0 from the chord: y'(0) = tan t0;
-        # at the higher end the outgoing tangent (towards lo) turns by t1: y'(1) = tan t1 (see docs)
+        # at the higher end the outgoing tangent (towards lo) turns by t1: y'(1) = tan t1 as well
         slope = np.tan(turn)
     return bow, slope
 
