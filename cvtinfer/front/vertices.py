@@ -22,7 +22,7 @@ Examples
 >>> labels, info = segment_raw(r.image, cell_diameter=24)
 >>> net = refine_vertices(network_from_labels(labels, vertex_exclusion=info["vertex_exclusion"]), r.image,
 ...                       line_sigma=info["ridge_sigma"])
->>> net.meta["vertex_fit"]["fitted"] > 0.9 * net.n_vertices * 0.5
+>>> net.meta["vertex_fit"]["fitted"] > net.n_vertices // 2  # vertices of three or more edges
 True
 """
 
