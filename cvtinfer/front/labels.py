@@ -293,7 +293,8 @@ def _build(filled: np.ndarray, src: np.ndarray | None, k: int, *, min_edge: floa
     vpos = _cluster_centres(corner, n_clusters)
     if subpixel:
         vpos = _refine(vpos, loops, exclusion, f_curve)
-    typical_area = _typical_area(filled, k, loops)
+    cells_area = np.bincount(filled.ravel(), minlength=k + 1)[1:].astype(np.float64)  # pixel area of every label
+    typical_area = _typical_area(cells_area, loops)
     merged = 0
     if min_edge > 0:
         loops, vpos, merged = _collapse_short_edges(loops, vpos, min_edge * np.sqrt(typical_area))
@@ -316,7 +317,7 @@ def _build(filled: np.ndarray, src: np.ndarray | None, k: int, *, min_edge: floa
     if split_4fold and meta["n_4fold"]:
         vertices, cell_vertices, offsets, meta["split_4fold"] = _split_4fold(vertices, cell_vertices, offsets,
                                                                              typical_area)
-    mismatch = _area_mismatch(vertices, cell_vertices, offsets, filled, cells)
+    mismatch = _area_mismatch(vertices, cell_vertices, offsets, cells_area[cells])
     meta["area_mismatch"] = int((mismatch & ~border).sum())
     return cells, vertices, cell_vertices, offsets, border | mismatch, meta
 
@@ -352,9 +353,8 @@ def _cluster_centres(corner: np.ndarray, n_clusters: int) -> np.ndarray:
     return np.stack([np.bincount(cid, cj - 1.5, n_clusters) / cnt, np.bincount(cid, ci - 1.5, n_clusters) / cnt], 1)
 
 
-def _typical_area(filled: np.ndarray, k: int, loops: _Loops) -> float:
+def _typical_area(cells_area: np.ndarray, loops: _Loops) -> float:
     """Median pixel area of the complete cells off the border (robust to a huge background-like cell)."""
-    cells_area = np.bincount(filled.ravel(), minlength=k + 1)[1:].astype(np.float64)
     inner = loops.simple & ~loops.touches.astype(bool)
     pool = cells_area[inner] if inner.any() else (cells_area[loops.simple] if loops.simple.any() else cells_area)
     return float(np.median(pool))
@@ -397,8 +397,8 @@ def _compact(loops: _Loops, vpos: np.ndarray):
     return cells, vpos[used], remap[cv], offsets
 
 
-def _area_mismatch(vertices: np.ndarray, cell_vertices: np.ndarray, offsets: np.ndarray, filled: np.ndarray,
-                   cells: np.ndarray) -> np.ndarray:
+def _area_mismatch(vertices: np.ndarray, cell_vertices: np.ndarray, offsets: np.ndarray,
+                   pixel_area: np.ndarray) -> np.ndarray:
     """Cells whose polygon area is under half or over twice their pixel area (step 6).
 
     Such a polygon has lost vertices (a thin or tangled region whose outline visits few
@@ -406,10 +406,9 @@ def _area_mismatch(vertices: np.ndarray, cell_vertices: np.ndarray, offsets: np.
     """
     from cvtinfer.geometry.polygon import polygon_moments
 
-    if not cells.size:
+    if not pixel_area.size:
         return np.zeros(0, dtype=bool)
     area, _, _ = polygon_moments(vertices[cell_vertices], offsets)
-    pixel_area = np.bincount(filled.ravel(), minlength=int(cells.max()) + 2)[cells + 1]
     ratio = np.abs(area) / np.maximum(pixel_area, 1.0)
     return (ratio < 0.5) | (ratio > 2.0)
 
