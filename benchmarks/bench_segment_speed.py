@@ -236,7 +236,11 @@ def main() -> None:
           "", "Best of %d runs, one process, measured side by side in one run "
           "(1-min load average %.1f on %d cores)." % (args.repeat, load, os.cpu_count() or 0), ""]
     if base:
-        md += [f"Baseline: commit `{args.baseline}`, timed in the same run: {args.rounds} alternating rounds of "
+        import subprocess
+
+        ref = subprocess.run(["git", "rev-parse", "--short", args.baseline], cwd=Path(__file__).resolve().parents[1],
+                             capture_output=True, text=True).stdout.strip() or args.baseline
+        md += [f"Baseline: commit `{ref}` (`{args.baseline}`), timed in the same run: {args.rounds} alternating rounds of "
                "baseline and ours, each in a fresh process, best time per step.", "",
                "| step | s | baseline s | ratio |", "|---|---|---|---|"]
         md += [f"| {name} | {t:.3f} | {base.get(name, float('nan')):.3f} | {t / base[name]:.2f} |" if
