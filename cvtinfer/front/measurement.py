@@ -241,6 +241,12 @@ def _network_from_image(img: Any, where: str, cell_diameter: float | None, info:
         excl = seg_info.get("vertex_exclusion")
         net = network_from_labels(labels, path=where, **({} if excl is None else {"vertex_exclusion": excl}))
         net.edge_cells  # builds (and so checks) the edge topology here, where the cause is known
+        if img.kind == "raw" and seg_info.get("ridge_sigma"):
+            # vertices fitted in the stain itself: half the vertex error of the labels' corners
+            # at 20 px cells, and most of the Δ_CVT floor of small cells (docs/inputs.md)
+            from cvtinfer.front.vertices import refine_vertices
+
+            net = refine_vertices(net, img.data, line_sigma=float(seg_info["ridge_sigma"]))
     except NetworkError as exc:
         # The regions did not form a tiling of polygons: most often the wrong --kind was forced.
         raise InputError(f"its {img.kind} do not form a network of cells ({exc.message}); "
