@@ -94,7 +94,8 @@ TISSUE_KEYS = {
 }
 #: Keys of a view's microscope values (keyword arguments of cvtinfer.front.render.render_network).
 VIEW_KEYS = ("cell_diameter_px", "blur_px", "junction_width_px", "snr", "illumination", "background",
-             "intensity_cv")
+             "intensity_cv", "noise", "junction_curvature", "junction_texture", "vertex_brightness", "cytoplasm",
+             "nuclei", "psf_anisotropy", "psf_angle_deg")
 
 
 @dataclass(frozen=True)
@@ -148,7 +149,13 @@ class NuisancePrior:
                 "view": {k: d.describe() for k, d in self.view.items()}, "n_views": int(self.n_views)}
 
 
-#: The shipped libraries' prior (ranges set from the real images, see docs/library.md).
+#: The shipped libraries' prior. The microscope ranges cover what ``cvtinfer.front.imaging``
+#: reads on the real micrographs of ``benchmarks/results/real/imaging_stats.md`` (MDCK, EpiTools,
+#: Skeletor: cell diameter 24-60 px, junction profile s.d. 1.0-2.4 px, SNR 2.4-6 (read 0.9x),
+#: illumination 0.4-1.0 (read 1.3x), brightness CV 0.24-0.63, texture 0-0.54, vertex brightening
+#: 0-0.34 (read 0.66x), junction bow 0.07-0.09 (read 0.88x), PSF anisotropy 0.03-0.29 (read 0.75x),
+#: shot noise (peak noise 3.5-8.7 times the background's)) and the clean renderings of the paper's
+#: world, with room on both sides.
 DEFAULT_PRIOR = NuisancePrior(
     tissue={
         "start": Choice(("honeycomb", "voronoi")),
@@ -159,13 +166,21 @@ DEFAULT_PRIOR = NuisancePrior(
         "tension_sigma": Uniform(0.0, 0.15),
     },
     view={
-        "cell_diameter_px": LogUniform(14.0, 45.0),
-        "blur_px": Uniform(0.7, 2.4),
-        "junction_width_px": Uniform(1.0, 3.2),
-        "snr": LogUniform(3.0, 25.0),
-        "illumination": Uniform(0.0, 0.45),
-        "background": Uniform(0.02, 0.35),
-        "intensity_cv": Uniform(0.1, 0.5),
+        "cell_diameter_px": LogUniform(14.0, 60.0),
+        "blur_px": Uniform(0.7, 2.6),
+        "junction_width_px": Uniform(1.0, 3.0),
+        "snr": LogUniform(2.5, 25.0),
+        "illumination": Uniform(0.0, 0.8),
+        "background": Uniform(0.02, 0.3),
+        "intensity_cv": Uniform(0.1, 0.65),
+        "noise": Choice(("gaussian", "poisson")),
+        "junction_curvature": Uniform(0.0, 0.12),
+        "junction_texture": Uniform(0.0, 0.6),
+        "vertex_brightness": Uniform(0.0, 0.5),
+        "cytoplasm": Uniform(0.0, 0.1),
+        "nuclei": Uniform(0.0, 0.1),
+        "psf_anisotropy": Uniform(0.0, 0.4),
+        "psf_angle_deg": Uniform(0.0, 180.0),
     },
     n_views=2,
 )
@@ -219,5 +234,6 @@ def views_for(values: Mapping[str, Any], fallback: Sequence[View]) -> list[View]
     for i, v in enumerate(drawn):
         v = dict(v)
         base = {k: float(v.pop(k)) for k in ("cell_diameter_px", "snr", "blur_px", "junction_width_px") if k in v}
-        out.append(View(f"img{i}", **base, extra=tuple(sorted((k, float(x)) for k, x in v.items()))))
+        out.append(View(f"img{i}", **base, extra=tuple(sorted((k, x if isinstance(x, str) else float(x))
+                                                               for k, x in v.items()))))
     return out

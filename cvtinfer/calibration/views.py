@@ -27,9 +27,10 @@ class View:
         Gaussian blur (optical point spread) in pixels.
     junction_width_px : float
         Junction line width in pixels.
-    extra : tuple of (str, float)
+    extra : tuple of (str, float or str)
         Further keyword arguments of :func:`cvtinfer.front.render.render_network`
-        (``illumination``, ``background``, ``intensity_cv`` ...), as sorted pairs.
+        (``illumination``, ``background``, ``intensity_cv``, ``junction_curvature``, ``noise`` ...),
+        as sorted pairs.
     """
 
     name: str
@@ -40,7 +41,8 @@ class View:
     extra: tuple = ()
 
     def __post_init__(self):
-        object.__setattr__(self, "extra", tuple(sorted((str(k), float(v)) for k, v in self.extra)))
+        object.__setattr__(self, "extra", tuple(sorted((str(k), v if isinstance(v, str) else float(v))
+                                                       for k, v in self.extra)))
 
     def settings(self) -> dict:
         """The render settings of an image view (the row's microscope columns)."""

@@ -26,7 +26,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["ring_coordinates", "polygon_moments", "polygon_perimeter", "polygon_is_simple", "next_in_ring", "segment_sum"]
+__all__ = ["ring_coordinates", "polygon_moments", "polygon_inertia", "polygon_perimeter", "polygon_is_simple",
+           "next_in_ring", "segment_sum"]
 
 
 def next_in_ring(offsets: np.ndarray) -> np.ndarray:
@@ -121,6 +122,41 @@ def polygon_moments(coords: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray
     rel[zero] = np.nan
     polar[zero] = np.nan
     return area, rel + coords[offsets[:-1]], polar
+
+
+def polygon_inertia(coords: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """(C, 3) area second moments about the centroid, ``(∫x², ∫y², ∫xy)`` with x, y from the centroid.
+
+    Green's theorem with ``c_k = x_k y_{k+1} - x_{k+1} y_k``: ``∫x² = 1/12 Σ (x_k² + x_k x_{k+1}
+    + x_{k+1}²) c_k``, ``∫xy = 1/24 Σ (x_k y_{k+1} + 2 x_k y_k + 2 x_{k+1} y_{k+1} + x_{k+1} y_k) c_k``,
+    then shifted to the centroid. Their trace is the polar moment of :func:`polygon_moments`; their
+    anisotropy is the cell's elongation. NaN where the area is zero.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rect = np.array([[0., 0.], [2., 0.], [2., 1.], [0., 1.]])
+    >>> np.round(polygon_inertia(rect, np.array([0, 4]))[0] * 12, 12).tolist()   # (a³b, ab³, 0) / 12
+    [8.0, 2.0, 0.0]
+    """
+    coords = np.asarray(coords, dtype=np.float64)
+    offsets = np.asarray(offsets, dtype=np.int64)
+    first = np.repeat(coords[offsets[:-1]], np.diff(offsets), axis=0)
+    r = coords - first
+    rn = r[next_in_ring(offsets)]
+    x, y, xn, yn = r[:, 0], r[:, 1], rn[:, 0], rn[:, 1]
+    cross = x * yn - xn * y
+    area = 0.5 * segment_sum(cross, offsets)
+    mx = segment_sum((x + xn) * cross, offsets) / 6.0
+    my = segment_sum((y + yn) * cross, offsets) / 6.0
+    ixx = segment_sum((x * x + x * xn + xn * xn) * cross, offsets) / 12.0
+    iyy = segment_sum((y * y + y * yn + yn * yn) * cross, offsets) / 12.0
+    ixy = segment_sum((x * yn + 2 * x * y + 2 * xn * yn + xn * y) * cross, offsets) / 24.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cx, cy = mx / area, my / area
+        out = np.stack([ixx - area * cx * cx, iyy - area * cy * cy, ixy - area * cx * cy], axis=1)
+    out[area == 0] = np.nan
+    return out
 
 
 def polygon_perimeter(coords: np.ndarray, offsets: np.ndarray) -> np.ndarray:

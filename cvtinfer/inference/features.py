@@ -21,7 +21,7 @@ __all__ = ["select_features", "Standardizer", "NOT_FEATURES", "table_matrix"]
 # (or matches a prefix below) is a candidate feature.
 _FEATURES = (
     "mean_p", "var_p", "p6", "delta_cvt", "eq", "area_cv", "mean_n", "mu2", "frac_4fold", "eq_steepness",
-    "eq_voronoi", "p_nn_corr", "n_nn_corr", "aw_a",
+    "eq_voronoi", "p_nn_corr", "n_nn_corr", "aw_a", "log_area_skew", "log_area_kurt", "elong_mean", "elong_order",
 )
 _FEATURE_PREFIXES = ("pn_", "p_q", "dcvt_q", "corr_", "nn_", "neighbour_", "neighbor_")
 # Never features: bookkeeping, truth, and anything carrying a length.
@@ -30,7 +30,9 @@ NOT_FEATURES = {
     "mean_area", "median_area", "area_mean", "cell_diameter_px", "snr", "blur_px", "view",
     # nuisance of the library's tissues and of its microscope views
     "start", "motility_v0", "prep_scale", "sigma_area", "sigma_p0", "tension_sigma",
-    "junction_width_px", "illumination", "background", "intensity_cv",
+    "junction_width_px", "illumination", "background", "intensity_cv", "noise", "junction_curvature",
+    "junction_texture", "vertex_brightness", "cytoplasm", "nuclei", "psf_anisotropy", "psf_angle_deg",
+    "elong_axis_deg",  # a direction, not a shape
 }
 
 

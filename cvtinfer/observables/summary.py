@@ -44,7 +44,8 @@ import numpy as np
 from cvtinfer.observables.quantizer import EQ_SIGMA, eq_steepness
 from cvtinfer.observables.cvt import DeltaCVT, delta_cvt
 from cvtinfer.errors import InputError
-from cvtinfer.geometry.polygon import polygon_is_simple, polygon_moments, polygon_perimeter, ring_coordinates
+from cvtinfer.geometry.polygon import (polygon_inertia, polygon_is_simple, polygon_moments, polygon_perimeter,
+                                       ring_coordinates)
 
 __all__ = ["measure", "measure_network", "cell_table", "vertex_table", "edge_table", "OBSERVABLES", "as_network"]
 
@@ -64,6 +65,11 @@ OBSERVABLES: dict[str, str] = {
     "mean_n": "mean number of sides over used cells",
     "mu2": "variance of the number of sides (= of neighbours, in a confluent tiling) over used cells",
     "area_cv": "coefficient of variation of cell area (std / mean, ddof = 0) over used cells",
+    "log_area_skew": "skewness of log cell area over used cells (0 for lognormal sizes)",
+    "log_area_kurt": "excess kurtosis of log cell area over used cells (0 for lognormal sizes; two sizes of cell: < 0)",
+    "elong_mean": "mean cell elongation ε = (λ1 − λ2)/(λ1 + λ2) of the area second-moment tensor, over used cells",
+    "elong_order": "nematic order |⟨ε (cos 2θ, sin 2θ)⟩| of the cell elongation axes θ (≈ ⟨ε⟩/√N when isotropic)",
+    "elong_axis_deg": "direction of the mean elongation, atan2(dy, dx) in degrees in [0, 180) (pixel x = column, y = row)",
     "frac_4fold": "fraction of the junctions (>= 3 cells) of used cells where >= 4 cells meet",
     "p_q10": "10th percentile of per-cell p",
     "p_q25": "25th percentile of per-cell p",
@@ -90,7 +96,8 @@ OBSERVABLES: dict[str, str] = {
 OBSERVABLES = {k: OBSERVABLES[k] for k in (
     "n_cells", "mean_p", "var_p", "p6", "delta_cvt", "eq",
     *(f"pn_{k}" for k in range(3, 13)),
-    "mean_n", "mu2", "area_cv", "frac_4fold",
+    "mean_n", "mu2", "area_cv", "log_area_skew", "log_area_kurt", "elong_mean", "elong_order", "elong_axis_deg",
+    "frac_4fold",
     *(f"p_q{q}" for q in _QP), *(f"dcvt_q{q}" for q in _QD),
     "p_nn_corr", "n_nn_corr", "aw_a", "eq_voronoi", "eq_curvature", "eq_steepness",
     "n_cells_total", "n_border", "n_self_intersecting", "n_degenerate", "n_dcvt_cells",
@@ -122,6 +129,7 @@ class _Cells:
     perimeter: np.ndarray
     centroid: np.ndarray
     polar: np.ndarray
+    inertia: np.ndarray
     n_sides: np.ndarray
     entry_nb: np.ndarray
     border: np.ndarray
@@ -152,6 +160,7 @@ def _cells(net: Any) -> _Cells:
     offsets = np.asarray(net.cell_offsets)
     rel = ring_coordinates(net)
     area, cen_rel, polar = polygon_moments(rel, offsets)
+    inertia = polygon_inertia(rel, offsets)
     perimeter = polygon_perimeter(rel, offsets)
     first = np.asarray(net.vertices)[np.asarray(net.cell_vertices)[offsets[:-1]]]
     centroid = cen_rel + first
@@ -179,7 +188,8 @@ def _cells(net: Any) -> _Cells:
     bad = ~simple | degenerate
     centroid[bad] = np.nan
     polar = np.where(bad, np.nan, polar)
-    return _Cells(area, perimeter, centroid, polar, n_sides, nb, border, simple, degenerate, used)
+    inertia[bad] = np.nan
+    return _Cells(area, perimeter, centroid, polar, inertia, n_sides, nb, border, simple, degenerate, used)
 
 
 def _corr(x: np.ndarray, y: np.ndarray) -> float:
@@ -267,6 +277,7 @@ def measure_network(net: Any, *, extended: bool = True, sigma: float = EQ_SIGMA,
     out: dict[str, float | int] = {}
     out.update(_shape_statistics(cells, dc))
     out.update(_topology_statistics(net, cells))
+    out.update(_size_and_elongation(cells))
     out.update(_neighbour_correlations(net, cells))
     out.update(_quantizer_statistics(net, dc, extended=extended, sigma=sigma, pairs=pairs, seed=seed))
     out.update(_counts(net, cells, dc))
@@ -310,6 +321,30 @@ def _topology_statistics(net: Any, cells: _Cells) -> dict:
     n3, n4 = int(np.sum(jmask & (nvc >= 3))), int(np.sum(jmask & (nvc >= 4)))
     out["frac_4fold"] = n4 / n3 if n3 else 0.0
     return out
+
+
+def elongation(inertia: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-cell elongation ε = (λ1 − λ2)/(λ1 + λ2) in [0, 1) and axis θ (radians, [0, π)) of the
+    second-moment tensors ``(Ixx, Iyy, Ixy)`` (C, 3); θ is the direction of the larger eigenvalue."""
+    ixx, iyy, ixy = inertia[:, 0], inertia[:, 1], inertia[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        eps = np.hypot(ixx - iyy, 2.0 * ixy) / (ixx + iyy)
+    theta = np.mod(0.5 * np.arctan2(2.0 * ixy, ixx - iyy), np.pi)
+    return eps, theta
+
+
+def _size_and_elongation(cells: _Cells) -> dict:
+    """The shape of the cell-size distribution (log areas) and the cells' elongation and its order."""
+    u = cells.used
+    la = np.log(cells.area[u])
+    d = la - la.mean()
+    s = d.std()
+    skew = float(np.mean(d ** 3) / s ** 3) if s > 1e-12 else 0.0
+    kurt = float(np.mean(d ** 4) / s ** 4 - 3.0) if s > 1e-12 else 0.0
+    eps, theta = elongation(cells.inertia[u])
+    q = np.mean(eps * np.cos(2 * theta)), np.mean(eps * np.sin(2 * theta))
+    return {"log_area_skew": skew, "log_area_kurt": kurt, "elong_mean": float(eps.mean()),
+            "elong_order": float(np.hypot(*q)), "elong_axis_deg": float(np.degrees(np.mod(0.5 * np.arctan2(q[1], q[0]), np.pi)))}
 
 
 def _neighbour_correlations(net: Any, cells: _Cells) -> dict:
@@ -386,6 +421,7 @@ def _table(net: Any, cells: _Cells, dcvt: np.ndarray, elig: np.ndarray) -> Any:
 
     bad = ~cells.simple | cells.degenerate
     area = np.where(cells.simple, cells.area, np.nan)
+    eps, theta = elongation(cells.inertia)
     with np.errstate(divide="ignore", invalid="ignore"):
         shape = np.where(bad, np.nan, cells.perimeter / np.sqrt(np.abs(cells.area)))
         eqc = np.where(bad, np.nan, cells.polar / cells.area**2)
@@ -405,6 +441,8 @@ def _table(net: Any, cells: _Cells, dcvt: np.ndarray, elig: np.ndarray) -> Any:
             "used": cells.used,
             "dcvt_eligible": elig,
             "eq_cell": eqc,
+            "elongation": eps,
+            "elongation_axis_deg": np.degrees(theta),
         }
     )
 
