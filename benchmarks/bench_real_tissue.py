@@ -44,9 +44,11 @@ def answers(lib, held: pd.DataFrame) -> pd.DataFrame:
                          "confident": False})
             continue
         a = lib.infer(r)
+        plausible = bool(r.get("plausible", True))  # as analyze does: an implausible segmentation is not backed
         out = {k: r.get(k) for k in ("set", "i", "p0", "e", "p0_eff", "sigma_area", "sigma_p0", "start", "prep",
                                        "render_blur_px", "render_cell_diameter_px")}
-        out.update(measured=True, confident=a["confident"], in_distribution=a["in_distribution"],
+        out.update(measured=True, confident=a["confident"] and plausible, plausible=plausible,
+                   in_distribution=a["in_distribution"],
                    adequate=a["adequacy"]["ok"], verdict=a["adequacy"]["verdict"], p_solid=a["p_solid"])
         for t in ("e", "p0", "p0_eff", "sigma_area", "sigma_p0"):
             if t in a:

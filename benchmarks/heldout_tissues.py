@@ -127,11 +127,14 @@ def one(args) -> dict:
                 net = _stretched(net, 1.35, 0.8)
             micro = _microscope(rng)
             image = render_network(net, **micro, seed=int(rng.integers(2**31))).image
-        obs = measure_image(image, kind="raw").observables
+        m = measure_image(image, kind="raw")
+        from cvtinfer.front.plausibility import assess
+
+        quality = assess(m.network, m.observables, image=m.image, labels=m.labels)
     except (CvtinferError, sim.SimulationError, ValueError) as exc:
         return {"set": kind, "i": i, "error": f"{type(exc).__name__}: {exc}"[:300]}
-    return {"set": kind, "i": i, **truth, **{f"render_{k}": v for k, v in micro.items()}, **obs,
-            "cpu_s": time.process_time() - t0}
+    return {"set": kind, "i": i, **truth, **{f"render_{k}": v for k, v in micro.items()}, **m.observables,
+            "plausible": bool(quality["plausible"]), "cpu_s": time.process_time() - t0}
 
 
 def _stretched(net, sx: float, sy: float):

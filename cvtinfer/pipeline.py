@@ -9,61 +9,35 @@ from __future__ import annotations
 
 import functools
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from cvtinfer.errors import InputError
-from cvtinfer.front.measurement import KINDS, measure_image
+from cvtinfer.front.measurement import KINDS, Measurement, measure_image
 from cvtinfer.geometry.network import Network
 
 __all__ = ["AnalysisResult", "analyze", "KINDS"]
 
 
 @dataclass(frozen=True, eq=False)
-class AnalysisResult:
-    """Everything :func:`analyze` found for one input.
+class AnalysisResult(Measurement):
+    """Everything :func:`analyze` found for one input: the front end's
+    :class:`~cvtinfer.front.measurement.Measurement` (``input, kind, kind_reason, observables,
+    cells, network, labels, image, info``) and:
 
     Attributes
     ----------
-    input : str
-        The file analysed (``"<array>"`` for in-memory input).
-    kind : {"raw", "labels", "skeleton", "network"}
-        What the input was taken to be.
-    kind_reason : str
-        Why (auto-detection's reason, or "given").
-    observables : dict
-        Tissue-level observables of :func:`cvtinfer.observables.summary.measure` (border cells left out).
     inference : dict or None
         :meth:`cvtinfer.inference.library.Library.infer`'s answer, ``None`` with ``infer=False``.
-    cells : pandas.DataFrame
-        Per-cell table (:func:`cvtinfer.observables.summary.cell_table`), in pixels (and µm with a
-        pixel size: ``area_um2``, ``perimeter_um``).
-    network : Network
-        The polygon network (pixel coordinates for images).
-    labels : (H, W) ndarray of int or None
-        The label image the network came from (``None`` for network input).
-    image : (H, W) ndarray or None
-        The plane that was analysed (raw intensities, label image or skeleton mask).
-    info : dict
-        Reading provenance (dtype, axes, channel, projection, notes) and parameters.
     quality : dict or None
         Whether the segmentation is a plausible epithelium
         (:func:`cvtinfer.front.plausibility.assess`: ``plausible``, ``reasons``, ``metrics``).
     """
 
-    input: str
-    kind: str
-    kind_reason: str
-    observables: dict
-    inference: dict | None
-    cells: Any
-    network: Network
-    labels: np.ndarray | None = None
-    image: np.ndarray | None = None
-    info: dict = field(default_factory=dict)
+    inference: dict | None = None
     quality: dict | None = None
 
     @property
@@ -220,9 +194,8 @@ def analyze(
             # not an epithelium the front end can trust: no answer may look backed
             why = "not a plausible epithelium: " + "; ".join(quality["reasons"])
             inference = _not_backed(inference, why, lib)
-    return AnalysisResult(input=m.input, kind=m.kind, kind_reason=m.kind_reason, observables=m.observables,
-                          inference=inference, cells=m.cells, network=m.network, labels=m.labels, image=m.image,
-                          info=m.info, quality=quality)
+    return AnalysisResult(**{f.name: getattr(m, f.name) for f in fields(Measurement)}, inference=inference,
+                          quality=quality)
 
 
 def _not_backed(inference: dict, why: str, lib) -> dict:

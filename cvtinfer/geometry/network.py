@@ -96,77 +96,43 @@ class Network:
         meta: dict | str | None = None,
         orient: str = "fix",
     ) -> None:
-        vertices = np.array(vertices, dtype=np.float64, copy=True)
-        if vertices.ndim != 2 or vertices.shape[1] != 2:
-            raise NetworkError(f"vertices must have shape (V, 2), got {vertices.shape}")
-        if not np.all(np.isfinite(vertices)):
-            bad = int(np.flatnonzero(~np.isfinite(vertices).all(axis=1))[0])
-            raise NetworkError(f"vertex {bad} is not finite: {vertices[bad].tolist()}")
-        cell_vertices = self._as_index(cell_vertices, "cell_vertices")
-        cell_offsets = self._as_index(cell_offsets, "cell_offsets")
-        if cell_offsets.size < 1 or cell_offsets[0] != 0 or cell_offsets[-1] != cell_vertices.size:
-            raise NetworkError(
-                f"cell_offsets must start at 0 and end at len(cell_vertices) = {cell_vertices.size}, "
-                f"got {cell_offsets[:1].tolist()} ... {cell_offsets[-1:].tolist()}"
-            )
-        sides = np.diff(cell_offsets)
-        if np.any(sides < 3):
-            bad = int(np.flatnonzero(sides < 3)[0])
-            raise NetworkError(f"cell {bad} has {int(sides[bad])} vertices; every cell needs at least 3")
-        if cell_vertices.size and (cell_vertices.min() < 0 or cell_vertices.max() >= len(vertices)):
-            raise NetworkError(
-                f"cell_vertices must index vertices 0..{len(vertices) - 1}, "
-                f"got range {int(cell_vertices.min())}..{int(cell_vertices.max())}"
-            )
-        if box is not None:
-            box = np.array(box, dtype=np.float64).reshape(-1)
-            if box.shape not in ((2,), (3,)) or not np.all(np.isfinite(box)) or np.any(box[:2] <= 0):
-                raise NetworkError(f"box must be (Lx, Ly) or (Lx, Ly, xy), positive and finite, got {box.tolist()}")
-        n_cells = sides.size
-        if border is None:
-            border = np.zeros(n_cells, dtype=bool)
-        else:
-            border = np.array(border, dtype=bool).reshape(-1)
-            if border.shape != (n_cells,):
-                raise NetworkError(f"border must have one flag per cell ({n_cells}), got {border.shape[0]}")
-        if isinstance(meta, (str, bytes)):
-            try:
-                meta = json.loads(meta)
-            except json.JSONDecodeError as exc:
-                raise NetworkError(f"meta is not valid JSON: {exc}") from None
-        meta = dict(meta or {})
-
-        self.vertices = vertices
-        self.cell_vertices = cell_vertices
-        self.cell_offsets = cell_offsets
-        self.box = box
-        self.border = border
-        self.meta = meta
         if orient not in ("fix", "check"):
             raise ValueError(f"orient must be 'fix' or 'check', got {orient!r}")
-        if self.box is not None and n_cells:
-            # minimum-image edges must close every cell's loop; an edge longer than half the box
-            # is aliased by a box vector and the loop sums to ±L (a 9-cell Voronoi torus did this
-            # silently: wrong areas, "self-intersecting" cells; tests/test_properties.py)
-            gap = np.abs(segment_sum(self.edge_vectors, self.cell_offsets)).max(axis=1)
-            if np.any(gap > 1e-6 * self.box[:2].min()):
-                bad = int(np.argmax(gap))
-                raise NetworkError(
-                    f"cell {bad} does not close with minimum-image edges (gap {gap[bad]:.3g}): an edge or "
-                    f"the cell spans more than half the box {self.box.tolist()}; use a larger box or more cells"
-                )
-        negative = self.cell_signed_area() < 0
-        if np.any(negative):
-            if orient == "check":
-                bad = int(np.flatnonzero(negative)[0])
-                raise NetworkError(f"cell {bad} is ordered clockwise (negative area); cells must be counter-clockwise")
-            self.cell_vertices = self._reverse_cells(negative)
-            for name in ("edge_vectors", "_unwrapped", "_cell_geometry"):
-                self.__dict__.pop(name, None)
+        self.vertices, self.cell_vertices, self.cell_offsets = _checked_arrays(vertices, cell_vertices, cell_offsets)
+        self.box = _checked_box(box)
+        self.border = _checked_border(border, len(self.cell_offsets) - 1)
+        self.meta = _parsed_meta(meta)
+        if self.box is not None and self.n_cells:
+            self._check_cells_close()
+        self._orient(orient)
         for arr in (self.vertices, self.cell_vertices, self.cell_offsets, self.border):
             arr.setflags(write=False)
         if self.box is not None:
             self.box.setflags(write=False)
+
+    def _check_cells_close(self) -> None:
+        # minimum-image edges must close every cell's loop; an edge longer than half the box
+        # is aliased by a box vector and the loop sums to ±L (a 9-cell Voronoi torus did this
+        # silently: wrong areas, "self-intersecting" cells; tests/test_properties.py)
+        gap = np.abs(segment_sum(self.edge_vectors, self.cell_offsets)).max(axis=1)
+        if np.any(gap > 1e-6 * self.box[:2].min()):
+            bad = int(np.argmax(gap))
+            raise NetworkError(
+                f"cell {bad} does not close with minimum-image edges (gap {gap[bad]:.3g}): an edge or "
+                f"the cell spans more than half the box {self.box.tolist()}; use a larger box or more cells"
+            )
+
+    def _orient(self, orient: str) -> None:
+        """Make every cell counter-clockwise (``"fix"``) or refuse one that is not (``"check"``)."""
+        negative = self.cell_signed_area() < 0
+        if not np.any(negative):
+            return
+        if orient == "check":
+            bad = int(np.flatnonzero(negative)[0])
+            raise NetworkError(f"cell {bad} is ordered clockwise (negative area); cells must be counter-clockwise")
+        self.cell_vertices = self._reverse_cells(negative)
+        for name in ("edge_vectors", "_unwrapped", "_cell_geometry"):
+            self.__dict__.pop(name, None)
 
     # ------------------------------------------------------------------ construction
     @staticmethod
@@ -498,6 +464,59 @@ class Network:
         return Network(
             self.vertices, self.cell_vertices, self.cell_offsets, box=self.box, border=border, meta=self.meta
         )
+
+
+def _checked_arrays(vertices: Any, cell_vertices: Any, cell_offsets: Any):
+    """The three network arrays as owned, validated copies (float64 vertices, int64 indices)."""
+    vertices = np.array(vertices, dtype=np.float64, copy=True)
+    if vertices.ndim != 2 or vertices.shape[1] != 2:
+        raise NetworkError(f"vertices must have shape (V, 2), got {vertices.shape}")
+    if not np.all(np.isfinite(vertices)):
+        bad = int(np.flatnonzero(~np.isfinite(vertices).all(axis=1))[0])
+        raise NetworkError(f"vertex {bad} is not finite: {vertices[bad].tolist()}")
+    cell_vertices = Network._as_index(cell_vertices, "cell_vertices")
+    cell_offsets = Network._as_index(cell_offsets, "cell_offsets")
+    if cell_offsets.size < 1 or cell_offsets[0] != 0 or cell_offsets[-1] != cell_vertices.size:
+        raise NetworkError(
+            f"cell_offsets must start at 0 and end at len(cell_vertices) = {cell_vertices.size}, "
+            f"got {cell_offsets[:1].tolist()} ... {cell_offsets[-1:].tolist()}"
+        )
+    sides = np.diff(cell_offsets)
+    if np.any(sides < 3):
+        bad = int(np.flatnonzero(sides < 3)[0])
+        raise NetworkError(f"cell {bad} has {int(sides[bad])} vertices; every cell needs at least 3")
+    if cell_vertices.size and (cell_vertices.min() < 0 or cell_vertices.max() >= len(vertices)):
+        raise NetworkError(
+            f"cell_vertices must index vertices 0..{len(vertices) - 1}, "
+            f"got range {int(cell_vertices.min())}..{int(cell_vertices.max())}"
+        )
+    return vertices, cell_vertices, cell_offsets
+
+
+def _checked_box(box: Any) -> np.ndarray | None:
+    if box is None:
+        return None
+    box = np.array(box, dtype=np.float64).reshape(-1)
+    if box.shape not in ((2,), (3,)) or not np.all(np.isfinite(box)) or np.any(box[:2] <= 0):
+        raise NetworkError(f"box must be (Lx, Ly) or (Lx, Ly, xy), positive and finite, got {box.tolist()}")
+    return box
+
+
+def _checked_border(border: Any, n_cells: int) -> np.ndarray:
+    if border is None:
+        return np.zeros(n_cells, dtype=bool)
+    border = np.array(border, dtype=bool).reshape(-1)
+    if border.shape != (n_cells,):
+        raise NetworkError(f"border must have one flag per cell ({n_cells}), got {border.shape[0]}")
+    return border
+
+
+def _parsed_meta(meta: dict | str | bytes | None) -> dict:
+    if isinstance(meta, (str, bytes)):
+        meta = loads_json(meta, what="network meta", error=NetworkError)
+        if not isinstance(meta, dict):
+            raise NetworkError("network meta must be a JSON object")
+    return dict(meta or {})
 
 
 def _close_pairs(points: np.ndarray, box: Any, tol: float) -> np.ndarray:
