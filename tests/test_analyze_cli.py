@@ -184,3 +184,11 @@ def test_readme_quick_start_on_the_shipped_library(tmp_path):
     assert inf["scene"] == "static" and inf["phase"] == "solid"  # p0_eff = 3.85 / 1.15
     assert inf["e"]["low"] - 0.05 <= truth["e"] <= inf["e"]["high"] + 0.05
     assert (tmp_path / "synthetic_raw_overlay.png").is_file()
+
+
+def test_far_off_cell_diameter_is_warned(tmp_path):
+    r = render_network(voronoi_network(64, seed=2, lloyd=10), cell_diameter_px=24, seed=3)
+    tifffile.imwrite(tmp_path / "raw.tif", r.image)
+    res = invoke(tmp_path / "raw.tif", "--no-infer", "--no-plot", "--cell-diameter", 9)
+    assert res.exit_code == 0, res.output
+    assert "the image's own estimate" in res.output

@@ -133,6 +133,18 @@ def test_raw_with_given_diameter(tissue):
     lab, info = segment(ImageInput.from_array(img, kind="raw"), cell_diameter=26.0, return_info=True)
     assert info["cell_diameter"] == 26.0 and not info["cell_diameter_estimated"]
     assert abs(int(lab.max()) - len(seeds)) <= 0.1 * len(seeds)
+    assert "warnings" not in info  # 26 px is this tissue's size: nothing to warn about
+
+
+@pytest.mark.parametrize("factor", [0.3, 3.0])
+def test_far_off_given_diameter_is_warned(tissue, factor):
+    seeds, labels = tissue
+    img = simple_render(labels, snr=10)
+    d_img = estimate_cell_diameter(img)
+    _, info = segment(ImageInput.from_array(img, kind="raw"), cell_diameter=factor * d_img, return_info=True)
+    assert info["cell_diameter_image_estimate"] == pytest.approx(d_img, abs=0.01)
+    (warning,) = info["warnings"]
+    assert f"{factor:.1f}x the image's own estimate" in warning
 
 
 def test_watershed_kernel_agrees_with_skimage(tissue):

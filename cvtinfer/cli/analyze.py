@@ -391,6 +391,8 @@ def _print_single(con, res, written, summary) -> None:
         # the overlay's "left out" count: segmented cells that are not in the statistics
         t.add_row("cells left out (border, degenerate)", str(summary["n_left_out"]))
     con.print(t)
+    for warning in (res.info.get("segmentation") or {}).get("warnings", []):
+        con.print(f"segmentation: {warning}", markup=False, style="yellow")
     quality = summary.get("quality")
     if isinstance(quality, dict) and quality.get("plausible") is False:
         con.print("segmentation: NOT a plausible epithelium (" + "; ".join(map(str, quality.get("reasons", []))) + ")",

@@ -88,7 +88,24 @@ def segment(img: ImageInput | np.ndarray, *, cell_diameter: float | None = None,
                 "raw": "a single region"}[img.kind]
         raise InputError(f"{img.kind} image has {what}; a network needs many cells", path=where)
     info["n_regions"] = n
+    if img.kind == "raw" and cell_diameter is not None:
+        _check_given_diameter(img.data, float(cell_diameter), info)
     return (labels, info) if return_info else labels
+
+
+def _check_given_diameter(image: np.ndarray, given: float, info: dict) -> None:
+    """Warn (in ``info["warnings"]``) when a given cell diameter is far from the image's own.
+
+    A diameter off by more than 2x either way over- or under-segments: cells are merged or
+    split, and the observables describe the segmentation, not the tissue.
+    """
+    estimate = estimate_cell_diameter(np.asarray(image, dtype=np.float32))
+    info["cell_diameter_image_estimate"] = round(float(estimate), 2)
+    ratio = given / estimate
+    if ratio > 2.0 or ratio < 0.5:
+        info.setdefault("warnings", []).append(
+            f"cell_diameter {given:g} px is {ratio:.1f}x the image's own estimate ({estimate:.0f} px): "
+            "cells may be merged or split; check the overlay")
 
 
 # ---------------------------------------------------------------------------- labels
