@@ -10,6 +10,9 @@ would be, and the table printed and written to ``benchmarks/results/realtissue/`
 * out-of-model sets (``mixed_types``, ``anisotropic``, ``noise``): the fraction flagged (the
   answer is not confident; should be >= 90 %).
 
+Every figure is given per input: the raw micrograph, and its exact label image (answered by the
+library's labels model where it has one).
+
 Run: ``python benchmarks/bench_real_tissue.py static benchmarks/results/realtissue/static_nuisance.csv``
 """
 
@@ -38,15 +41,17 @@ def load_library(name: str):
 def answers(lib, held: pd.DataFrame) -> pd.DataFrame:
     """One row per held-out tissue: truth, the answer's values, intervals and flags."""
     rows = []
+    if "input" not in held:
+        held = held.assign(input="raw")
     for r in held.to_dict("records"):
         if isinstance(r.get("error"), str):
-            rows.append({**{k: r.get(k) for k in ("set", "i", "p0", "e", "p0_eff")}, "measured": False,
+            rows.append({**{k: r.get(k) for k in ("set", "i", "input", "p0", "e", "p0_eff")}, "measured": False,
                          "confident": False})
             continue
-        a = lib.infer(r)
+        a = lib.infer(r, input_kind=r["input"])
         plausible = bool(r.get("plausible", True))  # as analyze does: an implausible segmentation is not backed
-        out = {k: r.get(k) for k in ("set", "i", "p0", "e", "p0_eff", "sigma_area", "sigma_p0", "start", "prep",
-                                       "render_blur_px", "render_cell_diameter_px")}
+        out = {k: r.get(k) for k in ("set", "i", "input", "p0", "e", "p0_eff", "sigma_area", "sigma_p0", "start",
+                                       "prep", "render_blur_px", "render_cell_diameter_px", "render_field")}
         out.update(measured=True, confident=a["confident"] and plausible, plausible=plausible,
                    in_distribution=a["in_distribution"],
                    adequate=a["adequacy"]["ok"], verdict=a["adequacy"]["verdict"], p_solid=a["p_solid"])
@@ -70,9 +75,9 @@ def _cover(df, t, model=False):
 def summary(ans: pd.DataFrame) -> pd.DataFrame:
     """Per set (and per stratum of the in-model sets) the issue's figures."""
     out = []
-    for s, df in ans.groupby("set", sort=False):
+    for (s, kind), df in ans.groupby(["set", "input"], sort=False):
         m = df[df["measured"]]
-        rec = {"set": s, "stratum": "all", "n": len(df), "measured": len(m),
+        rec = {"set": s, "input": kind, "stratum": "all", "n": len(df), "measured": len(m),
                "flagged": float((~df["confident"].astype(bool)).mean())}
         if s in IN_MODEL and len(m):
             solid = m["p0_eff"] < P_RIGIDITY
@@ -92,7 +97,7 @@ def summary(ans: pd.DataFrame) -> pd.DataFrame:
                                    "variability": np.where(m.get("sigma_area", 0).fillna(0) > 0.01, "hetero", "homo"),
                                    "blur": np.where(m["render_blur_px"] > 1.6, "blur>1.6", "blur<=1.6")}, index=m.index)
             for key, g in m.groupby([strata[c] for c in strata.columns]):
-                out.append({"set": s, "stratum": " ".join(key), "n": len(g), "measured": len(g),
+                out.append({"set": s, "input": kind, "stratum": " ".join(key), "n": len(g), "measured": len(g),
                             "flagged": float((~g["confident"].astype(bool)).mean()),
                             "cover_e": _cover(g, "e"), "cover_p0_eff": _cover(g, "p0_eff"),
                             "model_cover_e": _cover(g, "e", True), "model_cover_p0_eff": _cover(g, "p0_eff", True)})

@@ -1,14 +1,16 @@
 """Held-out tissues for the real-tissue benchmark (issue 11): made the way no library is.
 
 Every set is simulated with seeds and preparations a library never uses, rendered with random
-microscope settings, segmented and measured exactly like a user's image, and cached as a table of
-observables with the truth (``benchmarks/results/realtissue/heldout_<set>.csv``):
+microscope settings, segmented and measured exactly like a user's image (and, from the same
+rendering, its exact label image, as a hand segmentation would give), and cached as a table of
+observables with the truth (``benchmarks/results/realtissue/heldout_<set>.csv``, column ``input``):
 
 ``homogeneous``
     the paper's world: static stretch, honeycomb start, uniform cells (the 0.1 benchmark's kind);
 ``heterogeneous``
     per-cell target areas (CV 0.15–0.45) and per-cell p0 (spread 0–6 %), honeycomb or random
-    start, a preparation by thermal noise instead of motility for half of them, blur up to 2.2 px;
+    start, a preparation by thermal noise instead of motility for half of them, blur up to 2.2 px,
+    a field of view of 25-100 % of the tissue;
 ``mixed_types``
     out of the model: two cell populations of very different size (target areas 1 : 4, each half
     the cells) — a bimodal tissue no vertex model with one cell type makes;
@@ -105,11 +107,16 @@ def _noise_image(i: int, rng) -> np.ndarray:
     return (img * float(10 ** rng.uniform(-2, 4))).astype(np.float32)
 
 
-def one(args) -> dict:
-    """Simulate (or make), render and measure held-out tissue ``i`` of set ``kind``."""
+def one(args) -> list[dict]:
+    """Simulate (or make), render and measure held-out tissue ``i`` of set ``kind``.
+
+    Two rows per tissue: the raw micrograph segmented (``input = "raw"``) and its exact label
+    image (``input = "labels"``, as a hand segmentation would give); noise images only raw.
+    """
     kind, i = args
     from cvtinfer.errors import CvtinferError
     from cvtinfer.front.measurement import measure_image
+    from cvtinfer.front.plausibility import assess
     from cvtinfer.front.render import render_network
     from cvtinfer.geometry.network import Network
 
@@ -118,7 +125,7 @@ def one(args) -> dict:
     try:
         if kind == "noise":
             truth = {"p0": math.nan, "e": math.nan, "seed": i, "p0_eff": math.nan, "e_eff": math.nan}
-            image = _noise_image(i, rng)
+            images = {"raw": _noise_image(i, rng)}
             micro = {}
         else:
             scene, truth = _scene(kind, i, rng)
@@ -126,15 +133,30 @@ def one(args) -> dict:
             if kind == "anisotropic":
                 net = _stretched(net, 1.35, 0.8)
             micro = _microscope(rng)
-            image = render_network(net, **micro, seed=int(rng.integers(2**31))).image
-        m = measure_image(image, kind="raw")
-        from cvtinfer.front.plausibility import assess
+            window = None
+            if kind == "heterogeneous":  # a field of view of 25-100 % of the tissue
+                from cvtinfer.calibration.views import field_window
 
-        quality = assess(m.network, m.observables, image=m.image, labels=m.labels)
+                micro["field"] = float(rng.uniform(0.25, 1.0))
+                window = field_window(net, micro["field"], int(rng.integers(2**31)))
+            rendered = render_network(net, **{k: v for k, v in micro.items() if k != "field"},
+                                      seed=int(rng.integers(2**31)), window=window)
+            images = {"raw": rendered.image, "labels": rendered.labels}
     except (CvtinferError, sim.SimulationError, ValueError) as exc:
-        return {"set": kind, "i": i, "error": f"{type(exc).__name__}: {exc}"[:300]}
-    return {"set": kind, "i": i, **truth, **{f"render_{k}": v for k, v in micro.items()}, **m.observables,
-            "plausible": bool(quality["plausible"]), "cpu_s": time.process_time() - t0}
+        return [{"set": kind, "i": i, "error": f"{type(exc).__name__}: {exc}"[:300]}]
+    rows = []
+    for input_kind, image in images.items():
+        try:
+            m = measure_image(image, kind=input_kind)
+            quality = assess(m.network, m.observables, image=m.image if input_kind == "raw" else None,
+                             labels=m.labels)
+        except (CvtinferError, ValueError) as exc:
+            rows.append({"set": kind, "i": i, "input": input_kind, "error": f"{type(exc).__name__}: {exc}"[:300]})
+            continue
+        rows.append({"set": kind, "i": i, "input": input_kind, **truth,
+                     **{f"render_{k}": v for k, v in micro.items()}, **m.observables,
+                     "plausible": bool(quality["plausible"]), "cpu_s": time.process_time() - t0})
+    return rows
 
 
 def _stretched(net, sx: float, sy: float):
@@ -149,10 +171,10 @@ def make(kind: str, n: int, workers: int) -> pd.DataFrame:
     path = OUT / f"heldout_{kind}.csv"
     if path.exists():
         old = pd.read_csv(path)
-        if len(old) >= n:
+        if "input" in old and old["i"].nunique() >= n:
             return old
     with ProcessPoolExecutor(workers) as pool:
-        rows = list(pool.map(one, [(kind, i) for i in range(n)]))
+        rows = [row for rows in pool.map(one, [(kind, i) for i in range(n)]) for row in rows]
     df = pd.DataFrame(rows)
     OUT.mkdir(parents=True, exist_ok=True)
     df.to_csv(path, index=False)

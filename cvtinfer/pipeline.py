@@ -189,7 +189,11 @@ def analyze(
         lib = library if library is not None and hasattr(library, "infer") else load_library(
             library if library is not None else scene)
         px = pixel_size if pixel_size is not None else m.info.get("pixel_size_um")
-        inference = dict(lib.infer(m.observables, reference_area=reference_area, pixel_size=px))
+        from cvtinfer.inference.library import Library
+
+        # a Library answers from the model fitted on rows made like this input (raw or labels)
+        kind = {"input_kind": m.kind} if isinstance(lib, Library) else {}
+        inference = dict(lib.infer(m.observables, reference_area=reference_area, pixel_size=px, **kind))
         if not quality["plausible"]:
             # not an epithelium the front end can trust: no answer may look backed
             why = "not a plausible epithelium: " + "; ".join(quality["reasons"])

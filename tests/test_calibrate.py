@@ -224,5 +224,6 @@ def test_cli_builds_a_library_from_a_scene_toml(tmp_path):
                                  "--seeds", "1", "--workers", "1", "--no-fit", "--no-progress", "--out", str(out)])
     assert r.exit_code == 0, r.output
     t = pd.read_csv(out)
-    assert len(t) == 3 * 4  # 3 tissues x 4 default views (exact + 3 images)
+    assert len(t) == 3 * 7  # 3 tissues x (exact + 3 images, each read raw and as its labels)
     assert set(t["view"]) == {"exact", "img16", "img24", "img36"}
+    assert t.groupby("input").size().to_dict() == {"network": 3, "raw": 9, "labels": 9}

@@ -131,6 +131,55 @@ def test_finalize_card_stores_calibration_and_cv(tmp_path):
     assert lib.model().calibration == inf["calibration"]
 
 
+def _two_input_table():
+    """Raw rows read var(p) 0.004 high (a segmentation's error); label rows are exact."""
+    raw = synthetic_table(seeds=2).assign(input="raw")
+    labels = synthetic_table(seeds=2, rng=1).assign(input="labels")
+    raw["var_p"] += 0.004
+    return pd.concat([raw, labels], ignore_index=True)
+
+
+def test_each_input_is_answered_by_the_model_fitted_on_rows_made_like_it(tmp_path):
+    t = _two_input_table()
+    t = t[np.isclose((t["p0"] * 10) % 2, 1) & np.isclose((t["e"] * 20) % 2, 0)]  # a coarse grid: fast
+    lib = Library(t.reset_index(drop=True), {"name": "two", "scene": "static", "area_pins_e": True,
+                                             "inference": {"method": "trees", "k": 4}})
+    assert lib.inputs == ("raw", "labels")
+    lib.finalize_card(k=4)
+    assert set(lib.card["inference_by_input"]) == {"labels"}
+    assert len(lib.training_table) == len(lib.for_input("labels").training_table) == len(lib.table) // 2
+    assert set(lib.for_input("skeleton").training_table["input"]) == {"labels"}
+    assert lib.for_input("raw") is lib and lib.for_input("network") is lib.for_input("labels")
+    assert lib.for_input("labels").for_input("raw") is lib
+    # a fluid at p0 4.4, e 0.1 (p0_eff 4.0) as label rows read it: var(p) 0.0095
+    obs = {"mean_p": 4.0, "var_p": 0.0095, "p6": 0.8 - 0.4 * 0.7, "n_cells": 200}
+    as_labels = lib.infer(obs, input_kind="labels")
+    as_raw = lib.infer(obs, input_kind="raw")
+    assert as_labels["model_input"] == "labels" and as_raw["model_input"] == "raw"
+    assert abs(as_labels["p0_eff"]["value"] - 4.0) < abs(as_raw["p0_eff"]["value"] - 4.0)
+    # both models' trees are stored beside the table; a library read back fits nothing
+    path = lib.save(tmp_path / "two.csv")
+    assert {"two.plain.trees.npz", "two.e_known.trees.npz", "two.labels.plain.trees.npz",
+            "two.labels.e_known.trees.npz"} <= {f.name for f in tmp_path.iterdir()}
+    labels = Library.read(path).for_input("labels")
+    assert labels._stored_trees(labels.training_table, labels._fit_settings(False)) is not None
+    assert labels.infer(obs)["p0_eff"] == as_labels["p0_eff"]
+
+
+def test_a_library_without_label_rows_answers_every_input_with_its_one_model(lib):
+    assert lib.inputs == ("raw",) and lib.for_input("labels") is lib
+    assert lib.infer({"mean_p": 4.0, "var_p": 0.0095, "p6": 0.7, "n_cells": 200},
+                     input_kind="labels")["model_input"] == "raw"
+
+
+def test_bad_input_column_is_refused(tmp_path):
+    t = _two_input_table()
+    t.loc[3, "input"] = "photo"
+    t.to_csv(tmp_path / "bad.csv", index=False)
+    with pytest.raises(LibraryError, match="column 'input' must be raw, labels or network"):
+        Library.read(tmp_path / "bad.csv")
+
+
 # -- the shipped libraries ----------------------------------------------------------------------
 SHIPPED = ("static", "cyclic", "quench")
 

@@ -95,7 +95,7 @@ TISSUE_KEYS = {
 #: Keys of a view's microscope values (keyword arguments of cvtinfer.front.render.render_network).
 VIEW_KEYS = ("cell_diameter_px", "blur_px", "junction_width_px", "snr", "illumination", "background",
              "intensity_cv", "noise", "junction_curvature", "junction_texture", "vertex_brightness", "cytoplasm",
-             "nuclei", "psf_anisotropy", "psf_angle_deg")
+             "nuclei", "psf_anisotropy", "psf_angle_deg", "field")
 
 
 @dataclass(frozen=True)
@@ -181,6 +181,9 @@ DEFAULT_PRIOR = NuisancePrior(
         "nuclei": Uniform(0.0, 0.1),
         "psf_anisotropy": Uniform(0.0, 0.4),
         "psf_angle_deg": Uniform(0.0, 180.0),
+        # fraction of the 256-cell box in the field of view: 50-256 cells, as in real fields (ForSys
+        # 48 cells, EpiTools 94, MDCK 100-160; larger fields only measure better)
+        "field": LogUniform(0.2, 1.0),
     },
     n_views=2,
 )

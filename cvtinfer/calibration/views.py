@@ -66,8 +66,13 @@ DEFAULT_VIEWS = (
 def measure_views(net, views: Sequence[View], measure_seed: int) -> list[dict]:
     """Observables of one tissue in every view; image views go through the front end like a user's image.
 
-    An image view whose rendering cannot be segmented into cells (an extreme draw of the
-    microscope: tiny cells at low SNR) gives no row; the others are kept.
+    Every image view gives two rows from one rendering: the raw micrograph segmented
+    (``input = "raw"``) and its exact label image (``input = "labels"``, what a user's label
+    image or hand segmentation is); the exact network gives ``input = "network"``. A view's
+    ``field`` (in ``extra``) images that fraction of the periodic box's area, a window at a
+    random place, so that libraries see fields of view with fewer cells. An image view whose
+    rendering cannot be segmented into cells (an extreme draw of the microscope: tiny cells at
+    low SNR) gives no raw row; the labels row is kept.
     """
     from cvtinfer.errors import CvtinferError
     from cvtinfer.observables.summary import measure
@@ -75,22 +80,45 @@ def measure_views(net, views: Sequence[View], measure_seed: int) -> list[dict]:
     rows = []
     for i, v in enumerate(views):
         if v.exact:
-            obs = measure(net)
             settings = {"cell_diameter_px": 0.0, "snr": math.inf}
-        else:
-            from cvtinfer.front.measurement import measure_image
-            from cvtinfer.front.render import render_network
+            rows.append(_row(v.name, "network", settings, measure(net)))
+            continue
+        from cvtinfer.front.measurement import measure_image
+        from cvtinfer.front.render import render_network
 
-            settings = v.settings()
-            rendered = render_network(net, **settings, seed=(measure_seed + i) % (2**63))
+        settings = v.settings()
+        seed = (measure_seed + i) % (2**63)
+        render = {k: x for k, x in settings.items() if k != "field"}
+        window = field_window(net, float(settings["field"]), seed) if "field" in settings else None
+        rendered = render_network(net, **render, seed=seed, window=window)
+        for kind, image in (("raw", rendered.image), ("labels", rendered.labels)):
             try:
-                obs = measure_image(rendered.image, kind="raw").observables
+                obs = measure_image(image, kind=kind).observables
             except CvtinferError:
                 continue
-        row = {"view": v.name, **settings}
-        row.update({k: _plain(val) for k, val in obs.items()})
-        rows.append(row)
+            rows.append(_row(v.name, kind, settings, obs))
     return rows
+
+
+def field_window(net, field: float, seed: int) -> tuple[float, float, float, float]:
+    """A window holding ``field`` of a periodic network's box area, at a place drawn from ``seed``.
+
+    The window has the box's aspect ratio; periodic networks are drawn as a seamless crop of
+    their tiling, so any place is as good as any other.
+    """
+    if not 0.0 < field <= 1.0:
+        raise ValueError(f"field must be in (0, 1], got {field!r}")
+    box = np.asarray(net.box, dtype=float)
+    lx, ly = float(box[0]), float(box[1])
+    w, h = lx * math.sqrt(field), ly * math.sqrt(field)
+    x0, y0 = np.random.default_rng([int(seed), 7]).random(2) * (lx, ly)
+    return (float(x0), float(y0), float(x0 + w), float(y0 + h))
+
+
+def _row(name: str, kind: str, settings: dict, obs: dict) -> dict:
+    row = {"view": name, "input": kind, **settings}
+    row.update({k: _plain(val) for k, val in obs.items()})
+    return row
 
 
 def _plain(v):

@@ -35,6 +35,8 @@ field                      value
                            "distance_q99": number >= 0 or null}`` (also ``calibration_e_known``)
 ``inference.weights``      ``{target: [number >= 0, ...]}``, one per feature (``weights_e_known``:
                            one more, for ``e_known``)
+``inference_by_input``     ``{"labels": block}``: the model of label-image inputs, a block with the
+                           fields of ``inference`` (libraries whose table has an ``input`` column)
 =========================  ==========================================================
 
 Other fields (free text such as ``protocol``, measured figures such as ``end_to_end``) are kept
@@ -189,6 +191,22 @@ _VIEW = _object({"name": _string(200), "cell_diameter_px": _number(0.0), "snr": 
                  "blur_px": _number(0.0), "junction_width_px": _number(0.0)})
 _COUNT = _number(0.0, integer=True)
 
+#: The schema of a card's ``inference`` block (one per input class the library has a model for).
+_INFERENCE = _object({
+    "format": _number(1.0, integer=True),
+    "method": _one_of(*_METHODS),
+    "k": _number(1.0, integer=True, hi=MAX_K),
+    "targets": _list(_string(200), min_items=1, unique=True),
+    "adequacy": _object({"distance_threshold": _number(0.0, nullable=True), "ppc_z": _number(0.0, positive=True),
+                         "k": _number(1.0, integer=True, hi=MAX_K)}),
+    "features": _list(_string(200), min_items=1, unique=True),
+    "views": _list(_string(200), min_items=1),
+    "calibration": _CALIBRATION, "calibration_e_known": _CALIBRATION,
+    "weights": _WEIGHTS, "weights_e_known": _WEIGHTS,
+    "cv": _object(values=_object(values=_number(nullable=True))),
+    "cv_protocol": _string(),
+})
+
 #: The card schema: field -> check (see the module docstring for the same in words).
 CARD_SCHEMA: dict[str, Check] = {
     "name": _string(200),
@@ -206,20 +224,8 @@ CARD_SCHEMA: dict[str, Check] = {
     "failures": _list(_string()),
     "scene_template": _object(), "overrides": _object(),
     "protocol_hash_at_build": _string(pattern=r"[0-9a-f]{16}", what="16 hex digits"),
-    "inference": _object({
-        "format": _number(1.0, integer=True),
-        "method": _one_of(*_METHODS),
-        "k": _number(1.0, integer=True, hi=MAX_K),
-        "targets": _list(_string(200), min_items=1, unique=True),
-        "adequacy": _object({"distance_threshold": _number(0.0, nullable=True), "ppc_z": _number(0.0, positive=True),
-                             "k": _number(1.0, integer=True, hi=MAX_K)}),
-        "features": _list(_string(200), min_items=1, unique=True),
-        "views": _list(_string(200), min_items=1),
-        "calibration": _CALIBRATION, "calibration_e_known": _CALIBRATION,
-        "weights": _WEIGHTS, "weights_e_known": _WEIGHTS,
-        "cv": _object(values=_object(values=_number(nullable=True))),
-        "cv_protocol": _string(),
-    }),
+    "inference": _INFERENCE,
+    "inference_by_input": _object({"labels": _INFERENCE}),
 }
 
 
@@ -243,25 +249,31 @@ def validate_card(card: Any, *, path: str | os.PathLike | None = None) -> dict:
         for name, check in CARD_SCHEMA.items():
             if name in card:
                 check(card[name], name)
-        inf = card.get("inference", {})
-        n_feat = len(inf.get("features", ()))
-        targets = inf.get("targets") or _TARGETS
-        for key, extra in (("weights", 0), ("weights_e_known", 1)):
-            for target, w in inf.get(key, {}).items():
-                if target not in targets:
-                    raise _Bad(f"inference.{key}.{target}", f"a target among {', '.join(targets)}", target)
-                if n_feat and len(w) != n_feat + extra:
-                    raise _Bad(f"inference.{key}.{target}", f"{n_feat + extra} weights (one per feature)",
-                               f"{len(w)} weights")
-        for key in ("calibration", "calibration_e_known"):
-            for part in ("q", "sigma_floor"):
-                for target in inf.get(key, {}).get(part, {}):
-                    if target not in targets:
-                        raise _Bad(f"inference.{key}.{part}.{target}", f"a target among {', '.join(targets)}",
-                                   target)
+        blocks = [("inference", card.get("inference", {}))]
+        blocks += [(f"inference_by_input.{k}", b) for k, b in (card.get("inference_by_input") or {}).items()]
+        for where, inf in blocks:
+            _check_references(inf, where)
     except _Bad as exc:
         raise LibraryError(f"model card does not fit the schema: {exc}", path=path) from None
     return card
+
+
+def _check_references(inf: Mapping[str, Any], where: str) -> None:
+    """An inference block's weights and calibrations name its targets, with one weight per feature."""
+    n_feat = len(inf.get("features", ()))
+    targets = inf.get("targets") or _TARGETS
+    for key, extra in (("weights", 0), ("weights_e_known", 1)):
+        for target, w in inf.get(key, {}).items():
+            if target not in targets:
+                raise _Bad(f"{where}.{key}.{target}", f"a target among {', '.join(targets)}", target)
+            if n_feat and len(w) != n_feat + extra:
+                raise _Bad(f"{where}.{key}.{target}", f"{n_feat + extra} weights (one per feature)",
+                           f"{len(w)} weights")
+    for key in ("calibration", "calibration_e_known"):
+        for part in ("q", "sigma_floor"):
+            for target in inf.get(key, {}).get(part, {}):
+                if target not in targets:
+                    raise _Bad(f"{where}.{key}.{part}.{target}", f"a target among {', '.join(targets)}", target)
 
 
 def read_card(path: str | os.PathLike) -> dict:
@@ -299,6 +311,11 @@ def validate_table(table, card: Mapping[str, Any] | None = None, *, path: str | 
                                "truth", path=path)
     if "view" in table and not all(isinstance(v, str) for v in table["view"]):
         raise LibraryError("column 'view' must hold view names (text) in every row", path=path)
+    if "input" in table:
+        odd = sorted(set(map(str, table["input"])) - {"raw", "labels", "network"})
+        if odd:
+            raise LibraryError(f"column 'input' must be raw, labels or network in every row, found "
+                               f"{', '.join(map(repr, odd[:3]))}", path=path)
     inf = (card or {}).get("inference") or {}
     where = card_file if card_file is not None else path
     for i, col in enumerate(inf.get("targets", ())):

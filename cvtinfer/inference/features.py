@@ -33,6 +33,7 @@ NOT_FEATURES = {
     "junction_width_px", "illumination", "background", "intensity_cv", "noise", "junction_curvature",
     "junction_texture", "vertex_brightness", "cytoplasm", "nuclei", "psf_anisotropy", "psf_angle_deg",
     "elong_axis_deg",  # a direction, not a shape
+    "input", "field",  # how the row was measured
 }
 
 

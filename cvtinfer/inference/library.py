@@ -63,6 +63,11 @@ def shipped_card(name: str) -> dict:
         return {}
 
 
+#: Input classes a library fits a model for, and the class that serves each kind of input.
+INPUT_CLASSES = ("raw", "labels")
+INPUT_OF_KIND = {"raw": "raw", "labels": "labels", "skeleton": "labels", "network": "labels"}
+
+
 class Library:
     """A calibration library and the model fitted on it.
 
@@ -74,9 +79,14 @@ class Library:
         Model card.
     name : str, optional
         Name shown in inference results (default: the card's name).
+    input_kind : {"raw", "labels"}, default "raw"
+        Which rows the model is fitted on, in a table with an ``input`` column: the segmented
+        raw micrographs, or the label images (which also serve skeletons and networks). See
+        :meth:`for_input`.
     """
 
-    def __init__(self, table, card: Mapping[str, Any] | None = None, *, name: str | None = None):
+    def __init__(self, table, card: Mapping[str, Any] | None = None, *, name: str | None = None,
+                 input_kind: str = "raw"):
         import pandas as pd
 
         if not isinstance(table, pd.DataFrame):
@@ -87,7 +97,11 @@ class Library:
         self.table = table
         self.card = dict(card or {})
         self.name = name or self.card.get("name") or "library"
-        self._models: dict[bool, Any] = {}
+        if input_kind not in INPUT_CLASSES:
+            raise LibraryError(f"input_kind must be one of {', '.join(INPUT_CLASSES)}, got {input_kind!r}")
+        self.input_kind = input_kind
+        self._root = self  # the library of raw inputs, which holds the others (for_input)
+        self._models: dict[Any, Any] = {}
         self.path: Path | None = None  # the CSV it was read from (tree files live beside it)
 
     # -- loading ----------------------------------------------------------------------------
@@ -220,6 +234,11 @@ class Library:
         if self.path is None:
             raise LibraryError("this library was not read from or saved to a file; save() it first")
         written = []
+        for kind in self.inputs if self._root is self else ():
+            if kind != self.input_kind:
+                child = self.for_input(kind)
+                child.path = self.path
+                written += child.save_trees()
         if self.card.get("inference", {}).get("method", "knn") != "knn":
             for condition_on_e in (False, True):
                 trees = self.model(condition_on_e=condition_on_e).trees()
@@ -229,10 +248,48 @@ class Library:
 
     # -- the model --------------------------------------------------------------------------
     @property
+    def inputs(self) -> tuple:
+        """The input classes this library has a model for: ``"raw"``, and ``"labels"`` when its
+        table has label-image rows."""
+        if "input" not in self.table:
+            return ("raw",)
+        present = set(self.table["input"].astype(str))
+        return tuple(k for k in INPUT_CLASSES if k in present) or ("raw",)
+
+    def for_input(self, kind: str | None) -> "Library":
+        """The library whose model serves an input of ``kind`` (``"raw"``, ``"labels"``,
+        ``"skeleton"``, ``"network"``; ``None``: this one).
+
+        Label images, skeletons and networks are read by the front end almost exactly, raw
+        micrographs with the segmentation's own errors (higher var(p), area CV and Δ_CVT at small
+        cells); a library whose table has both kinds of rows fits one model on each, and an
+        input is answered by the model fitted on rows made like it. A library without label
+        rows (0.1's) answers every input with its one model.
+        """
+        if self._root is not self:
+            return self._root.for_input(kind or self.input_kind)
+        cls = INPUT_OF_KIND.get(kind or self.input_kind, "raw")
+        if cls == self.input_kind or cls not in self.inputs:
+            return self
+        key = ("input", cls)
+        if key not in self._models:
+            block = (self.card.get("inference_by_input") or {}).get(cls)
+            if block is None:  # never finalised for this input: start from this model's settings
+                mine = self.card.get("inference", {})
+                block = {k: mine[k] for k in ("method", "k", "targets") if k in mine}
+            child = Library(self.table, {**self.card, "inference": dict(block)}, name=self.name, input_kind=cls)
+            child.path, child._root = self.path, self
+            self._models[key] = child
+        return self._models[key]
+
+    @property
     def training_table(self):
-        """The rows the model is fitted on (the card's ``inference.views``; by default every image view)."""
+        """The rows the model is fitted on: those of this library's input kind (when the table has
+        an ``input`` column) and of the card's ``inference.views`` (by default every image view)."""
         views = self.card.get("inference", {}).get("views")
         t = self.table
+        if "input" in t:
+            t = t[t["input"].astype(str) == self.input_kind]
         if "view" in t:
             t = t[t["view"].isin(views)] if views else t[t["view"] != "exact"]
             if len(t) == 0:
@@ -300,6 +357,8 @@ class Library:
 
         key = fingerprint(table, settings)
         tag = "e_known" if settings["condition_on_e"] else "plain"
+        if self.input_kind != "raw":
+            tag = f"{self.input_kind}.{tag}"
         places = [self.path.with_name(f"{self.path.stem}.{tag}.trees.npz")] if self.path is not None else []
         return key, places + [tree_cache_dir() / f"{key}.trees.npz"]
 
@@ -343,11 +402,22 @@ class Library:
         from cvtinfer.inference.finalize import finalize
 
         self.card["inference"] = finalize(self, method=method, k=k, targets=targets)
+        by_input = {}
+        for kind in self.inputs if self._root is self else ():
+            if kind != self.input_kind:
+                self._models.pop(("input", kind), None)
+                child = self.for_input(kind)
+                by_input[kind] = finalize(child, method=method, k=k, targets=targets)
+        self._models.clear()
+        if by_input:
+            self.card["inference_by_input"] = by_input
+        else:
+            self.card.pop("inference_by_input", None)
         return self.card["inference"]
 
     # -- inference --------------------------------------------------------------------------
     def infer(self, observables: Mapping[str, Any], *, reference_area: float | None = None,
-              pixel_size: float | None = None) -> dict:
+              pixel_size: float | None = None, input_kind: str | None = None) -> dict:
         """Infer e, p0, p0_eff (and the library's other targets) and the phase from one image's
         observables, with 90 % intervals and whether the model can back the answer.
 
@@ -361,6 +431,10 @@ class Library:
             (static); p0 and p0_eff are then inferred given that e.
         pixel_size : float, optional
             Pixel size in µm (needed with ``reference_area`` when the observables are in pixels).
+        input_kind : {"raw", "labels", "skeleton", "network"}, optional
+            What the observables were measured on; the answer comes from the model fitted on
+            library rows made the same way (:meth:`for_input`). Default: this library's own
+            (raw micrographs). :func:`cvtinfer.analyze` passes the detected kind.
 
         Returns
         -------
@@ -374,7 +448,10 @@ class Library:
         """
         from cvtinfer.inference.answer import infer
 
-        return infer(self, observables, reference_area=reference_area, pixel_size=pixel_size)
+        lib = self.for_input(input_kind)
+        out = infer(lib, observables, reference_area=reference_area, pixel_size=pixel_size)
+        out["model_input"] = lib.input_kind
+        return out
 
     @property
     def area_pins_e(self) -> bool:
