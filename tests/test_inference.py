@@ -48,6 +48,17 @@ def test_select_features_drops_truth_length_and_constant_columns():
     assert not {"p0", "e", "p0_eff", "mean_area", "n_cells", "junk"} & set(feats)
 
 
+def test_cells_in_view_is_a_feature_capped_where_library_images_end():
+    from cvtinfer.inference.features import CELLS_CAP, table_matrix
+
+    t = synthetic_table(seeds=1)
+    assert "cells_in_view" not in select_features(t.columns, table=t)  # constant: dropped
+    t["n_cells"] = np.linspace(40, 400, len(t))
+    assert "cells_in_view" in select_features(t.columns, table=t)
+    got = table_matrix(pd.DataFrame({"n_cells": [50.0, CELLS_CAP, 2400.0]}), ["cells_in_view"])[:, 0]
+    np.testing.assert_allclose(got, np.log([50.0, CELLS_CAP, CELLS_CAP]))  # 2400 cells look like a full field
+
+
 def test_standardizer_matches_numpy_and_maps_nan_to_centre():
     X = np.array([[1.0, 10.0], [2.0, 10.0], [4.0, 10.0], [np.nan, 10.0]])
     s = Standardizer.fit(X)

@@ -53,7 +53,7 @@ def test_elongation_observables_rotate_with_the_tissue():
     rot = Network(net.vertices @ np.array([[c, s], [-s, c]]), net.cell_vertices, net.cell_offsets)
     stretched = Network(net.vertices * [1.4, 1.0], net.cell_vertices, net.cell_offsets)
     a, b, d = measure(net, extended=False), measure(rot, extended=False), measure(stretched, extended=False)
-    for k in ("elong_mean", "elong_order", "log_area_skew", "log_area_kurt"):
+    for k in ("elong_mean", "elong_order", "log_area_skew", "log_area_kurt", "log_area_moors"):
         assert a[k] == pytest.approx(b[k], rel=1e-9, abs=1e-12), k
     turn = np.radians(b["elong_axis_deg"] - a["elong_axis_deg"] - np.degrees(0.7))
     assert np.angle(np.exp(2j * turn)) == pytest.approx(0.0, abs=1e-9)
@@ -69,3 +69,24 @@ def test_two_cell_sizes_show_in_the_log_area_kurtosis():
     two = np.log(np.where(rng.random(4000) < 0.5, 1.0, 4.0) * rng.lognormal(0.0, 0.08, 4000))
     k = lambda x: np.mean((x - x.mean()) ** 4) / x.std() ** 4 - 3.0
     assert abs(k(one)) < 0.2 and k(two) < -1.5  # the statistic the observable computes
+
+
+def test_moors_kurtosis_against_scipy_quantiles_and_two_cell_sizes():
+    from scipy import stats
+
+    from cvtinfer.observables.summary import moors_kurtosis
+
+    rng = np.random.default_rng(6)
+    x = rng.normal(size=200_000)
+    # the population value for a normal sample, from scipy's quantile function
+    o = stats.norm.ppf(np.arange(1, 8) / 8)
+    assert moors_kurtosis(x) == pytest.approx(((o[6] - o[4]) + (o[2] - o[0])) / (o[5] - o[1]), abs=0.01)
+    assert moors_kurtosis(x) == pytest.approx(1.233, abs=0.01)
+    two = np.log(np.where(rng.random(4000) < 0.5, 1.0, 4.0) * rng.lognormal(0.0, 0.08, 4000))
+    assert moors_kurtosis(two) < 0.3
+    # a few mis-segmented cells move the moment kurtosis, not the octile one
+    one = np.log(rng.lognormal(0.0, 0.35, 300))
+    spoiled = np.concatenate([one, np.log([1e-3, 2e-3, 3e-3])])
+    assert abs(moors_kurtosis(spoiled) - moors_kurtosis(one)) < 0.1
+    assert stats.kurtosis(spoiled) - stats.kurtosis(one) > 5
+    assert np.isnan(moors_kurtosis(np.ones(20))) and np.isnan(moors_kurtosis(np.arange(5.0)))

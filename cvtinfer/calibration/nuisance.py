@@ -85,6 +85,8 @@ class Choice:
 
 #: Keys of a tissue's nuisance values and what they mean (``docs/library.md``).
 TISSUE_KEYS = {
+    "world": "'paper': the scene's own preparation and uniform cells (every other tissue key "
+             "ignored: no variability); 'varied': the other keys as drawn",
     "start": "initial network: 'honeycomb' or 'voronoi' (random)",
     "motility_v0": "self-propulsion speed of the preparation (replaces every active Motility's v0)",
     "prep_scale": "factor on the length of the preparation (every phase with active motility)",
@@ -140,6 +142,9 @@ class NuisancePrior:
         out: dict[str, Any] = {}
         for k, dist in self.tissue.items():
             out[k] = dist.at(u.pop(0))
+        if out.get("world") == "paper":
+            # the idealised world of the paper: the scene's own start and preparation, no variability
+            out = {"world": "paper", **{k: 0.0 for k in ("sigma_area", "sigma_p0", "tension_sigma") if k in out}}
         out["views"] = [{k: dist.at(u.pop(0)) for k, dist in self.view.items()} for _ in range(self.n_views)]
         return out
 
@@ -158,6 +163,9 @@ class NuisancePrior:
 #: world, with room on both sides.
 DEFAULT_PRIOR = NuisancePrior(
     tissue={
+        # a third of the tissues in the paper's idealised world, so that tissues close to it are
+        # read as well as a library of that world alone reads them
+        "world": Choice(("paper", "varied"), (1, 2)),
         "start": Choice(("honeycomb", "voronoi")),
         "motility_v0": Uniform(0.2, 1.0),
         "prep_scale": LogUniform(0.5, 2.0),

@@ -46,7 +46,7 @@ __all__ = ["Adequacy", "PPC_OBSERVABLES", "K_MIN", "DISTANCE_LEVEL", "PPC_LEVEL"
 
 #: Observables the predictive check compares (those the library has), in report order.
 PPC_OBSERVABLES = ("mean_p", "var_p", "p6", "delta_cvt", "area_cv", "pn_5", "pn_7", "p_q10", "p_q90",
-                   "dcvt_q50", "eq", "log_area_kurt", "elong_mean", "elong_order")
+                   "dcvt_q50", "eq", "log_area_kurt", "log_area_moors", "elong_mean", "elong_order")
 #: Fewest library rows in a predictive neighbourhood.
 K_MIN = 40
 #: Fraction of in-model tissues the joint distance flags.

@@ -333,12 +333,14 @@ def validate_table(table, card: Mapping[str, Any] | None = None, *, path: str | 
         if unknown:
             raise LibraryError(f"model card field inference.views names view(s) {', '.join(map(repr, unknown))} "
                                f"that the table lacks (it has {', '.join(sorted(set(table['view'])))})", path=where)
+    from cvtinfer.inference.features import DERIVED, table_matrix
+
     rows = table[table["view"].isin(views)] if views and "view" in table else table
     for i, f in enumerate(inf.get("features", ())):
-        if f not in rows:
+        if f not in rows and not (f in DERIVED and DERIVED[f][0] in rows):
             raise LibraryError(f"model card field inference.features[{i}] names column {f!r}, "
                                "which the table lacks", path=where)
-        v = pd.to_numeric(rows[f], errors="coerce").to_numpy(float)
+        v = table_matrix(rows, [f])[:, 0]
         if np.isinf(v).any() or np.isfinite(v).sum() < max(1, len(v) // 2):
             raise LibraryError(f"column {f!r} (model card field inference.features[{i}]) is not a finite "
                                f"number in {int((~np.isfinite(v)).sum())} of {len(v)} rows", path=path)

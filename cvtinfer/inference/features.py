@@ -2,9 +2,11 @@
 
 Features are dimensionless, scale-free observables only: the mean, variance and quantiles of the
 shape index, the full side-number distribution P(n), Δ_CVT and its quantiles, E_q and its
-steepness, area dispersion, neighbour correlations. Anything that carries a length (a mean area
-in pixels) or describes how the tissue was made or imaged (truth, nuisance, microscope settings)
-is excluded, because an image does not know it.
+steepness, area dispersion, neighbour correlations; and how many cells the statistics rest on
+(``cells_in_view``, log of the count capped at :data:`CELLS_CAP`), which tells the model how much
+sampling noise to expect. Anything that carries a length (a mean area in pixels) or describes how
+the tissue was made or imaged (truth, nuisance, microscope settings) is excluded, because an
+image does not know it.
 """
 
 from __future__ import annotations
@@ -21,7 +23,8 @@ __all__ = ["select_features", "Standardizer", "NOT_FEATURES", "table_matrix"]
 # (or matches a prefix below) is a candidate feature.
 _FEATURES = (
     "mean_p", "var_p", "p6", "delta_cvt", "eq", "area_cv", "mean_n", "mu2", "frac_4fold", "eq_steepness",
-    "eq_voronoi", "p_nn_corr", "n_nn_corr", "aw_a", "log_area_skew", "log_area_kurt", "elong_mean", "elong_order",
+    "eq_voronoi", "p_nn_corr", "n_nn_corr", "aw_a", "log_area_skew", "log_area_kurt", "log_area_moors",
+    "elong_mean", "elong_order",
 )
 _FEATURE_PREFIXES = ("pn_", "p_q", "dcvt_q", "corr_", "nn_", "neighbour_", "neighbor_")
 # Never features: bookkeeping, truth, and anything carrying a length.
@@ -33,8 +36,15 @@ NOT_FEATURES = {
     "junction_width_px", "illumination", "background", "intensity_cv", "noise", "junction_curvature",
     "junction_texture", "vertex_brightness", "cytoplasm", "nuclei", "psf_anisotropy", "psf_angle_deg",
     "elong_axis_deg",  # a direction, not a shape
-    "input", "field",  # how the row was measured
+    "input", "field", "world",  # how the row was made and measured
 }
+
+
+#: Cells in view saturate here: a library image of a full 256-cell tissue shows ~210; a larger
+#: field measures better than any library image, which ``cells_in_view`` must not call unusual.
+CELLS_CAP = 200.0
+#: Features computed from other columns: name -> (source column, function).
+DERIVED = {"cells_in_view": ("n_cells", lambda n: np.log(np.clip(n, 1.0, CELLS_CAP)))}
 
 
 def select_features(columns: Iterable[str], *, table: pd.DataFrame | None = None) -> list[str]:
@@ -59,6 +69,7 @@ def select_features(columns: Iterable[str], *, table: pd.DataFrame | None = None
     """
     cols = list(columns)
     chosen = [c for c in _FEATURES if c in cols]
+    chosen += [name for name, (source, _) in DERIVED.items() if source in cols]
     chosen += sorted(
         (c for c in cols if c.startswith(_FEATURE_PREFIXES) and c not in chosen and c not in NOT_FEATURES),
         key=_natural_key,
@@ -66,7 +77,7 @@ def select_features(columns: Iterable[str], *, table: pd.DataFrame | None = None
     if table is not None:
         keep = []
         for c in chosen:
-            v = pd.to_numeric(table[c], errors="coerce").to_numpy(dtype=float)
+            v = table_matrix(table, [c])[:, 0]
             if np.isfinite(v).mean() > 0.95 and np.nanstd(v) > 1e-12:
                 keep.append(c)
         chosen = keep
@@ -124,6 +135,13 @@ class _Index:
 
 def table_matrix(table: pd.DataFrame, features: Iterable[str]) -> np.ndarray:
     """(N, F) float array of the feature columns (non-numeric entries become NaN; absent columns NaN)."""
-    cols = [pd.to_numeric(table[f], errors="coerce").to_numpy(float) if f in table else np.full(len(table), np.nan)
-            for f in features]
+    cols = []
+    for f in features:
+        if f in table:
+            cols.append(pd.to_numeric(table[f], errors="coerce").to_numpy(float))
+        elif f in DERIVED and DERIVED[f][0] in table:
+            source, fn = DERIVED[f]
+            cols.append(fn(pd.to_numeric(table[source], errors="coerce").to_numpy(float)))
+        else:
+            cols.append(np.full(len(table), np.nan))
     return np.column_stack(cols) if cols else np.empty((len(table), 0))

@@ -235,14 +235,10 @@ class FittedModel:
         :class:`cvtinfer.inference.adequacy.Adequacy`.
         """
         reasons = []
-        for f in self.features:
+        values = self.matrix(row)[0]
+        for f, v in zip(self.features, values):
             if f == "e_known":
                 continue
-            v = row.get(f)
-            try:
-                v = float(v) if v is not None else math.nan
-            except (TypeError, ValueError):
-                v = math.nan
             if not math.isfinite(v):
                 reasons.append(f"{f} is missing")
                 continue

@@ -35,6 +35,7 @@ Examples
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 from typing import Any
@@ -67,6 +68,8 @@ OBSERVABLES: dict[str, str] = {
     "area_cv": "coefficient of variation of cell area (std / mean, ddof = 0) over used cells",
     "log_area_skew": "skewness of log cell area over used cells (0 for lognormal sizes)",
     "log_area_kurt": "excess kurtosis of log cell area over used cells (0 for lognormal sizes; two sizes of cell: < 0)",
+    "log_area_moors": "Moors' octile kurtosis of log cell area (1.233 for lognormal sizes; two sizes of cell: near 0; "
+                      "robust to a few mis-segmented cells)",
     "elong_mean": "mean cell elongation ε = (λ1 − λ2)/(λ1 + λ2) of the area second-moment tensor, over used cells",
     "elong_order": "nematic order |⟨ε (cos 2θ, sin 2θ)⟩| of the cell elongation axes θ (≈ ⟨ε⟩/√N when isotropic)",
     "elong_axis_deg": "direction of the mean elongation, atan2(dy, dx) in degrees in [0, 180) (pixel x = column, y = row)",
@@ -96,7 +99,7 @@ OBSERVABLES: dict[str, str] = {
 OBSERVABLES = {k: OBSERVABLES[k] for k in (
     "n_cells", "mean_p", "var_p", "p6", "delta_cvt", "eq",
     *(f"pn_{k}" for k in range(3, 13)),
-    "mean_n", "mu2", "area_cv", "log_area_skew", "log_area_kurt", "elong_mean", "elong_order", "elong_axis_deg",
+    "mean_n", "mu2", "area_cv", "log_area_skew", "log_area_kurt", "log_area_moors", "elong_mean", "elong_order", "elong_axis_deg",
     "frac_4fold",
     *(f"p_q{q}" for q in _QP), *(f"dcvt_q{q}" for q in _QD),
     "p_nn_corr", "n_nn_corr", "aw_a", "eq_voronoi", "eq_curvature", "eq_steepness",
@@ -333,6 +336,19 @@ def elongation(inertia: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return eps, theta
 
 
+def moors_kurtosis(x: np.ndarray) -> float:
+    """Moors' octile kurtosis ``((O7 − O5) + (O3 − O1)) / (O6 − O2)`` of a sample (``O_k``: the
+    k-th octile): 1.233 for a normal sample, near 0 for two well separated equal modes, and
+    unmoved by a few outliers (a handful of mis-segmented cells), unlike the moment kurtosis.
+    NaN for fewer than 8 values or a sample without spread."""
+    x = np.asarray(x, dtype=float)
+    if x.size < 8:
+        return math.nan
+    o = np.quantile(x, [1 / 8, 2 / 8, 3 / 8, 5 / 8, 6 / 8, 7 / 8])
+    den = o[4] - o[1]
+    return float(((o[5] - o[3]) + (o[2] - o[0])) / den) if den > 1e-12 else math.nan
+
+
 def _size_and_elongation(cells: _Cells) -> dict:
     """The shape of the cell-size distribution (log areas) and the cells' elongation and its order."""
     u = cells.used
@@ -343,7 +359,8 @@ def _size_and_elongation(cells: _Cells) -> dict:
     kurt = float(np.mean(d ** 4) / s ** 4 - 3.0) if s > 1e-12 else 0.0
     eps, theta = elongation(cells.inertia[u])
     q = np.mean(eps * np.cos(2 * theta)), np.mean(eps * np.sin(2 * theta))
-    return {"log_area_skew": skew, "log_area_kurt": kurt, "elong_mean": float(eps.mean()),
+    return {"log_area_skew": skew, "log_area_kurt": kurt, "log_area_moors": moors_kurtosis(la),
+            "elong_mean": float(eps.mean()),
             "elong_order": float(np.hypot(*q)), "elong_axis_deg": float(np.degrees(np.mod(0.5 * np.arctan2(q[1], q[0]), np.pi)))}
 
 
