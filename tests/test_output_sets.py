@@ -155,6 +155,9 @@ def test_kill_during_commit_never_leaves_a_mixed_set(tmp_path, rendered):
     n_mixed_before, n_ok_after = 0, 0
     for k in range(4):
         p = _spawn(tmp_path, labels, out, pause=0.05, tag=f"w{k}")
+        deadline = time.monotonic() + 120
+        while not (out / "t.json").exists() and time.monotonic() < deadline:
+            time.sleep(0.02)  # a loaded machine may not have finished the first set in 0.3 s
         time.sleep(0.3 + 0.07 * k)  # somewhere inside a commit (each holds ~6 pauses of 50 ms)
         p.send_signal(signal.SIGKILL)
         p.wait()

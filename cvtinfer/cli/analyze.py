@@ -9,6 +9,8 @@ from typing import List, Optional
 
 import typer
 
+from cvtinfer.cli._common import fail
+
 __all__ = ["register", "expand_inputs"]
 
 #: File suffixes picked up when a folder is given.
@@ -130,149 +132,162 @@ def register(app: typer.Typer) -> None:
         as one set (never a mix of two runs). A file with a time axis is analysed frame by
         frame (time-lapse mode). Exit status 2 if any input failed (the others are still analysed).
         """
-        import sys
-
-        from rich.console import Console
-
-        from cvtinfer.batch import AnalyzeOptions, run_tasks
-        from cvtinfer.cli._common import fail
-        from cvtinfer.errors import CvtinferError
-
-        err = Console(stderr=True, highlight=False, soft_wrap=True)
-        # the batch table is made to fit 80 columns; piped output (logs, CliRunner) gets 80 for it,
-        # and wide lines for the single-image tables (whose reasons should not fold)
-        con = Console(highlight=False, width=None if sys.stdout.isatty() else 80)
-        wide = Console(highlight=False, soft_wrap=True, width=None if sys.stdout.isatty() else 160)
-        if kind not in ("auto", "raw", "labels", "skeleton", "network"):
-            fail(f"--kind must be one of auto, raw, labels, skeleton, network; got {kind!r}")
-        if project not in ("max", "mean", "none"):
-            fail(f"--project must be one of max, mean, none; got {project!r}")
-        if workers < 1:
-            fail(f"--workers must be at least 1, got {workers}")
-        if resume and out is None:
-            fail("--resume needs --out (the folder whose complete output sets are skipped)")
-        for name, value in (("--pixel-size", pixel_size), ("--cell-diameter", cell_diameter),
-                            ("--reference-area", reference_area)):
-            if value is not None and not (value > 0 and value != float("inf")):
-                fail(f"{name} must be a positive number, got {value}")
-        if axes is not None:
-            from cvtinfer.io.images import _user_axes
-
-            try:  # the letters only; the shape is checked per file
-                _user_axes(axes, (2,) * len(axes.strip()), "--axes")
-            except CvtinferError as exc:
-                fail(exc.message)
-        files = expand_inputs(inputs)
-        if not files:
-            fail(f"no image files in {', '.join(inputs)}")
-
-        lib = None
-        if not no_infer:
-            try:
-                from cvtinfer.inference.library import Library
-
-                lib = Library.load(library if library is not None else scene)
-                if callable(getattr(lib, "model", None)):
-                    # fit now (the model the images will use): a library that cannot be fitted is
-                    # one error, not one per image
-                    lib.model(condition_on_e=reference_area is not None)
-            except CvtinferError as exc:
-                where = library if library is not None else scene
-                fail(str(exc) if exc.path else f"library {where}: {exc}")
-            except (FileNotFoundError, PermissionError) as exc:
-                fail(f"{exc.filename}: {exc.strerror}")
+        from cvtinfer.batch import AnalyzeOptions
 
         opts = AnalyzeOptions(kind=kind, scene=scene, library=library, channel=channel, project=project, axes=axes,
                               pixel_size=pixel_size, cell_diameter=cell_diameter, reference_area=reference_area,
                               infer=not no_infer, plot=not no_plot, rois=rois, timelapse=timelapse)
-        if timelapse and len(files) > 1:  # one movie, one file per frame
-            tasks = [{"path": [os.fspath(f) for f in files], "stem": _common_stem(files), "out": out, "resume": resume}]
-            shown = [tasks[0]["stem"]]
-        else:
-            stems = _stems(files)
-            tasks = [{"path": os.fspath(f), "stem": s, "out": None if out is None else os.fspath(out),
-                      "resume": resume} for f, s in zip(files, stems)]
-            shown = stems  # unique, and the names of the outputs (the table shortens them)
-        if out is not None:
-            from cvtinfer.io.outputset import recover
+        _check_options(opts, workers=workers, resume=resume, out=out)
+        files = expand_inputs(inputs)
+        if not files:
+            fail(f"no image files in {', '.join(inputs)}")
+        lib = _library_for(opts) if opts.infer else None
+        tasks, shown = _tasks(files, opts, out=out, resume=resume)
+        _run_and_report(tasks, shown, opts, lib=lib, out=out, workers=workers, scheduler=scheduler)
 
-            fixed = recover(out)  # finish what a killed run left half-committed
-            if fixed["completed"]:
-                err.print(f"{out}: finished {len(fixed['completed'])} output set(s) a killed run left half-written",
-                          markup=False)
 
-        summaries: dict[int, dict] = {}
-        failures = 0
+def _check_options(opts, *, workers: int, resume: bool, out: Optional[Path]) -> None:
+    """Refuse bad option values in one line (exit 2) before any file is read."""
+    from cvtinfer.errors import CvtinferError
 
-        def report(s: dict) -> None:
-            nonlocal failures
-            if s["status"] == "failed":
-                failures += 1
-                err.print(f"error: {s['error']}", markup=False)
-            elif s["status"] == "skipped":
-                err.print(f"{s['path']}: skipped ({s['note']})", markup=False)
-            else:
-                msg = f"{s['path']}: kind {s['kind']}" + (f" ({s['kind_reason']})" if s.get("kind_reason") else "")
-                err.print(msg, markup=False)
-                if s.get("pixel_size_note") and (pixel_size is None):
-                    err.print(f"  pixel size: {s['pixel_size_note']}", markup=False)
+    if opts.kind not in ("auto", "raw", "labels", "skeleton", "network"):
+        fail(f"--kind must be one of auto, raw, labels, skeleton, network; got {opts.kind!r}")
+    if opts.project not in ("max", "mean", "none"):
+        fail(f"--project must be one of max, mean, none; got {opts.project!r}")
+    if workers < 1:
+        fail(f"--workers must be at least 1, got {workers}")
+    if resume and out is None:
+        fail("--resume needs --out (the folder whose complete output sets are skipped)")
+    for name, value in (("--pixel-size", opts.pixel_size), ("--cell-diameter", opts.cell_diameter),
+                        ("--reference-area", opts.reference_area)):
+        if value is not None and not (value > 0 and value != float("inf")):
+            fail(f"{name} must be a positive number, got {value}")
+    if opts.axes is not None:
+        from cvtinfer.io.images import _user_axes
 
-        def run_all() -> None:
-            from cvtinfer.batch import analyze_task
+        try:  # the letters only; the shape is checked per file
+            _user_axes(opts.axes, (2,) * len(opts.axes.strip()), "--axes")
+        except CvtinferError as exc:
+            fail(exc.message)
 
-            if len(tasks) == 1:
-                s = analyze_task(tasks[0], opts, library=lib, keep_result=True)
-                summaries[0] = s
-                report(s)
-                return
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-            by_stem = {t["stem"]: i for i, t in enumerate(tasks)}
-            with Progress(
-                TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                TimeRemainingColumn(), console=err, transient=True,
-            ) as bar:
-                task = bar.add_task(f"analysing ({workers if scheduler is None else 'dask'} worker"
-                                    f"{'s' if workers > 1 or scheduler else ''})", total=len(tasks))
-                for s in run_tasks(tasks, opts, workers=workers, scheduler=scheduler, library=lib):
-                    summaries[by_stem[s["stem"]]] = s
-                    report(s)
-                    bar.advance(task)
+def _library_for(opts):
+    """The library the images will use, with its model loaded: one that cannot be loaded or
+    fitted is one error (exit 2), not one per image."""
+    from cvtinfer.errors import CvtinferError
+    from cvtinfer.inference.library import Library
 
-        try:
-            run_all()
-        except KeyboardInterrupt:
-            done = sum(1 for s in summaries.values() if s["status"] != "failed")
-            err.print(f"interrupted after {done} of {len(tasks)} inputs"
-                      + ("; rerun the same command with --resume to skip the images already done" if out else ""),
+    where = opts.library if opts.library is not None else opts.scene
+    try:
+        lib = Library.load(where)
+        if callable(getattr(lib, "model", None)):
+            lib.model(condition_on_e=opts.reference_area is not None)
+        return lib
+    except CvtinferError as exc:
+        fail(str(exc) if exc.path else f"library {where}: {exc}")
+    except (FileNotFoundError, PermissionError) as exc:
+        fail(f"{exc.filename}: {exc.strerror}")
+
+
+def _tasks(files: List[Path], opts, *, out: Optional[Path], resume: bool) -> tuple[list[dict], list[str]]:
+    """One task per input (or one movie of frame files), and the names the tables show."""
+    if opts.timelapse and len(files) > 1:  # one movie, one file per frame
+        tasks = [{"path": [os.fspath(f) for f in files], "stem": _common_stem(files), "out": out, "resume": resume}]
+        return tasks, [tasks[0]["stem"]]
+    stems = _stems(files)
+    tasks = [{"path": os.fspath(f), "stem": s, "out": None if out is None else os.fspath(out), "resume": resume}
+             for f, s in zip(files, stems)]
+    return tasks, stems  # unique, and the names of the outputs (the table shortens them)
+
+
+def _run_and_report(tasks, shown, opts, *, lib, out, workers: int, scheduler) -> None:
+    """Run the tasks (with a progress bar for a batch), print each file's line and the tables,
+    and exit 2 if any input failed."""
+    import sys
+
+    from rich.console import Console
+
+    from cvtinfer.errors import CvtinferError
+
+    err = Console(stderr=True, highlight=False, soft_wrap=True)
+    # the batch table is made to fit 80 columns; piped output (logs, CliRunner) gets 80 for it,
+    # and wide lines for the single-image tables (whose reasons should not fold)
+    con = Console(highlight=False, width=None if sys.stdout.isatty() else 80)
+    wide = Console(highlight=False, soft_wrap=True, width=None if sys.stdout.isatty() else 160)
+    if out is not None:
+        from cvtinfer.io.outputset import recover
+
+        fixed = recover(out)  # finish what a killed run left half-committed
+        if fixed["completed"]:
+            err.print(f"{out}: finished {len(fixed['completed'])} output set(s) a killed run left half-written",
                       markup=False)
-            raise typer.Exit(130) from None
-        except CvtinferError as exc:  # the batch as a whole cannot run (e.g. no Dask scheduler)
-            fail(str(exc))
-
-        if len(tasks) == 1:
-            s = summaries[0]
-            if s["status"] == "failed":
-                raise typer.Exit(2)
-            if s["status"] == "ok":
-                if "result" in s and hasattr(s["result"], "observables"):
-                    _print_single(wide, s["result"], s["written"], s)
-                elif "result" in s and hasattr(s["result"], "frames"):
-                    _print_movie(con, s["result"], s["written"])
-                else:
-                    _print_summary(con, [(shown[0], s)])
-        else:
-            _print_summary(con, [(shown[i], summaries[i]) for i in range(len(tasks))])
-        n_ok = sum(1 for s in summaries.values() if s["status"] == "ok")
-        n_skip = sum(1 for s in summaries.values() if s["status"] == "skipped")
-        if out is None:
-            err.print("no --out given: nothing written", markup=False)
-        else:
-            extra = f", {n_skip} already done" if n_skip else ""
-            err.print(f"results in {out}/ ({n_ok} of {len(tasks)} inputs{extra})", markup=False)
-        if failures:
-            err.print(f"{failures} of {len(tasks)} inputs failed", markup=False)
+    summaries: dict[int, dict] = {}
+    try:
+        _run_all(tasks, opts, lib=lib, workers=workers, scheduler=scheduler, err=err, summaries=summaries)
+    except KeyboardInterrupt:
+        done = sum(1 for s in summaries.values() if s["status"] != "failed")
+        err.print(f"interrupted after {done} of {len(tasks)} inputs"
+                  + ("; rerun the same command with --resume to skip the images already done" if out else ""),
+                  markup=False)
+        raise typer.Exit(130) from None
+    except CvtinferError as exc:  # the batch as a whole cannot run (e.g. no Dask scheduler)
+        fail(str(exc))
+    failures = sum(1 for s in summaries.values() if s["status"] == "failed")
+    if len(tasks) == 1:
+        s = summaries[0]
+        if s["status"] == "failed":
             raise typer.Exit(2)
+        if s["status"] == "ok":
+            if "result" in s and hasattr(s["result"], "observables"):
+                _print_single(wide, s["result"], s["written"], s)
+            elif "result" in s and hasattr(s["result"], "frames"):
+                _print_movie(con, s["result"], s["written"])
+            else:
+                _print_summary(con, [(shown[0], s)])
+    else:
+        _print_summary(con, [(shown[i], summaries[i]) for i in range(len(tasks))])
+    n_ok = sum(1 for s in summaries.values() if s["status"] == "ok")
+    n_skip = sum(1 for s in summaries.values() if s["status"] == "skipped")
+    if out is None:
+        err.print("no --out given: nothing written", markup=False)
+    else:
+        extra = f", {n_skip} already done" if n_skip else ""
+        err.print(f"results in {out}/ ({n_ok} of {len(tasks)} inputs{extra})", markup=False)
+    if failures:
+        err.print(f"{failures} of {len(tasks)} inputs failed", markup=False)
+        raise typer.Exit(2)
+
+
+def _run_all(tasks, opts, *, lib, workers: int, scheduler, err, summaries: dict) -> None:
+    """Analyse every task, filling ``summaries`` (by task index) and printing one line per input."""
+    from cvtinfer.batch import analyze_task, run_tasks
+
+    def report(s: dict) -> None:
+        if s["status"] == "failed":
+            err.print(f"error: {s['error']}", markup=False)
+        elif s["status"] == "skipped":
+            err.print(f"{s['path']}: skipped ({s['note']})", markup=False)
+        else:
+            msg = f"{s['path']}: kind {s['kind']}" + (f" ({s['kind_reason']})" if s.get("kind_reason") else "")
+            err.print(msg, markup=False)
+            if s.get("pixel_size_note") and opts.pixel_size is None:
+                err.print(f"  pixel size: {s['pixel_size_note']}", markup=False)
+
+    if len(tasks) == 1:
+        summaries[0] = analyze_task(tasks[0], opts, library=lib, keep_result=True)
+        report(summaries[0])
+        return
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    by_stem = {t["stem"]: i for i, t in enumerate(tasks)}
+    with Progress(TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TimeRemainingColumn(), console=err, transient=True) as bar:
+        task = bar.add_task(f"analysing ({workers if scheduler is None else 'dask'} worker"
+                            f"{'s' if workers > 1 or scheduler else ''})", total=len(tasks))
+        for s in run_tasks(tasks, opts, workers=workers, scheduler=scheduler, library=lib):
+            summaries[by_stem[s["stem"]]] = s
+            report(s)
+            bar.advance(task)
 
 
 #: Width of the file column of the batch table (longer names are shortened in the middle).
