@@ -85,6 +85,8 @@ class Choice:
 
 #: Keys of a tissue's nuisance values and what they mean (``docs/library.md``).
 TISSUE_KEYS = {
+    "world": "'paper': the scene's own preparation and uniform cells (every other tissue key "
+             "ignored: no variability); 'varied': the other keys as drawn",
     "start": "initial network: 'honeycomb' or 'voronoi' (random)",
     "motility_v0": "self-propulsion speed of the preparation (replaces every active Motility's v0)",
     "prep_scale": "factor on the length of the preparation (every phase with active motility)",
@@ -95,7 +97,7 @@ TISSUE_KEYS = {
 #: Keys of a view's microscope values (keyword arguments of cvtinfer.front.render.render_network).
 VIEW_KEYS = ("cell_diameter_px", "blur_px", "junction_width_px", "snr", "illumination", "background",
              "intensity_cv", "noise", "junction_curvature", "junction_texture", "vertex_brightness", "cytoplasm",
-             "nuclei", "psf_anisotropy", "psf_angle_deg")
+             "nuclei", "psf_anisotropy", "psf_angle_deg", "field")
 
 
 @dataclass(frozen=True)
@@ -140,6 +142,9 @@ class NuisancePrior:
         out: dict[str, Any] = {}
         for k, dist in self.tissue.items():
             out[k] = dist.at(u.pop(0))
+        if out.get("world") == "paper":
+            # the idealised world of the paper: the scene's own start and preparation, no variability
+            out = {"world": "paper", **{k: 0.0 for k in ("sigma_area", "sigma_p0", "tension_sigma") if k in out}}
         out["views"] = [{k: dist.at(u.pop(0)) for k, dist in self.view.items()} for _ in range(self.n_views)]
         return out
 
@@ -158,6 +163,9 @@ class NuisancePrior:
 #: world, with room on both sides.
 DEFAULT_PRIOR = NuisancePrior(
     tissue={
+        # a third of the tissues in the paper's idealised world, so that tissues close to it are
+        # read as well as a library of that world alone reads them
+        "world": Choice(("paper", "varied"), (1, 2)),
         "start": Choice(("honeycomb", "voronoi")),
         "motility_v0": Uniform(0.2, 1.0),
         "prep_scale": LogUniform(0.5, 2.0),
@@ -181,6 +189,9 @@ DEFAULT_PRIOR = NuisancePrior(
         "nuclei": Uniform(0.0, 0.1),
         "psf_anisotropy": Uniform(0.0, 0.4),
         "psf_angle_deg": Uniform(0.0, 180.0),
+        # fraction of the 256-cell box in the field of view: 50-256 cells, as in real fields (ForSys
+        # 48 cells, EpiTools 94, MDCK 100-160; larger fields only measure better)
+        "field": LogUniform(0.2, 1.0),
     },
     n_views=2,
 )
