@@ -7,11 +7,18 @@ Everything here trusts its inputs; :mod:`sim.engine.run` validates and wraps. Co
 * ``vc`` (V, 3) int64, the three cells meeting at every vertex (vertices are always 3-fold);
 * ``box`` (3,) float64, the periodic box ``[Lx, Ly, xy]`` of :mod:`sim.box` (lattice vectors
   ``(Lx, 0)`` and ``(xy, Ly)``); differences use the minimum image;
-* ``a0``, ``P0`` (C,) float64, every cell's target area and target perimeter.
+* ``a0``, ``P0`` (C,) float64, every cell's target area and target perimeter;
+* ``ea``, ``eb``, ``hc``, ``ch``: the half-edge tables of :mod:`sim.engine.halfedges` (every edge
+  once, the cell on the left of each half-edge, the half-edge of each slot of each cell).
 
 A running simulation is one :class:`State` record of arrays and one :class:`Core` record of
 constants; the step loop of each phase is generated from its effects by :mod:`sim.engine.compose`
-and calls :func:`core_step` (forces, T1s, repair, checks) and :func:`integrate` from here.
+and calls :func:`core_step` (forces, T1s, repair, checks) and :func:`integrate` from here. A step's
+geometry and forces come from :func:`geometry` (edge-wise, :mod:`sim.engine.halfedges`);
+:func:`geometry_forces` computes the same cell by cell and is kept as the independent reference
+(and for :mod:`sim.mechanics`). Topology changes only in :func:`t1_edge`, which keeps the
+half-edge tables in step with the loops. :func:`t1`, :func:`t1_pass` and :func:`repair_loop` are
+plain-array entry points for :mod:`sim.mechanics`.
 
 Status codes returned by the step loops (``info = [status, step, cell]``):
 
@@ -27,6 +34,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..jit import njit
+from . import halfedges as H
 
 OK = 0
 NONFINITE = 1
@@ -64,6 +72,18 @@ class State(NamedTuple):
     flags: np.ndarray     # (C,) uint8 check flags (see geometry_forces)
     counters: np.ndarray  # (N_COUNTERS,) int64 event counts
     info: np.ndarray      # (3,) int64 status, step, cell
+    # half-edge tables (topology, kept in step with cv by t1; see sim.engine.halfedges)
+    ea: np.ndarray        # (E,) tail of every edge
+    eb: np.ndarray        # (E,) head of every edge
+    hc: np.ndarray        # (2E,) cell on the left of every half-edge
+    ch: np.ndarray        # (C, MAXN) half-edge of every slot of every cell
+    # work arrays of the current step
+    hx: np.ndarray        # (2E,) half-edge vectors, x
+    hy: np.ndarray        # (2E,) half-edge vectors, y
+    hl: np.ndarray        # (2E,) half-edge lengths
+    ca: np.ndarray        # (C,) ka (A - a0)
+    cp: np.ndarray        # (C,) 2 kp (P - P0)
+    loop: np.ndarray      # (2, MAXN + 1) one cell's loop, unwrapped (crossing tests)
 
 
 class Core(NamedTuple):
@@ -159,9 +179,10 @@ def _wrap2(x, y, Lx, Ly, xy):
 
 @njit(cache=True)
 def geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags, thr):
-    """Areas, perimeters, forces F = -grad E and the energy; flag cells for the checks.
+    """Areas, perimeters, forces F = -grad E and the energy, cell by cell; flag cells for the checks.
 
-    ``a0`` and ``P0`` are (C,) arrays of every cell's target area and perimeter.
+    The reference for :func:`geometry` (which the step uses): each edge is computed from both of
+    its cells here. ``a0`` and ``P0`` are (C,) arrays of every cell's target area and perimeter.
 
     ``flags[c]`` bit 0 is set when cell c is not strictly convex with winding one (it then
     needs the full self-intersection test), bit 1 when it has an edge shorter than ``thr``
@@ -251,33 +272,6 @@ def geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim, flags,
 
 
 @njit(cache=True)
-def t1_flagged(pos, cv, cn, vc, box, thr, new_len, counters, flags):
-    """T1 on every edge shorter than ``thr`` in the cells whose flag bit 1 (short edge) is set;
-    each edge is visited once (in the cell where the smaller vertex index comes first)."""
-    Lx = box[0]
-    Ly = box[1]
-    xy = box[2]
-    C = cn.shape[0]
-    thr2 = thr * thr
-    for c in range(C):
-        if (flags[c] & 2) == 0:
-            continue
-        k = 0
-        while k < cn[c]:
-            n = cn[c]
-            a = cv[c, k]
-            b = cv[c, k + 1] if k + 1 < n else cv[c, 0]
-            if a < b:
-                ex, ey = _mi2(pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], Lx, Ly, xy)
-                if ex * ex + ey * ey < thr2:
-                    if t1(a, b, c, pos, cv, cn, vc, box, new_len):
-                        counters[C_T1] += 1
-                        continue  # the edge leaving a has changed: look at it again
-                    counters[C_T1_REFUSED] += 1
-            k += 1
-
-
-@njit(cache=True)
 def energy_only(pos, cv, cn, box, ka, kp, a0, P0):
     """Total energy with (C,) targets ``a0``, ``P0`` (used by tests for finite differences)."""
     Lx = box[0]
@@ -314,25 +308,23 @@ def _find(row, n, v):
 
 
 @njit(cache=True)
-def _remove_at(cv, cn, c, k):
-    n = cn[c]
+def _shift_out(rows, c, n, k):
+    """Remove entry k of the n used entries of ``rows[c]`` (later ones move down)."""
     for m in range(k, n - 1):
-        cv[c, m] = cv[c, m + 1]
-    cv[c, n - 1] = -1
-    cn[c] = n - 1
+        rows[c, m] = rows[c, m + 1]
+    rows[c, n - 1] = -1
 
 
 @njit(cache=True)
-def _insert_at(cv, cn, c, k, v):
-    n = cn[c]
+def _shift_in(rows, c, n, k, v):
+    """Insert v at entry k of the n used entries of ``rows[c]`` (later ones move up)."""
     for m in range(n, k, -1):
-        cv[c, m] = cv[c, m - 1]
-    cv[c, k] = v
-    cn[c] = n + 1
+        rows[c, m] = rows[c, m - 1]
+    rows[c, k] = v
 
 
 @njit(cache=True)
-def t1(i, j, A, pos, cv, cn, vc, box, new_len):
+def t1_edge(s, i, j, A, new_len):
     """T1 transition on the edge i -> j of cell A (i followed by j in A's loop).
 
     Before: cells A (… p, i, j, q …), B (… r, j, i, s …), C at i only, D at j only.
@@ -340,7 +332,16 @@ def t1(i, j, A, pos, cv, cn, vc, box, new_len):
     edge i–j, of length ``new_len``, is centred on the old midpoint and points from B's side
     (j) to A's side (i). Refused (returns False, nothing changed) when A or B has only three
     sides, C or D would overflow the row capacity, or the neighbourhood is degenerate.
+
+    The half-edge tables follow: edge i–j now has D on the left of i -> j and C on the left of
+    j -> i; edge j–q becomes i–q and edge i–s becomes j–s (same ids, same cells); A and B lose the
+    slot of i–j, C and D gain one.
     """
+    pos = s.pos
+    cv = s.cv
+    cn = s.cn
+    vc = s.vc
+    box = s.box
     Lx = box[0]
     Ly = box[1]
     xy = box[2]
@@ -378,7 +379,7 @@ def t1(i, j, A, pos, cv, cn, vc, box, new_len):
     if jb < 0 or cv[B, ib] != i:
         return False
     r = cv[B, jb - 1 if jb > 0 else nB - 1]
-    s = cv[B, ib + 1 if ib + 1 < nB else 0]
+    s_ = cv[B, ib + 1 if ib + 1 < nB else 0]
     ic = _find(cv[C], cn[C], i)
     jd = _find(cv[D], cn[D], j)
     if ic < 0 or jd < 0:
@@ -390,7 +391,7 @@ def t1(i, j, A, pos, cv, cn, vc, box, new_len):
     dpx, dpy = _mi2(pos[p, 0] - mx, pos[p, 1] - my, Lx, Ly, xy)
     dqx, dqy = _mi2(pos[q, 0] - mx, pos[q, 1] - my, Lx, Ly, xy)
     drx, dry = _mi2(pos[r, 0] - mx, pos[r, 1] - my, Lx, Ly, xy)
-    dsx, dsy = _mi2(pos[s, 0] - mx, pos[s, 1] - my, Lx, Ly, xy)
+    dsx, dsy = _mi2(pos[s_, 0] - mx, pos[s_, 1] - my, Lx, Ly, xy)
     ax = 0.5 * (dpx + dqx)
     ay = 0.5 * (dpy + dqy)
     bx = 0.5 * (drx + dsx)
@@ -412,12 +413,39 @@ def t1(i, j, A, pos, cv, cn, vc, box, new_len):
     h = 0.5 * new_len
     pos[i, 0], pos[i, 1] = _wrap2(mx + h * nx, my + h * ny, Lx, Ly, xy)
     pos[j, 0], pos[j, 1] = _wrap2(mx - h * nx, my - h * ny, Lx, Ly, xy)
-    # topology
-    _remove_at(cv, cn, A, ja)
-    _remove_at(cv, cn, B, ib)
-    _insert_at(cv, cn, C, ic, j)  # j before i in C
-    jd = _find(cv[D], cn[D], j)
-    _insert_at(cv, cn, D, jd, i)  # i before j in D
+    # half-edge tables (before the loops change: slot indices refer to the old rows)
+    ch = s.ch
+    E = s.ea.shape[0]
+    h_ij = ch[A, ia]       # i -> j, A on its left
+    h_jq = ch[A, ja]       # j -> q: becomes i -> q
+    h_is = ch[B, ib]       # i -> s: becomes j -> s
+    e = h_jq - E if h_jq >= E else h_jq
+    if s.ea[e] == j:
+        s.ea[e] = i
+    else:
+        s.eb[e] = i
+    e = h_is - E if h_is >= E else h_is
+    if s.ea[e] == i:
+        s.ea[e] = j
+    else:
+        s.eb[e] = j
+    s.hc[h_ij] = D
+    s.hc[h_ij - E if h_ij >= E else h_ij + E] = C
+    ch[A, ia] = h_jq       # A: the slot into j is dropped, i -> q takes j -> q's half-edge
+    _shift_out(ch, A, nA, ja)
+    ch[B, jb] = h_is       # B: likewise, j -> s takes i -> s's half-edge
+    _shift_out(ch, B, nB, ib)
+    _shift_in(ch, C, cn[C], ic, h_ij - E if h_ij >= E else h_ij + E)  # C gains j -> i
+    _shift_in(ch, D, cn[D], jd, h_ij)                                   # D gains i -> j
+    # loops
+    _shift_out(cv, A, nA, ja)
+    cn[A] = nA - 1
+    _shift_out(cv, B, nB, ib)
+    cn[B] = nB - 1
+    _shift_in(cv, C, cn[C], ic, j)  # j before i in C
+    cn[C] += 1
+    _shift_in(cv, D, cn[D], jd, i)  # i before j in D
+    cn[D] += 1
     for m in range(3):
         if vc[i, m] == B:
             vc[i, m] = D
@@ -427,10 +455,43 @@ def t1(i, j, A, pos, cv, cn, vc, box, new_len):
 
 
 @njit(cache=True)
-def t1_pass(pos, cv, cn, vc, box, thr, new_len, counters):
-    """T1 on every edge shorter than ``thr``; each edge is visited once (in the cell where the
-    smaller vertex index comes first). :func:`t1_flagged` with every cell flagged."""
-    t1_flagged(pos, cv, cn, vc, box, thr, new_len, counters, np.full(cn.shape[0], 2, dtype=np.uint8))
+def t1_flagged(s, thr, new_len):
+    """T1 on every edge shorter than ``thr`` in the cells whose flag bit 1 (short edge) is set;
+    each edge is visited once (in the cell where the smaller vertex index comes first)."""
+    pos = s.pos
+    cv = s.cv
+    cn = s.cn
+    box = s.box
+    flags = s.flags
+    counters = s.counters
+    Lx = box[0]
+    Ly = box[1]
+    xy = box[2]
+    C = cn.shape[0]
+    thr2 = thr * thr
+    for c in range(C):
+        if (flags[c] & 2) == 0:
+            continue
+        k = 0
+        while k < cn[c]:
+            n = cn[c]
+            a = cv[c, k]
+            b = cv[c, k + 1] if k + 1 < n else cv[c, 0]
+            if a < b:
+                ex, ey = _mi2(pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], Lx, Ly, xy)
+                if ex * ex + ey * ey < thr2:
+                    if t1_edge(s, a, b, c, new_len):
+                        counters[C_T1] += 1
+                        continue  # the edge leaving a has changed: look at it again
+                    counters[C_T1_REFUSED] += 1
+            k += 1
+
+
+@njit(cache=True)
+def t1_all(s, thr, new_len):
+    """T1 on every edge shorter than ``thr``: :func:`t1_flagged` with every cell flagged."""
+    s.flags[:] = 2
+    t1_flagged(s, thr, new_len)
 
 
 @njit(cache=True)
@@ -448,6 +509,28 @@ def find_crossing(c, pos, cv, cn, box, X, Y):
         dx, dy = _mi2(pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], Lx, Ly, xy)
         X[k + 1] = X[k] + dx
         Y[k + 1] = Y[k] + dy
+    return _crossing_pair(n, X, Y)
+
+
+@njit(cache=True)
+def crossing_from_halfedges(c, s):
+    """:func:`find_crossing` from the half-edge vectors of the current geometry (``s.hx``,
+    ``s.hy``: valid until a vertex moves)."""
+    n = s.cn[c]
+    X = s.loop[0]
+    Y = s.loop[1]
+    X[0] = 0.0
+    Y[0] = 0.0
+    for k in range(n - 1):
+        h = s.ch[c, k]
+        X[k + 1] = X[k] + s.hx[h]
+        Y[k + 1] = Y[k] + s.hy[h]
+    return _crossing_pair(n, X, Y)
+
+
+@njit(cache=True)
+def _crossing_pair(n, X, Y):
+    """First pair of non-adjacent crossing edges of the closed loop ``(X[:n], Y[:n])``."""
     for k1 in range(n):
         a1x = X[k1]
         a1y = Y[k1]
@@ -517,8 +600,9 @@ def _best_orientation(i, j, pos, cv, cn, vc, box, X, Y):
 
 
 @njit(cache=True)
-def repair_cell(c, pos, cv, cn, vc, box, new_len, X, Y, counters, max_attempts):
+def repair_cell(s, c, new_len, X, Y, max_attempts):
     """Untangle a self-intersecting cell by forced T1s. Returns True when c is simple after."""
+    pos, cv, cn, vc, box, counters = s.pos, s.cv, s.cn, s.vc, s.box, s.counters
     Lx = box[0]
     Ly = box[1]
     xy = box[2]
@@ -552,14 +636,14 @@ def repair_cell(c, pos, cv, cn, vc, box, new_len, X, Y, counters, max_attempts):
         if best >= 0:
             a = cv[c, best]
             b = cv[c, (best + 1) % n]
-            done = t1(a, b, c, pos, cv, cn, vc, box, new_len)
+            done = t1_edge(s, a, b, c, new_len)
         if not done:
             # try every edge of the chain, shortest first failed: any that is allowed
             for m in range(count):
                 e = (first + m) % n
                 a = cv[c, e]
                 b = cv[c, (e + 1) % n]
-                if t1(a, b, c, pos, cv, cn, vc, box, new_len):
+                if t1_edge(s, a, b, c, new_len):
                     done = True
                     break
         if not done and best >= 0:
@@ -598,13 +682,14 @@ def cell_area(c, pos, cv, cn, box):
 
 
 @njit(cache=True)
-def repair_inverted(c, pos, cv, cn, vc, box, new_len, X, Y, counters):
+def repair_inverted(s, c, new_len, X, Y):
     """Un-invert a simple cell of non-positive area.
 
     A cell with more than three sides gets a forced T1 on its shortest allowed edge; a
     triangle (or a cell none of whose edges may flip) is redrawn as a small regular
     counter-clockwise polygon of circumradius ``new_len`` about its vertex centroid, keeping
     its vertex order."""
+    pos, cv, cn, vc, box, counters = s.pos, s.cv, s.cn, s.vc, s.box, s.counters
     Lx = box[0]
     Ly = box[1]
     xy = box[2]
@@ -627,7 +712,7 @@ def repair_inverted(c, pos, cv, cn, vc, box, new_len, X, Y, counters):
             tried[best] = 1
             a = cv[c, best]
             b = cv[c, (best + 1) % n]
-            if t1(a, b, c, pos, cv, cn, vc, box, new_len):
+            if t1_edge(s, a, b, c, new_len):
                 _best_orientation(a, b, pos, cv, cn, vc, box, X, Y)
                 counters[C_REPAIR] += 1
                 return True
@@ -659,31 +744,36 @@ def repair_inverted(c, pos, cv, cn, vc, box, new_len, X, Y, counters):
 
 
 @njit(cache=True)
-def check_and_repair(pos, cv, cn, vc, box, area, flags, new_len, counters, info, max_repairs):
+def check_and_repair(s, new_len, max_repairs):
     """Find self-intersecting or inverted cells among the flagged ones and repair them.
 
-    Returns the number of repairs made (>= 0) or -1 on failure (``info`` set). With
+    Returns the number of repairs made (>= 0) or -1 on failure (``s.info`` set). With
     ``max_repairs < 0`` nothing is checked or repaired (diagnostic runs only)."""
     if max_repairs < 0:
         return 0
+    pos, cv, cn, box, flags, counters, info = s.pos, s.cv, s.cn, s.box, s.flags, s.counters, s.info
     C = cn.shape[0]
-    maxn = cv.shape[1]
-    X = np.empty(maxn + 1)
-    Y = np.empty(maxn + 1)
+    X = s.loop[0]
+    Y = s.loop[1]
     before = counters[C_REPAIR]
     for c in range(C):
         if (flags[c] & 1) == 0:
             continue
+        # until the first repair moves a vertex, the step's half-edges and areas are current
+        fresh = counters[C_REPAIR] == before
         k1 = -1
         if cn[c] > 3:
-            k1, k2 = find_crossing(c, pos, cv, cn, box, X, Y)
+            if fresh:
+                k1, k2 = crossing_from_halfedges(c, s)
+            else:
+                k1, k2 = find_crossing(c, pos, cv, cn, box, X, Y)
             if k1 >= 0:
-                if not repair_cell(c, pos, cv, cn, vc, box, new_len, X, Y, counters, 8):
+                if not repair_cell(s, c, new_len, X, Y, 8):
                     info[0] = UNREPAIRABLE
                     info[2] = c
                     return -1
-        if k1 < 0 and cell_area(c, pos, cv, cn, box) <= 0.0:
-            repair_inverted(c, pos, cv, cn, vc, box, new_len, X, Y, counters)
+        if k1 < 0 and (s.area[c] if fresh else cell_area(c, pos, cv, cn, box)) <= 0.0:
+            repair_inverted(s, c, new_len, X, Y)
         if counters[C_REPAIR] - before > max_repairs:
             info[0] = TOO_MANY_REPAIRS
             info[2] = c
@@ -710,18 +800,18 @@ def _third_neighbour(v, prev, nxt, cv, cn, vc):
 
 
 @njit(cache=True)
-def repair_loop(pos, cv, cn, vc, box, force, area, perim, flags, ka, kp, a0, P0,
-                t1_thr, t1_len, counters, info, max_repairs, energy):
+def repair(s, c, energy):
     """Repair until no cell is bad: local T1s / swaps first; if that does not settle within
     a few rounds (or a cell cannot be untangled that way), Tutte untangling of the bad
-    patches, with growing patches. Returns the energy of the final geometry."""
+    patches, with growing patches. Returns the energy of the final geometry (``energy``, that
+    of the current one, when nothing needed repair)."""
     counted = False
     it = 0
     tutte_round = 0
+    info = s.info
     while True:
         if it < 8:
-            nrep = check_and_repair(pos, cv, cn, vc, box, area, flags, t1_len, counters, info,
-                                    max_repairs)
+            nrep = check_and_repair(s, c.t1_length, c.max_repairs)
             if nrep < 0:
                 if info[0] != UNREPAIRABLE:
                     return energy
@@ -735,26 +825,25 @@ def repair_loop(pos, cv, cn, vc, box, force, area, perim, flags, ka, kp, a0, P0,
         else:
             if tutte_round >= 6:
                 # give up: report the first bad cell
-                maxn = cv.shape[1]
+                maxn = s.cv.shape[1]
                 X = np.empty(maxn + 1)
                 Y = np.empty(maxn + 1)
-                for c in range(cn.shape[0]):
-                    if _cell_bad(c, pos, cv, cn, box, X, Y):
-                        info[0] = (UNREPAIRABLE if cell_area(c, pos, cv, cn, box) > 0.0
+                for cell in range(s.cn.shape[0]):
+                    if _cell_bad(cell, s.pos, s.cv, s.cn, s.box, X, Y):
+                        info[0] = (UNREPAIRABLE if cell_area(cell, s.pos, s.cv, s.cn, s.box) > 0.0
                                    else INVERTED)
-                        info[2] = c
+                        info[2] = cell
                         return energy
                 return energy
-            nbad = untangle(pos, cv, cn, vc, box, counters, 1 + tutte_round, 20 + 20 * tutte_round)
+            nbad = untangle(s.pos, s.cv, s.cn, s.vc, s.box, s.counters, 1 + tutte_round, 20 + 20 * tutte_round)
             tutte_round += 1
             if nbad == 0:
                 return energy
             it = 0  # local repairs again on the untangled patch
         if not counted:
-            counters[C_REPAIR_STEPS] += 1
+            s.counters[C_REPAIR_STEPS] += 1
             counted = True
-        energy, nshort = geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, force, area, perim,
-                                         flags, t1_thr)
+        energy, nshort, nflag = geometry(s, c.ka, c.kp, c.t1_threshold)
 
 
 @njit(cache=True)
@@ -832,6 +921,23 @@ def untangle(pos, cv, cn, vc, box, counters, rings, sweeps):
 
 
 @njit(cache=True)
+def geometry(s, ka, kp, thr):
+    """Half-edge vectors and lengths, areas, perimeters, forces and the energy of the current
+    positions (:mod:`sim.engine.halfedges`); flags as :func:`geometry_forces` sets them.
+
+    Returns ``(energy, number of edges shorter than thr, number of cells flagged for the
+    crossing test)``.
+    """
+    nshort = H.edge_geometry(s.pos, s.ea, s.eb, s.box, s.hx, s.hy, s.hl, thr)
+    energy, nflag = H.cell_geometry(s.cn, s.ch, s.a0, s.P0, ka, kp, s.hx, s.hy, s.hl, s.area, s.perim,
+                                    s.flags, s.ca, s.cp)
+    if nshort > 0:
+        H.mark_short(s.hc, s.hl, thr, s.flags)
+    H.edge_forces(s.ea, s.eb, s.hc, s.hx, s.hy, s.hl, s.ca, s.cp, s.force)
+    return energy, nshort, nflag
+
+
+@njit(cache=True)
 def core_step(t, s, c):
     """One step's work before integration: forces, T1s, crossing repair, sanity checks.
 
@@ -839,19 +945,27 @@ def core_step(t, s, c):
     ``s.info`` holds the status code, the step ``t`` and the cell (see the module docstring).
     """
     # 1. geometry and forces; flags mark T1 candidates and cells needing the crossing test
-    energy, nshort = geometry_forces(s.pos, s.cv, s.cn, s.box, c.ka, c.kp, s.a0, s.P0, s.force, s.area,
-                                     s.perim, s.flags, c.t1_threshold)
+    energy, nshort, nflag = geometry(s, c.ka, c.kp, c.t1_threshold)
     # 2. T1 transitions on edges shorter than the threshold (then recompute)
     if nshort > 0:
         before = s.counters[C_T1]
-        t1_flagged(s.pos, s.cv, s.cn, s.vc, s.box, c.t1_threshold, c.t1_length, s.counters, s.flags)
+        t1_flagged(s, c.t1_threshold, c.t1_length)
         if s.counters[C_T1] != before:
-            energy, nshort = geometry_forces(s.pos, s.cv, s.cn, s.box, c.ka, c.kp, s.a0, s.P0, s.force,
-                                             s.area, s.perim, s.flags, c.t1_threshold)
-    # 3. crossings: repair, then recompute (repairs are rare)
-    energy = repair_loop(s.pos, s.cv, s.cn, s.vc, s.box, s.force, s.area, s.perim, s.flags, c.ka, c.kp,
-                         s.a0, s.P0, c.t1_threshold, c.t1_length, s.counters, s.info, c.max_repairs, energy)
+            energy, nshort, nflag = geometry(s, c.ka, c.kp, c.t1_threshold)
     info = s.info
+    if nflag == 0:
+        # every cell convex, wound once, of positive area: nothing to repair or to report but
+        # a non-finite or runaway energy
+        if not np.isfinite(energy):
+            info[0] = NONFINITE
+            info[1] = t
+        elif energy > c.e_limit:
+            info[0] = ENERGY_BLOWUP
+            info[1] = t
+        return energy
+    # 3. crossings: repair, then recompute (repairs are rare)
+    repairs = s.counters[C_REPAIR]
+    energy = repair(s, c, energy)
     if info[0] != 0:
         info[1] = t
         return energy
@@ -864,8 +978,8 @@ def core_step(t, s, c):
         info[0] = ENERGY_BLOWUP
         info[1] = t
         return energy
-    if c.max_repairs < 0:
-        return energy
+    if c.max_repairs < 0 or s.counters[C_REPAIR] == repairs:
+        return energy  # no repair: every inverted cell would have been flagged and repaired
     area = s.area
     for cell in range(s.cn.shape[0]):
         if area[cell] <= 0.0:
@@ -926,11 +1040,9 @@ def rotate_unit(cx, cy, a):
 @njit(cache=True)
 def finalize(s, c):
     """Final T1 pass and crossing repair on the state that will be returned; energy out."""
-    t1_pass(s.pos, s.cv, s.cn, s.vc, s.box, c.t1_threshold, c.t1_length, s.counters)
-    energy, nshort = geometry_forces(s.pos, s.cv, s.cn, s.box, c.ka, c.kp, s.a0, s.P0, s.force, s.area,
-                                     s.perim, s.flags, c.t1_threshold)
-    energy = repair_loop(s.pos, s.cv, s.cn, s.vc, s.box, s.force, s.area, s.perim, s.flags, c.ka, c.kp,
-                         s.a0, s.P0, c.t1_threshold, c.t1_length, s.counters, s.info, c.max_repairs, energy)
+    t1_all(s, c.t1_threshold, c.t1_length)
+    energy, nshort, nflag = geometry(s, c.ka, c.kp, c.t1_threshold)
+    energy = repair(s, c, energy)
     info = s.info
     if info[0] == 0:
         if not np.isfinite(energy):
@@ -957,3 +1069,44 @@ def count_self_intersecting(pos, cv, cn, box):
         if k1 >= 0:
             bad += 1
     return bad
+
+
+# ------------------------------------------------------------------ records and plain-array entry points
+def make_state(pos, cv, cn, vc, box, a0, P0, counters=None, info=None, *, force=None, area=None, perim=None,
+               flags=None) -> State:
+    """The kernels' :class:`State` over these arrays (shared, not copied), with the half-edge
+    tables built from ``cv``/``cn`` and fresh work arrays (or the given ones)."""
+    C, V = len(cn), len(pos)
+    ea, eb, hc, ch = H.tables(cv, cn, V)
+    E = len(ea)
+    return State(pos=pos, cv=cv, cn=cn, vc=vc, box=box, box_ref=box.copy(), a0=a0, P0=P0,
+                 force=np.zeros((V, 2)) if force is None else force,
+                 area=np.zeros(C) if area is None else area, perim=np.zeros(C) if perim is None else perim,
+                 flags=np.zeros(C, dtype=np.uint8) if flags is None else flags,
+                 counters=np.zeros(N_COUNTERS, dtype=np.int64) if counters is None else counters,
+                 info=np.zeros(3, dtype=np.int64) if info is None else info,
+                 ea=ea, eb=eb, hc=hc, ch=ch, hx=np.zeros(2 * E), hy=np.zeros(2 * E), hl=np.zeros(2 * E),
+                 ca=np.zeros(C), cp=np.zeros(C), loop=np.zeros((2, cv.shape[1] + 1)))
+
+
+def t1(i, j, A, pos, cv, cn, vc, box, new_len) -> bool:
+    """:func:`t1_edge` on plain arrays (edited in place), for :mod:`sim.mechanics`."""
+    C = len(cn)
+    s = make_state(pos, cv, cn, vc, box, np.ones(C), np.ones(C))
+    return bool(t1_edge(s, int(i), int(j), int(A), float(new_len)))
+
+
+def t1_pass(pos, cv, cn, vc, box, thr, new_len, counters) -> None:
+    """:func:`t1_all` on plain arrays (edited in place), for :mod:`sim.mechanics`."""
+    C = len(cn)
+    t1_all(make_state(pos, cv, cn, vc, box, np.ones(C), np.ones(C), counters), float(thr), float(new_len))
+
+
+def repair_loop(pos, cv, cn, vc, box, force, area, perim, flags, ka, kp, a0, P0, t1_thr, t1_len, counters, info,
+                max_repairs, energy) -> float:
+    """:func:`repair` on plain arrays (edited in place), for :mod:`sim.mechanics`; ``flags`` as
+    :func:`geometry_forces` left them (bit 0: check the cell)."""
+    s = make_state(pos, cv, cn, vc, box, a0, P0, counters, info, force=force, area=area, perim=perim, flags=flags)
+    core = Core(dt=0.0, zeta=1.0, ka=float(ka), kp=float(kp), t1_threshold=float(t1_thr), t1_length=float(t1_len),
+                max_disp=np.inf, e_limit=np.inf, max_repairs=int(max_repairs))
+    return float(repair(s, core, float(energy)))

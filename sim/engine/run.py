@@ -71,10 +71,7 @@ class Arrays:
 
     def kernel_state(self, a0: np.ndarray, P0: np.ndarray) -> K.State:
         """The kernels' record over these arrays (shared, not copied) with work arrays."""
-        C, V = self.n_cells, len(self.pos)
-        return K.State(pos=self.pos, cv=self.cv, cn=self.cn, vc=self.vc, box=self.box, box_ref=self.box.copy(),
-                       a0=a0, P0=P0, force=np.zeros((V, 2)), area=np.zeros(C), perim=np.zeros(C),
-                       flags=np.zeros(C, dtype=np.uint8), counters=self.counters, info=self.info)
+        return K.make_state(self.pos, self.cv, self.cn, self.vc, self.box, a0, P0, self.counters, self.info)
 
     def tissue(self, meta) -> Tissue:
         offs = np.zeros(len(self.cn) + 1, dtype=np.int64)
