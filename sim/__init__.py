@@ -25,8 +25,9 @@ from .effects import (AreaPolydispersity, CyclicStretch, CyclicSurrogate, Motili
 from .errors import SceneError, SimulationError  # noqa: E402
 from .scene import Phase, Scene  # noqa: E402
 from .tissue import Tissue  # noqa: E402
-from ._simulate import simulate, trajectory  # noqa: E402
+from ._simulate import prepare, simulate, simulate_branches, trajectory  # noqa: E402
+from .engine.run import Checkpoint  # noqa: E402
 
-__all__ = ["simulate", "trajectory", "Scene", "Phase", "Tissue", "Box", "scenes", "effects", "SceneError",
+__all__ = ["simulate", "prepare", "simulate_branches", "trajectory", "Checkpoint", "Scene", "Phase", "Tissue", "Box", "scenes", "effects", "SceneError",
            "SimulationError", "mechanics", "Motility", "Noise", "StaticStretch", "CyclicStretch", "CyclicSurrogate",
            "Quench", "AreaPolydispersity", "ShapeDispersion", "TensionFluctuations", "__version__"]

@@ -1073,11 +1073,12 @@ def count_self_intersecting(pos, cv, cn, box):
 
 # ------------------------------------------------------------------ records and plain-array entry points
 def make_state(pos, cv, cn, vc, box, a0, P0, counters=None, info=None, *, force=None, area=None, perim=None,
-               flags=None) -> State:
+               flags=None, tables=None) -> State:
     """The kernels' :class:`State` over these arrays (shared, not copied), with the half-edge
-    tables built from ``cv``/``cn`` and fresh work arrays (or the given ones)."""
+    ``tables`` ``(ea, eb, hc, ch)`` (built from ``cv``/``cn`` when not given) and fresh work arrays
+    (or the given ones)."""
     C, V = len(cn), len(pos)
-    ea, eb, hc, ch = H.tables(cv, cn, V)
+    ea, eb, hc, ch = H.tables(cv, cn, V) if tables is None else tables
     E = len(ea)
     return State(pos=pos, cv=cv, cn=cn, vc=vc, box=box, box_ref=box.copy(), a0=a0, P0=P0,
                  force=np.zeros((V, 2)) if force is None else force,
@@ -1109,4 +1110,7 @@ def repair_loop(pos, cv, cn, vc, box, force, area, perim, flags, ka, kp, a0, P0,
     s = make_state(pos, cv, cn, vc, box, a0, P0, counters, info, force=force, area=area, perim=perim, flags=flags)
     core = Core(dt=0.0, zeta=1.0, ka=float(ka), kp=float(kp), t1_threshold=float(t1_thr), t1_length=float(t1_len),
                 max_disp=np.inf, e_limit=np.inf, max_repairs=int(max_repairs))
-    return float(repair(s, core, float(energy)))
+    wanted = flags.copy()
+    energy, nshort, nflag = geometry(s, core.ka, core.kp, core.t1_threshold)  # the half-edges repair reads
+    flags |= wanted
+    return float(repair(s, core, energy))
