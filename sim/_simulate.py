@@ -47,9 +47,6 @@ def _stopper(scene: Scene, stop: Callable[[Tissue], bool], every: int):
     if not scene.phases:
         raise ValueError("a scene without phases cannot be stopped early")
     before = scene.total_steps - scene.phases[-1].steps
-    if before % every:
-        raise ValueError(f"the final phase starts at step {before}, which is not a multiple of every={every}: "
-                         f"choose every dividing {before} so that stops fall on the phase's own steps")
     for eff in scene.phases[-1].effects:
         period = getattr(eff, "period_steps", None)
         if period and every % period:
@@ -57,13 +54,13 @@ def _stopper(scene: Scene, stop: Callable[[Tissue], bool], every: int):
                              f"must fall where the cycle ends (s = 1)")
 
     def on_frame(state, step: int, counts: dict) -> bool:
-        if step <= before:
-            return False
+        if step == before:
+            return False  # the final phase has not begun
         frame = state.tissue(_meta(scene, {**counts, "steps_run": step, "step": step, "phase_step": step - before},
                                    state.box))
         return bool(stop(frame))
 
-    return on_frame
+    return on_frame, before
 
 
 def simulate(scene: Scene, progress: Callable[[int, int, str], None] | None = None, *,
@@ -86,8 +83,8 @@ def simulate(scene: Scene, progress: Callable[[int, int, str], None] | None = No
         ``stop(tissue) -> bool``, asked every ``every`` steps of the final phase with the tissue
         so far (its ``meta`` has ``step``, the steps run, and ``phase_step``, those of the final
         phase); True ends the run there (e.g. when the observables have plateaued). ``every``
-        must divide the steps before the final phase and be a whole number of the periods of
-        its cyclic effects, so that a stop falls where a cycle ends (s = 1).
+        must be a whole number of the periods of the final phase's cyclic effects, so that a
+        stop falls where a cycle ends (s = 1).
     every : int, optional
         Steps between two questions to ``stop`` (required with ``stop``).
 
@@ -125,8 +122,8 @@ def simulate(scene: Scene, progress: Callable[[int, int, str], None] | None = No
 
     if stop is None and every is not None:
         raise ValueError("every is the interval of the stop criterion; give stop too")
-    on_frame = None if stop is None else _stopper(scene, stop, every)
-    state, summary = run(scene, progress, start=start, every=every or 0, on_frame=on_frame)
+    on_frame, origin = (None, 0) if stop is None else _stopper(scene, stop, every)
+    state, summary = run(scene, progress, start=start, every=every or 0, on_frame=on_frame, origin=origin)
     return state.tissue(_meta(scene, summary, state.box))
 
 

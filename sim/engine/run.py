@@ -337,12 +337,14 @@ class _Run:
         return {"n_t1": int(self.state.counters[K.C_T1]),
                 "n_crossing_repairs": int(self.state.counters[K.C_REPAIR])}
 
-    def phases(self, until: int, progress, every: int, on_frame) -> None:
-        """Run phases ``[next_phase, until)``; an ``on_frame`` that returns True stops the run."""
+    def phases(self, until: int, progress, every: int, on_frame, origin: int = 0) -> None:
+        """Run phases ``[next_phase, until)``, with frames at steps ``origin + k every``; an
+        ``on_frame`` that returns True stops the run."""
         scene, ctx, s = self.scene, self.ctx, self.s
         total = scene.total_steps
-        if every and on_frame is not None and self.done == 0 and self.next_phase == 0:
-            if on_frame(self.state, 0, self.counts()):
+        framed = bool(every) and on_frame is not None
+        if framed and self.done == origin and (origin > 0 or self.next_phase == 0):
+            if on_frame(self.state, self.done, self.counts()):
                 self.stopped = True
                 return
         while self.next_phase < until:
@@ -359,15 +361,15 @@ class _Run:
             t0 = 0
             while t0 < phase.steps:
                 n = min(CHUNK, phase.steps - t0)
-                if every:
-                    n = min(n, every - self.done % every)  # chunks end on frames (same steps either way)
+                if framed:  # chunks end on frames (the steps are the same either way)
+                    n = min(n, origin - self.done if self.done < origin else every - (self.done - origin) % every)
                 kernel(s, ctx.core, t0, n, self.rng, *records)
                 _check(self.state, scene, phase.name, phase.zeta)
                 t0 += n
                 self.done += n
                 if progress is not None:
                     progress(self.done, total, phase.name)
-                if every and on_frame is not None and self.done % every == 0:
+                if framed and self.done > origin and (self.done - origin) % every == 0:
                     if on_frame(self.state, self.done, self.counts()):
                         self.stopped = True
                         break
@@ -405,7 +407,7 @@ class _Run:
 
 def run(scene: Scene, progress: Callable[[int, int, str], None] | None = None, *,
         state: Arrays | None = None, repair: bool = True, every: int = 0,
-        on_frame: Callable[[Arrays, int, dict], bool | None] | None = None,
+        on_frame: Callable[[Arrays, int, dict], bool | None] | None = None, origin: int = 0,
         start: Checkpoint | None = None) -> tuple[Arrays, dict]:
     """Run every phase of ``scene``; returns the final arrays and summary numbers.
 
@@ -416,7 +418,8 @@ def run(scene: Scene, progress: Callable[[int, int, str], None] | None = None, *
     ``repair=False`` (diagnostics only, e.g. to count the crossings an unrepaired run
     accumulates) switches off crossing detection, repair and the inverted-cell check; such
     a state must not be written as a tissue. With ``every > 0``, ``on_frame(arrays, step, counts)``
-    is called at step 0 and after every ``every`` steps (the steps run exactly as without it);
+    is called at step ``origin`` (default 0) and after every ``every`` steps from there (the steps
+    run exactly as without it; ``step`` counts from the start of the run);
     when it returns True the run stops there: the rest of that phase and the later phases are
     skipped, the state is finalised as at the end, and the summary's ``steps_run`` says how far
     it went (``stopped_early`` True).
@@ -424,7 +427,9 @@ def run(scene: Scene, progress: Callable[[int, int, str], None] | None = None, *
     if state is not None and start is not None:
         raise ValueError("give a state or a checkpoint to start from, not both")
     r = _Run(scene, state=state, repair=repair, start=start)
-    r.phases(len(scene.phases), progress, every, on_frame)
+    if every and origin < r.done:
+        raise ValueError(f"frames from step {origin} cannot be had from a checkpoint at step {r.done}")
+    r.phases(len(scene.phases), progress, every, on_frame, origin)
     return r.finish()
 
 

@@ -121,8 +121,9 @@ def test_stop_intervals_must_fall_on_whole_cycles():
     scene = sim.scenes.cyclic(p0=4.4, e=0.2, seed=2, cycles=20, **SHORT)
     with pytest.raises(ValueError, match="periods"):
         sim.simulate(scene, stop=lambda f: True, every=125)
-    with pytest.raises(ValueError, match="not a multiple of every"):
-        sim.simulate(scene, stop=lambda f: True, every=300)
+    odd = scene.replace(phases=(scene.phases[0].replace(steps=337),) + scene.phases[1:])
+    got = sim.simulate(odd, stop=lambda f: f.meta["phase_step"] >= 150, every=150)  # frames count from the phase
+    assert got.meta["steps"] == 337 + 200 + 150
     with pytest.raises(ValueError, match="positive whole number"):
         sim.simulate(scene, stop=lambda f: True, every=0)
     with pytest.raises(ValueError, match="give stop too"):
