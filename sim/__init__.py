@@ -28,6 +28,7 @@ from .tissue import Tissue  # noqa: E402
 from ._simulate import prepare, simulate, simulate_branches, trajectory  # noqa: E402
 from .engine.run import Checkpoint  # noqa: E402
 
-__all__ = ["simulate", "prepare", "simulate_branches", "trajectory", "Checkpoint", "Scene", "Phase", "Tissue", "Box", "scenes", "effects", "SceneError",
-           "SimulationError", "mechanics", "Motility", "Noise", "StaticStretch", "CyclicStretch", "CyclicSurrogate",
-           "Quench", "AreaPolydispersity", "ShapeDispersion", "TensionFluctuations", "__version__"]
+__all__ = ["simulate", "prepare", "simulate_branches", "trajectory", "Checkpoint", "Scene", "Phase", "Tissue", "Box",
+           "scenes", "effects", "SceneError", "SimulationError", "mechanics", "Motility", "Noise", "StaticStretch",
+           "CyclicStretch", "CyclicSurrogate", "Quench", "AreaPolydispersity", "ShapeDispersion", "TensionFluctuations",
+           "__version__"]

@@ -1,12 +1,42 @@
-"""Where the jobs run: in-process, a local process pool, or a Dask cluster."""
+"""Where the jobs run: in-process, a local process pool, or a Dask cluster.
+
+A library job is single-threaded (numba kernels, Qhull, segmentation), so a machine is used by
+one worker process per core (:func:`default_workers`); each worker caps the thread pools of the
+numerical libraries to one thread (:func:`_one_thread`), so that workers never oversubscribe the
+cores (``benchmarks/sim_parallel.py`` measured a process pool against numba ``prange`` over an
+ensemble of tissues: see ``benchmarks/results/sim/parallel.md``).
+"""
 
 from __future__ import annotations
 
+import os
 from typing import Any, Callable, Mapping
 
 from cvtinfer.errors import LibraryError
 
-__all__ = ["run_jobs"]
+__all__ = ["run_jobs", "default_workers"]
+
+#: environment of a worker: one thread for every numerical library that reads these
+_ONE_THREAD = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                                      "NUMBA_NUM_THREADS", "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")}
+
+
+def default_workers() -> int:
+    """Worker processes for a local build: one per core this process may run on (its CPU
+    affinity, which a batch scheduler or ``taskset`` restricts), at least one."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return max(1, os.cpu_count() or 1)
+
+
+def _one_thread() -> None:
+    """Worker initialiser: single-threaded numerical libraries (the pool gives the parallelism)."""
+    os.environ.update(_ONE_THREAD)
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl comes with scikit-learn
+        return
+    threadpool_limits(1)
 
 
 def run_jobs(jobs: list[dict], workers: int, scheduler: str | None,
@@ -25,8 +55,7 @@ def run_jobs(jobs: list[dict], workers: int, scheduler: str | None,
             except (OSError, ValueError, TimeoutError) as exc:
                 raise LibraryError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler ({exc})") from None
         try:
-            futures = [client.submit(fn, j, pure=False, key=f"cvtinfer-job-{i}-{j['protocol']}-{j['measure_seed']}")
-                       for i, j in enumerate(jobs)]
+            futures = [client.submit(fn, j, pure=False, key=_dask_key(i, j)) for i, j in enumerate(jobs)]
             for fut in as_completed(futures):
                 yield fut.result()
         finally:
@@ -41,7 +70,7 @@ def run_jobs(jobs: list[dict], workers: int, scheduler: str | None,
     from concurrent.futures import ProcessPoolExecutor, as_completed as cf_completed
 
     ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_one_thread) as pool:
         futures = [pool.submit(fn, j) for j in jobs]
         try:
             for fut in cf_completed(futures):
@@ -50,3 +79,13 @@ def run_jobs(jobs: list[dict], workers: int, scheduler: str | None,
             for f in futures:
                 f.cancel()
             raise
+
+
+def _dask_key(i: int, job: Mapping[str, Any]) -> str:
+    """A key unique to the job (its protocol and what its seeds derive from), for the cluster."""
+    import hashlib
+    import json
+
+    what = {k: job[k] for k in ("protocol", "measure_seed", "key") if k in job}
+    digest = hashlib.sha256(json.dumps(what, sort_keys=True, default=str).encode()).hexdigest()[:16]
+    return f"cvtinfer-job-{i}-{digest}"
