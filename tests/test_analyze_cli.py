@@ -59,7 +59,7 @@ def test_single_file_writes_outputs_and_says_which_kind(inputs, tmp_path):
     names = files_in(tmp_path / "out")
     assert names == sorted(
         ["a_labels.json", "a_labels_cells.csv", "a_labels_vertices.csv", "a_labels_edges.csv",
-         "a_labels_network.npz", "a_labels_overlay.png"]
+         "a_labels_network.npz", "a_labels_labels.tif", "a_labels_overlay.png"]
     )
     doc = json.loads((tmp_path / "out" / "a_labels.json").read_text())
     assert doc["kind"] == "labels" and doc["inference"] is None
@@ -128,7 +128,7 @@ def test_globs_and_folders_expand(inputs):
     assert [p.name for p in both] == ["a_labels.tif"]  # no duplicates
     res = invoke(str(inputs / "[ab]_*.tif"), "--no-infer")
     assert res.exit_code == 0, res.output
-    assert "a_labels.tif" in res.stdout and "b_skeleton.tif" in res.stdout
+    assert "a_labels" in res.stdout and "b_skeleton" in res.stdout  # the table shows the output stems
 
 
 def test_same_stem_in_two_folders_does_not_collide(inputs, tmp_path):
@@ -175,8 +175,7 @@ def test_readme_quick_start_on_the_shipped_library(tmp_path):
     from cvtinfer.inference.library import Library
     import cvtinfer.sample_data as samples
 
-    if "static" not in Library.available():
-        pytest.skip("no shipped static library")
+    assert "static" in Library.available(), "the tracked shipped library models/static.* is missing"
     res = invoke(samples.path("synthetic_raw.tif"), "--out", tmp_path)
     assert res.exit_code == 0, res.output
     doc = json.loads((tmp_path / "synthetic_raw.json").read_text())
