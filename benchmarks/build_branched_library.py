@@ -77,7 +77,7 @@ def run_group(job: dict) -> dict:
     t0 = time.process_time()
     scenes = [sim.Scene.from_dict(d) for d in job["scenes"]]
     views = [View(**{**v, "extra": tuple(map(tuple, v.get("extra", ())))}) for v in job["views"]]
-    out = {"key": job["key"], "tissues": [], "prep_cpu_s": 0.0}
+    out = {"key": job["key"], "rows": [], "tissues": [], "prep_cpu_s": 0.0}
     prep = None
     if job["branch"]:
         try:
@@ -94,7 +94,7 @@ def run_group(job: dict) -> dict:
             tissue = sim.simulate(scene, start=prep, stop=crit, every=job["every"] if crit else None)
             rows = measure_views(Network.from_tissue(tissue), views, mseed)
         except (sim.SimulationError, CvtinferError) as exc:
-            out["tissues"].append({"key": key, "rows": [], "error": f"{type(exc).__name__}: {exc}",
+            out["tissues"].append({"key": key, "n_rows": 0, "error": f"{type(exc).__name__}: {exc}",
                                    "cpu_s": time.process_time() - t1})
             continue
         base = {"p0": job["p0"], "e": e, "seed": job["replicate"], **labels(scene), "start": scene.start,
@@ -102,8 +102,8 @@ def run_group(job: dict) -> dict:
                 "steps_planned": int(tissue.meta["steps_planned"]), "branched": bool(job["branch"])}
         tail = {"version": __version__, "sim_version": sim.__version__, "scene_hash": scene.hash(),
                 "protocol_hash": job["protocol"]}
-        out["tissues"].append({"key": key, "rows": [{**base, **r, **tail} for r in rows],
-                               "cpu_s": time.process_time() - t1})
+        out["rows"].extend({**base, **r, **tail} for r in rows)
+        out["tissues"].append({"key": key, "n_rows": len(rows), "cpu_s": time.process_time() - t1})
     out["cpu_s"] = time.process_time() - t0
     return out
 
@@ -115,7 +115,7 @@ def build(scene: str, out: Path, *, p0: str, e: str, seeds: int, branch: bool, p
     from cvtinfer.calibration.executors import run_jobs
     from cvtinfer.calibration.grid import parse_grid
     from cvtinfer.calibration.jobs import load_scene, protocol_hash
-    from cvtinfer.calibration.journal import append_line, drop_torn_tail, journal_path, read_journal
+    from cvtinfer.calibration.journal import Journal, journal_path
     from cvtinfer.calibration.views import DEFAULT_VIEWS
     from cvtinfer.inference.card import card_path, file_sha256, write_card
     from cvtinfer.inference.library import Library
@@ -127,22 +127,16 @@ def build(scene: str, out: Path, *, p0: str, e: str, seeds: int, branch: bool, p
     header = {"format": 1, "kind": "branched", "scene": template.name, "protocol_hash": protocol_hash(template),
               "p0": p0s.tolist(), "e": es.tolist(), "seeds": int(seeds), "branch": branch, "plateau": plateau,
               "every": every}
-    jpath = journal_path(out)
+    journal = Journal(journal_path(out), header)
     done: dict = {}
-    if resume:
-        drop_torn_tail(jpath)
-        old, done = read_journal(jpath)
-        if old is not None and old != header:
-            raise SystemExit(f"{jpath}: journal of a different build; rerun without --resume")
+    if resume and journal.exists():
+        done = journal.resume({tuple(j["key"]): [v.name for v in DEFAULT_VIEWS] for j in jobs})
     else:
-        jpath.unlink(missing_ok=True)
-    if not jpath.exists():
-        out.parent.mkdir(parents=True, exist_ok=True)
-        append_line(jpath, {"header": header})
+        journal.start()
     todo = [j for j in jobs if tuple(j["key"]) not in done]
     t0 = time.perf_counter()
     for n, res in enumerate(run_jobs(todo, workers, None, run_group)):
-        append_line(jpath, res)
+        journal.append(res)
         done[tuple(res["key"])] = res
         print(f"\r{len(done)}/{len(jobs)} preparations ({time.perf_counter() - t0:.0f} s)", end="", flush=True)
     wall = time.perf_counter() - t0
@@ -154,10 +148,8 @@ def build(scene: str, out: Path, *, p0: str, e: str, seeds: int, branch: bool, p
         prep_cpu += res.get("prep_cpu_s", 0.0)
         if res.get("error"):
             failed.append(j["key"])
-        for t in res["tissues"]:
-            rows.extend(t["rows"])
-            if t.get("error"):
-                failed.append(t["key"])
+        rows.extend(res["rows"])
+        failed.extend(t["key"] for t in res["tissues"] if t.get("error"))
     table = pd.DataFrame(rows)
     with atomic_path(out) as tmp:
         table.to_csv(tmp, index=False)
@@ -177,7 +169,7 @@ def build(scene: str, out: Path, *, p0: str, e: str, seeds: int, branch: bool, p
                   "stopped_early_fraction": float((tissue_steps < table["steps_planned"].iloc[0]).mean())},
     }
     write_card(card_path(out), card)
-    jpath.unlink(missing_ok=True)
+    journal.path.unlink(missing_ok=True)
     lib = Library.read(out)
     t1 = time.perf_counter()
     lib.finalize_card(method=method, k=k)
