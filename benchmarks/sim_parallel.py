@@ -68,9 +68,9 @@ def _ensemble_kernel():
 
     @njit(parallel=True)
     def ensemble(states, cores, nsteps, rng, recs):
-        n = len(states)
-        for i in prange(n):
-            kern(states[i], cores[i], 0, nsteps, rng, recs[i])
+        for i in prange(len(states)):
+            j = np.int64(i)  # prange's index is unsigned; typed lists take a signed one
+            kern(states[j], cores[j], 0, nsteps, rng, recs[j])
 
     return ensemble
 
