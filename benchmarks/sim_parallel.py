@@ -160,12 +160,23 @@ def main(argv=None):
                                            "wall_s": round(project(cost, cores, eff), 1)})
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / "parallel.json").write_text(json.dumps(out, indent=1) + "\n")
+    log = OUT / "parallel_runs.csv"  # every run, with the load it ran under (the machine is shared)
+    new_log = not log.exists()
+    with open(log, "a") as fh:
+        if new_log:
+            fh.write("time,load_avg_1min,pool_1,pool_2,prange_1,prange_2\n")
+        fh.write(f"{time.strftime('%Y-%m-%dT%H:%M:%S')},{out['load_avg_1min']},{rate['pool_1']:.3f},"
+                 f"{rate['pool_2']:.3f},{rate['prange_1']:.3f},{rate['prange_2']:.3f}\n")
+    runs = [line.split(",") for line in log.read_text().splitlines()[1:]]
     lines = ["# Process pool vs numba prange, and projected library wall times", "",
              f"`python benchmarks/sim_parallel.py` ({out['work']}; load average {out['load_avg_1min']} on "
              f"{out['cpu_count']} cores while it ran).", "",
              "| way | 1 worker: tissues/s | 2 workers: tissues/s | speed-up |", "|---|---|---|---|"]
     for name in ("pool", "prange"):
         lines.append(f"| {name} | {rate[name + '_1']:.2f} | {rate[name + '_2']:.2f} | {rate[name + '_2'] / rate[name + '_1']:.2f} |")
+    lines += ["", "Every run so far (tissues/s; a second worker only helps when the other core is free):", "",
+              "| time | load | pool 1 | pool 2 | prange 1 | prange 2 |", "|---|---|---|---|---|---|"]
+    lines += [f"| {' | '.join(r)} |" for r in runs]
     lines += ["", "| library | tissues | CPU s / tissue | tissues per job | cores | efficiency | wall (s) |",
               "|---|---|---|---|---|---|---|"]
     for p in out["projections"]:

@@ -8,11 +8,13 @@ counter-clockwise, so a cell's loop runs along the half-edges that have it on th
 The tables are topology: :func:`sim.engine.kernels.t1` keeps them in step with ``cv`` (the only
 place topology changes), and :func:`check` compares them with a fresh build.
 
-Why: an edge's vector, length and inverse length are computed once per step, not once from
-each of its two cells, by loops over contiguous arrays without branches, which the compiler
-turns into vector instructions; the forces are then one pass over the edges (each edge pulls
-its two vertices with the line tension of its two cells and pushes them with their pressure
-difference), and the cells only add up lengths and areas.
+Why: an edge's vector and length are computed once per step, not once from each of its two
+cells: the endpoints are gathered, then the minimum image, the square root and the short-edge
+count run as one branch-free loop over contiguous arrays, which the compiler turns into vector
+instructions. The cells then only add up lengths and areas from their half-edges, and the forces
+are one pass over the edges (each edge pulls its two vertices with the line tension of its two
+cells and pushes them with their pressure difference; the one division per edge sits there,
+where the divider is otherwise idle).
 
 Force on the tail ``a`` and head ``b`` of an edge ``d = r_b - r_a`` (unit ``u``) with cell ``L`` on
 its left and ``R`` on its right, from ``E = Σ_c ka (A_c - a0_c)² + kp (P_c - P0_c)²``:
