@@ -71,8 +71,11 @@ def test_open_rotation_translation_scale(seed, n, angle, scale, shift):
     got = measure(rebuilt(net, v, box=None))
     # rotation turns the configuration under the same noise draws: only the MC estimate moves
     # (by its sampling error, large for the ~10-40 interior cells here; see test_cvt for its mean)
-    same(ref, got, skip=MC, rtol=1e-7)
+    same(ref, got, skip=MC + ("elong_axis_deg",), rtol=1e-7)
     assert np.isfinite(got["eq_steepness"])
+    # the elongation axis is a direction: it turns with the tissue (mod 180 degrees)
+    turn = np.radians(got["elong_axis_deg"] - ref["elong_axis_deg"] - np.degrees(angle))
+    assert np.angle(np.exp(2j * turn)) == pytest.approx(0.0, abs=1e-6)
 
 
 @SETTINGS

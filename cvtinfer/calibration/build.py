@@ -83,7 +83,7 @@ def calibrate(
     views : sequence of View
         How each tissue is measured.
     workers : int, optional
-        Local worker processes (default: the CPUs available, at most 2 here). 1 runs in-process.
+        Local worker processes (default: every CPU this process may use). 1 runs in-process.
     scheduler : str or distributed.Client, optional
         Dask scheduler address (``tcp://host:port``) or a client; overrides ``workers``.
     resume : bool
@@ -144,7 +144,9 @@ def calibrate(
     started = resume and journal.exists()
     todo = [j for j in jobs if tuple(j["key"]) not in done]
     if workers is None:
-        workers = max(1, min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))
+        from cvtinfer.calibration.executors import default_workers
+
+        workers = default_workers()  # every core we may use; each worker runs single-threaded
     t_wall = time.perf_counter()
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 

@@ -22,7 +22,7 @@ def register(app: typer.Typer) -> None:
         p0: str = typer.Option("3.7:4.5:0.05", "--p0", help="p0 grid START:STOP:STEP (both ends included) or one value."),
         e: str = typer.Option("0:0.5:0.05", "--e", help="Stretch grid START:STOP:STEP (both ends included) or one value."),
         seeds: int = typer.Option(2, "--seeds", help="Replicate tissues per grid point."),
-        workers: Optional[int] = typer.Option(None, "--workers", help="Local worker processes (default: CPUs, at most 2)."),
+        workers: Optional[int] = typer.Option(None, "--workers", help="Local worker processes (default: every CPU available)."),
         scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (tcp://host:port)."),
         resume: bool = typer.Option(False, "--resume", help="Finish an interrupted run of the same grid."),
         cells: Optional[int] = typer.Option(None, "--cells", help="Cells per tissue (built-in scenes; default 256)."),
