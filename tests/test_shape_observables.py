@@ -90,3 +90,17 @@ def test_moors_kurtosis_against_scipy_quantiles_and_two_cell_sizes():
     assert abs(moors_kurtosis(spoiled) - moors_kurtosis(one)) < 0.1
     assert stats.kurtosis(spoiled) - stats.kurtosis(one) > 5
     assert np.isnan(moors_kurtosis(np.ones(20))) and np.isnan(moors_kurtosis(np.arange(5.0)))
+
+
+def test_equal_areas_give_the_normal_moors_value_not_nan():
+    """A periodic honeycomb (all areas equal) has no octile spread: measure reports the normal
+    value, as log_area_kurt reports 0, rather than refusing the network."""
+    from cvtinfer.observables.summary import MOORS_NORMAL
+    h = np.sqrt(3)
+    hexagon = np.array([[np.cos(a), np.sin(a)] for a in np.pi / 6 + np.pi / 3 * np.arange(6)])
+    centres = [np.array([h / 2 + i * h, 0.5 + 3 * j]) for i in range(4) for j in range(3)]
+    centres += [np.array([i * h, 2.0 + 3 * j]) for i in range(4) for j in range(3)]
+    net = Network.from_polygons([c + hexagon for c in centres], box=np.array([4 * h, 9.0]))
+    obs = measure(net, extended=False)
+    assert obs["log_area_moors"] == MOORS_NORMAL and obs["log_area_kurt"] == 0.0
+    assert MOORS_NORMAL == pytest.approx(1.2331, abs=1e-4)

@@ -69,7 +69,7 @@ OBSERVABLES: dict[str, str] = {
     "log_area_skew": "skewness of log cell area over used cells (0 for lognormal sizes)",
     "log_area_kurt": "excess kurtosis of log cell area over used cells (0 for lognormal sizes; two sizes of cell: < 0)",
     "log_area_moors": "Moors' octile kurtosis of log cell area (1.233 for lognormal sizes; two sizes of cell: near 0; "
-                      "robust to a few mis-segmented cells)",
+                      "robust to a few mis-segmented cells; 1.233 when fewer than 8 cells or no spread)",
     "elong_mean": "mean cell elongation ε = (λ1 − λ2)/(λ1 + λ2) of the area second-moment tensor, over used cells",
     "elong_order": "nematic order |⟨ε (cos 2θ, sin 2θ)⟩| of the cell elongation axes θ (≈ ⟨ε⟩/√N when isotropic)",
     "elong_axis_deg": "direction of the mean elongation, atan2(dy, dx) in degrees in [0, 180) (pixel x = column, y = row)",
@@ -336,6 +336,10 @@ def elongation(inertia: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return eps, theta
 
 
+MOORS_NORMAL = 1.2330951154852172
+"""Moors' octile kurtosis of a normal distribution; ``log_area_moors`` of a sample without spread."""
+
+
 def moors_kurtosis(x: np.ndarray) -> float:
     """Moors' octile kurtosis ``((O7 − O5) + (O3 − O1)) / (O6 − O2)`` of a sample (``O_k``: the
     k-th octile): 1.233 for a normal sample, near 0 for two well separated equal modes, and
@@ -359,7 +363,10 @@ def _size_and_elongation(cells: _Cells) -> dict:
     kurt = float(np.mean(d ** 4) / s ** 4 - 3.0) if s > 1e-12 else 0.0
     eps, theta = elongation(cells.inertia[u])
     q = np.mean(eps * np.cos(2 * theta)), np.mean(eps * np.sin(2 * theta))
-    return {"log_area_skew": skew, "log_area_kurt": kurt, "log_area_moors": moors_kurtosis(la),
+    moors = moors_kurtosis(la)
+    if not np.isfinite(moors):  # too few cells or no spread: the normal value, as kurt falls back to 0
+        moors = MOORS_NORMAL
+    return {"log_area_skew": skew, "log_area_kurt": kurt, "log_area_moors": moors,
             "elong_mean": float(eps.mean()),
             "elong_order": float(np.hypot(*q)), "elong_axis_deg": float(np.degrees(np.mod(0.5 * np.arctan2(q[1], q[0]), np.pi)))}
 
