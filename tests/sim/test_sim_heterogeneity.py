@@ -121,28 +121,26 @@ def test_shape_dispersion_survives_a_quench_with_the_same_factor():
 # -- tension fluctuations ------------------------------------------------------------------------
 
 def _tension_state(t, sigma=0.3, tau=1.0, dt=0.01):
-    from sim.effects.tension_fluctuations import TensionParams
-    from sim.engine.kernels import Core
+    from sim.engine.kernels import Core, geometry
 
     st = Arrays.from_tissue(t)
     C = st.n_cells
     s = st.kernel_state(np.ones(C), np.full(C, 3.8))
+    geometry(s, 1.0, 1.0, 0.01)                        # the half-edge vectors the hook reads
     eff = sim.TensionFluctuations(sigma, tau)
     ctx = _ctx(sim.Scene(name="x", p0=3.8, n_cells=C))
+    ctx.state = s
     ctx.core = Core(dt=dt, zeta=1.0, ka=1, kp=1, t1_threshold=0.01, t1_length=0.02, max_disp=0.5, e_limit=1e9,
                     max_repairs=10)
     eff.setup(ctx)
-    return st, s, eff.record(ctx), TensionParams
+    return st, s, eff.record(ctx), eff
 
 
-def _junction_tensions(r, C):
-    """{(a, b): λ} for every junction seen in the last step (from the smaller cell's table)."""
+def _junction_tensions(r):
+    """{(a, b): λ} (a < b) for every junction, from the per-edge cell pairs and tensions."""
     out = {}
-    for a in range(C):
-        for m in range(r.used[a]):
-            b = r.nb[a, m]
-            if b > a and r.seen[a, m] == r.clock[0]:
-                out[(a, int(b))] = r.lam[a, m]
+    for (a, b), lam in zip(r.cells, r.lam):
+        out[(int(min(a, b)), int(max(a, b)))] = lam
     return out
 
 
@@ -167,15 +165,15 @@ def test_tension_forces_match_finite_differences_of_the_line_energy():
     from sim.effects.tension_fluctuations import tension_forces
 
     t = _perturbed(5)
-    st, s, r, P = _tension_state(t)
+    st, s, r, _ = _tension_state(t)
     rng = np.random.default_rng(0)
     tension_forces(0, s, r, rng)                       # draws every junction's tension
-    lam = _junction_tensions(r, st.n_cells)
+    lam = _junction_tensions(r)
     assert len(lam) == 3 * t.n_cells                   # E = 3C junctions of a hexagonal-like tissue
     frozen = r._replace(decay=1.0, kick=0.0)           # keep the tensions for the force check
     s.force[:] = 0.0
     tension_forces(1, s, frozen, rng)
-    assert _junction_tensions(frozen, st.n_cells) == lam
+    assert _junction_tensions(frozen) == lam
     np.testing.assert_allclose(s.force, _fd(lambda x: _line_energy(x, lam), t), atol=1e-6)
 
 
@@ -190,7 +188,7 @@ def test_tension_fluctuations_are_an_ornstein_uhlenbeck_process():
     for step in range(6000):
         tension_forces(step, s, r, rng)
         if step >= 500 and step % 5 == 0:
-            series.append(list(_junction_tensions(r, st.n_cells).values()))
+            series.append(list(_junction_tensions(r).values()))
     x = np.array(series)                               # (time, junction), the tissue is not moving
     assert x.std() == pytest.approx(sigma, rel=0.05)
     lag = int(round(tau / dt / 5))                     # one correlation time, in samples
@@ -206,3 +204,45 @@ def test_a_tissue_with_tension_fluctuations_stays_valid_and_rearranges_more():
     t = sim.simulate(noisy)
     check_invariants(t)
     assert t.meta["n_t1"] > calm.meta["n_t1"]
+
+
+def test_a_t1_redraws_the_flipped_junction_and_keeps_every_other():
+    """Edge ids survive a T1; only the flipped edge changes cells (its junction is new and starts
+    from the stationary law), every other junction keeps its tension exactly."""
+    from sim.effects.tension_fluctuations import tension_forces
+    from sim.engine.kernels import geometry, t1_edge
+
+    t = _perturbed(7)
+    st, s, r, _ = _tension_state(t, sigma=0.3)
+    rng = np.random.default_rng(4)
+    tension_forces(0, s, r, rng)
+    before = _junction_tensions(r)
+    E = len(s.ea)
+    e = int(np.argmin(s.hl[:E]))
+    A, B = int(s.hc[e]), int(s.hc[e + E])
+    assert t1_edge(s, int(s.ea[e]), int(s.eb[e]), A, 0.05)
+    C, D = int(s.hc[e + E]), int(s.hc[e])
+    assert {A, B}.isdisjoint({C, D})
+    geometry(s, 1.0, 1.0, 0.01)
+    frozen = r._replace(decay=1.0, kick=0.0)
+    tension_forces(1, s, frozen, rng)
+    after = _junction_tensions(frozen)
+    gone, new = (min(A, B), max(A, B)), (min(C, D), max(C, D))
+    assert gone not in after and new not in before
+    assert after[new] == 0.3 * frozen.z[e]                      # a fresh stationary draw
+    assert {k: v for k, v in before.items() if k != gone} == {k: v for k, v in after.items() if k != new}
+
+
+def test_tensions_stay_stationary_through_rearrangements():
+    """In a fluid that rearranges, every edge's tension belongs to its current cells and the
+    tensions keep the stationary spread (new junctions start from it)."""
+    sigma = 0.3
+    base = quick("none", p0=4.1, seed=5, n_cells=64, prep_motility_steps=0, prep_relax_steps=4000)
+    ph = base.phases
+    scene = base.replace(phases=(ph[1].replace(effects=(sim.TensionFluctuations(sigma, 0.5),)),))
+    cp = sim.prepare(scene, phases=len(scene.phases))
+    cells, lam = cp.effects_run["tension"]
+    hc, E = cp.arrays["hc"], len(cp.arrays["ea"])
+    assert cp.arrays["counters"][0] > 20                        # T1s happened
+    np.testing.assert_array_equal(cells, np.stack([hc[:E], hc[E:]], axis=1))
+    assert lam.std() == pytest.approx(sigma, rel=0.15)          # 192 junctions: s.e. of the s.d. ~5 %
