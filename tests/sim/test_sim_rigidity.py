@@ -332,3 +332,18 @@ def test_non_convergence_is_an_error():
     t = disordered(3.8, n=36, seed=1)
     with pytest.raises(sim.SimulationError, match="did not converge"):
         shear_modulus(t, 3.8, max_iter=10)
+
+
+def test_targets_of_a_heterogeneous_scene_are_those_simulated():
+    # the simulator's own final energy, recomputed with the targets felt_state derives
+    sc = _tiny("quench", 4.0, 0.2, n_cells=36).replace(
+        tissue=(sim.ShapeDispersion(spread=0.05), sim.AreaPolydispersity(cv=0.3)))
+    t = sim.simulate(sc)
+    felt, a0, p0 = felt_state(t, sc)
+    assert np.std(a0) > 0.1 and np.std(p0) > 0.05
+    assert sim.mechanics.energy(felt, p0, a0=a0) == pytest.approx(t.meta["energy"], rel=1e-12)
+    r = shear_modulus(felt, p0, a0=a0)
+    assert math.isfinite(r.G) and r.G >= -1e-6
+    _, a0u, p0u = unstretched_state(t, sc)
+    np.testing.assert_allclose(a0u, a0)
+    np.testing.assert_allclose(p0u / p0, 1.2)   # the quench lowered every cell's target by 1 + e
