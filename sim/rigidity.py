@@ -47,7 +47,7 @@ from .errors import SimulationError
 from .scene import Scene
 from .tissue import Tissue
 
-__all__ = ["ShearModulus", "T1Rate", "shear_modulus", "t1_rate", "honeycomb_shear_modulus",
+__all__ = ["ShearModulus", "T1Rate", "relax", "shear_modulus", "t1_rate", "honeycomb_shear_modulus",
            "felt_state", "unstretched_state", "library_columns", "P_HONEYCOMB", "FLUID_G"]
 
 #: shape index of the regular hexagon, sqrt(8 sqrt 3)
@@ -174,6 +174,36 @@ def _stress(st, ka, kp, a0v, P0v) -> np.ndarray:
     out = np.zeros(4)
     M.stress(st.pos, st.cv, st.cn, st.box, ka, kp, a0v, P0v, out)
     return out
+
+
+def relax(tissue: Tissue, p0, *, ka: float = 1.0, kp: float = 1.0, a0=1.0, ftol: float = 1e-9,
+          max_iter: int = 100_000, t1_threshold: float = 0.01, t1_length: float = 0.02) -> tuple[Tissue, float, float]:
+    """Minimise the energy of ``tissue`` at its own box (FIRE; T1s as in the simulator).
+
+    Parameters are those of :func:`shear_modulus`.
+
+    Returns
+    -------
+    tissue : Tissue
+        The relaxed tissue.
+    energy : float
+        Its energy (units ``K_A A0²``, not per cell).
+    max_force : float
+        Largest residual vertex force.
+    """
+    from .engine.run import Arrays
+
+    if not isinstance(tissue, Tissue):
+        raise TypeError(f"relax() needs a sim.Tissue, got {type(tissue).__name__}")
+    ka = _check_modulus("ka", ka)
+    kp = _check_modulus("kp", kp, positive=False)
+    C = tissue.n_cells
+    a0v = _per_cell(a0, C, "a0")
+    P0v = np.ascontiguousarray(_per_cell(p0, C, "p0") * np.sqrt(a0v))
+    st = Arrays.from_tissue(tissue)
+    e, f, _ = _relax(st, ka, kp, a0v, P0v, ftol=ftol, max_iter=max_iter, t1_threshold=t1_threshold,
+                     t1_length=t1_length, what="relax")
+    return st.tissue(dict(tissue.meta)), e, f
 
 
 def shear_modulus(tissue: Tissue, p0, *, ka: float = 1.0, kp: float = 1.0, a0=1.0, strain: float = 3e-4,

@@ -56,7 +56,9 @@ def grid(start: float, stop: float, step: float) -> list[float]:
 
 
 def _key(row: dict) -> tuple:
-    return (row["scene"], round(float(row["p0"]), 9), round(float(row["e"]), 9), int(row["seed"]))
+    # ``variant`` tells apart points of one (scene, p0, e, seed) run with other settings (e.g. a ramp)
+    return (row["scene"], round(float(row["p0"]), 9), round(float(row["e"]), 9), int(row["seed"]),
+            str(row.get("variant") or ""))
 
 
 def read_rows(path: Path) -> list[dict]:
@@ -70,7 +72,7 @@ def read_rows(path: Path) -> list[dict]:
         d = {}
         for k, v in r.items():
             try:
-                d[k] = float(v) if k != "scene" else v
+                d[k] = float(v) if k not in ("scene", "variant", "rigidity_error", "status") else v
             except (TypeError, ValueError):
                 d[k] = v
         d["seed"] = int(d["seed"])
@@ -93,10 +95,16 @@ def write_rows(path: Path, rows: list[dict]) -> None:
     os.replace(tmp, path)
 
 
-def network_path(scene: str, p0: float, e: float, seed: int, quick: bool = False) -> Path:
+def network_path(scene: str, p0: float, e: float, seed: int, quick: bool = False, variant: str = "") -> Path:
     """Where the kept network file of one tissue lives (``networks_quick/`` for ``--quick``)."""
     folder = NETWORKS.with_name("networks_quick") if quick else NETWORKS
-    return folder / f"{scene}_p0{p0:.3f}_e{e:.3f}_s{seed}.npz"
+    return folder / f"{scene}_p0{p0:.3f}_e{e:.3f}_s{seed}{'_' + variant if variant else ''}.npz"
+
+
+def tissue_path(scene: str, p0: float, e: float, seed: int, quick: bool = False, variant: str = "") -> Path:
+    """Where the kept simulator tissue (``sim.Tissue`` file) of one sweep point lives."""
+    folder = RESULTS / ("tissues_quick" if quick else "tissues")
+    return folder / f"{scene}_p0{p0:.3f}_e{e:.3f}_s{seed}{'_' + variant if variant else ''}.npz"
 
 
 def _code_version() -> str:
@@ -117,8 +125,11 @@ def _code_version() -> str:
 def simulate_and_measure(point: dict) -> dict:
     """Simulate one sweep point and measure it; returns one CSV row.
 
-    ``point`` holds ``scene, p0, e, seed`` plus ``overrides`` (dict of scene overrides) and
-    ``keep`` (bool: also save the network file for insets).
+    ``point`` holds ``scene, p0, e, seed`` plus ``overrides`` (dict of scene overrides),
+    ``keep`` (bool: also save the network file for insets), ``variant`` (label of non-default
+    settings, part of the row's key), ``rigidity`` (bool: add :func:`sim.rigidity.library_columns`,
+    the shear modulus and the T1 rate) and ``keep_tissue`` (bool: save the ``sim.Tissue`` for
+    later mechanical analysis).
     """
     import sim
     from cvtinfer.geometry.network import Network
@@ -128,6 +139,8 @@ def simulate_and_measure(point: dict) -> dict:
     scene = sim.scenes.get(point["scene"], p0=point["p0"], e=point["e"], seed=point["seed"],
                            **point.get("overrides", {}))
     row = {k: point[k] for k in KEYS}
+    if point.get("variant"):
+        row["variant"] = point["variant"]
     try:
         tissue = sim.simulate(scene)
     except sim.SimulationError as exc:
@@ -153,11 +166,22 @@ def simulate_and_measure(point: dict) -> dict:
     row["sim_s"] = t1 - t0
     row["measure_s"] = time.perf_counter() - t1
     row["cpu_s"] = time.process_time() - c0
+    if point.get("rigidity"):
+        from sim.rigidity import library_columns
+
+        c1 = time.process_time()
+        row.update(library_columns(tissue, scene))
+        row["rigidity_cpu_s"] = time.process_time() - c1
+    where = (point["scene"], point["p0"], point["e"], point["seed"], point.get("quick", False),
+             point.get("variant", ""))
     if point.get("keep"):
-        path = network_path(point["scene"], point["p0"], point["e"], point["seed"],
-                            point.get("quick", False))
+        path = network_path(*where)
         path.parent.mkdir(parents=True, exist_ok=True)
         net.save(path)
+    if point.get("keep_tissue"):
+        path = tissue_path(*where)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tissue.save(path)
     return row
 
 
@@ -187,7 +211,7 @@ def run_sweep(path: Path, points: Iterable[dict], *, workers: int = 1, fresh: bo
             by_key[_key(row)] = row
             write_rows(path, list(by_key.values()))
             print(f"  [{i + 1}/{len(todo)}] {row['scene']} p0={row['p0']:.3f} e={row['e']:.3f} "
-                  f"seed={row['seed']}: {row.get('status')} "
+                  f"seed={row['seed']}{' ' + row['variant'] if row.get('variant') else ''}: {row.get('status')} "
                   f"<p>={row.get('mean_p', float('nan')):.4f} "
                   f"({row.get('sim_s', 0.0):.1f} s)", flush=True)
 

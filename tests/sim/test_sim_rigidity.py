@@ -347,3 +347,15 @@ def test_targets_of_a_heterogeneous_scene_are_those_simulated():
     _, a0u, p0u = unstretched_state(t, sc)
     np.testing.assert_allclose(a0u, a0)
     np.testing.assert_allclose(p0u / p0, 1.2)   # the quench lowered every cell's target by 1 + e
+
+
+def test_relax_reaches_a_force_free_state_that_shear_modulus_starts_from():
+    t = disordered(3.7, n=36, seed=6)
+    from sim.rigidity import relax
+
+    r, e, f = relax(t, 3.7)
+    assert f < 1e-9
+    assert np.abs(sim.mechanics.forces(r, 3.7)).max() < 1e-9
+    assert e == pytest.approx(sim.mechanics.energy(r, 3.7), rel=1e-12)
+    assert e < sim.mechanics.energy(t, 3.7)
+    assert shear_modulus(t, 3.7).energy * t.n_cells == pytest.approx(e, rel=1e-9)
