@@ -2,9 +2,9 @@
 
 **Shear modulus** (:func:`shear_modulus`), the standard protocol of Bi et al. (2015) and Merkel et
 al. (2019): minimise the energy at fixed box (FIRE, :mod:`sim.engine.minimize`; T1s as in the
-simulator during this first relaxation), apply a small affine simple shear ``±γ`` to the box and
-every vertex (``x += γ y``, box tilt ``xy += γ Ly``), minimise again at fixed box and fixed
-topology, and read the shear stress ``σ_xy = (1/V) dE/dγ`` from the virial. Then
+simulator), apply a small affine simple shear ``±γ`` to the box and every vertex (``x += γ y``,
+box tilt ``xy += γ Ly``), minimise again at the fixed sheared box (a T1 there is a plastic
+event, counted; linear response has none), and read the shear stress ``σ_xy = (1/V) dE/dγ`` from the virial. Then
 
     G = [σ_xy(+γ) − σ_xy(−γ)] / (2γ)
 
@@ -93,6 +93,9 @@ class ShearModulus:
         T1 transitions during the first relaxation (and during any restart: a relaxed state that
         turns out to be a saddle, whose energy falls under the shear, is relaxed again from the
         lower sheared state).
+    n_t1_sheared : int
+        T1 transitions during the two sheared relaxations (plastic events; 0 in linear response,
+        which is what ``G`` assumes).
     iterations : int
         FIRE iterations in all three relaxations.
     max_force : float
@@ -109,6 +112,7 @@ class ShearModulus:
     energy: float
     strain: float
     n_t1: int
+    n_t1_sheared: int
     iterations: int
     max_force: float
     tissue: Tissue
@@ -157,8 +161,12 @@ def _relax(st, ka, kp, a0v, P0v, *, ftol, max_iter, t1_threshold, t1_length, wha
     from .engine import minimize as M
 
     out = np.zeros(4)
-    M.fire(st.pos, st.cv, st.cn, st.vc, st.box, ka, kp, a0v, P0v, float(ftol), int(max_iter),
-           0.02, 0.2, 0.05, float(t1_threshold), float(t1_length), st.counters, out)
+    try:
+        M.fire(st.pos, st.cv, st.cn, st.vc, st.box, ka, kp, a0v, P0v, float(ftol), int(max_iter),
+               0.02, 0.2, 0.05, float(t1_threshold), float(t1_length), st.counters, out)
+    except ZeroDivisionError:  # numba's float division: an edge of exactly zero length
+        raise SimulationError("energy minimisation: an edge collapsed to zero length (keep T1s on: "
+                              "t1_threshold > 0)", phase=what) from None
     code = int(out[3])
     if code == 1 and out[1] < _ACCEPT * ftol:
         code = 0  # slow (near the rigidity transition) but close: accepted, max_force says how close
@@ -231,8 +239,9 @@ def shear_modulus(tissue: Tissue, p0, *, ka: float = 1.0, kp: float = 1.0, a0=1.
         ``1000 ftol`` is accepted (this happens close to the rigidity transition, where the
         relaxation is slow; ``max_force`` reports it).
     t1_threshold, t1_length : float, optional
-        T1 rule during the first relaxation (``t1_threshold=0`` keeps the topology fixed); the
-        sheared relaxations always keep it fixed (linear response).
+        T1 rule of the relaxations (the simulator's: an edge shorter than the threshold flips);
+        ``t1_threshold=0`` keeps the topology fixed, at the risk of edges collapsing in a fluid.
+        T1s in the sheared relaxations are plastic events, counted in ``n_t1_sheared``.
 
     Returns
     -------
@@ -263,6 +272,7 @@ def shear_modulus(tissue: Tissue, p0, *, ka: float = 1.0, kp: float = 1.0, a0=1.
     unit = ka * float(np.mean(a0v))
     fmax, its, n_t1 = 0.0, 0, 0
     for attempt in range(_ATTEMPTS):
+        n_plastic = 0
         st.counters[:] = 0
         e0, f0, it0 = _relax(st, ka, kp, a0v, P0v, ftol=ftol, max_iter=max_iter, t1_threshold=t1_threshold,
                              t1_length=t1_length, what="relax")
@@ -274,8 +284,9 @@ def shear_modulus(tissue: Tissue, p0, *, ka: float = 1.0, kp: float = 1.0, a0=1.
         for sign in (1, -1):
             sh = Arrays.from_tissue(relaxed)
             M.affine_shear(sh.pos, sh.box, sign * strain)
-            e, f, it = _relax(sh, ka, kp, a0v, P0v, ftol=ftol, max_iter=max_iter, t1_threshold=0.0,
+            e, f, it = _relax(sh, ka, kp, a0v, P0v, ftol=ftol, max_iter=max_iter, t1_threshold=t1_threshold,
                               t1_length=t1_length, what=f"relax at strain {sign * strain:+g}")
+            n_plastic += int(sh.counters[0])
             sig[sign] = _stress(sh, ka, kp, a0v, P0v)[2]
             en[sign] = e
             sheared[sign] = sh
@@ -296,7 +307,8 @@ def shear_modulus(tissue: Tissue, p0, *, ka: float = 1.0, kp: float = 1.0, a0=1.
                               f"shear (second difference {G_e / unit:.3g} K_A A0)", phase="relax")
     return ShearModulus(G=float(G / unit), G_energy=float(G_e / unit), G_affine=float(s0[3] / V / unit),
                         stress_xy=float(s0[2] / V / unit), pressure=float(-0.5 * (s0[0] + s0[1]) / V / unit),
-                        energy=e0 / C, strain=strain, n_t1=n_t1, iterations=its, max_force=fmax, tissue=relaxed)
+                        energy=e0 / C, strain=strain, n_t1=n_t1, n_t1_sheared=n_plastic, iterations=its,
+                        max_force=fmax, tissue=relaxed)
 
 
 def honeycomb_shear_modulus(p0: float, *, ka: float = 1.0, kp: float = 1.0) -> float:

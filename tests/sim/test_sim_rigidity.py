@@ -57,7 +57,7 @@ def test_honeycomb_matches_closed_form(p0, n):
     assert r.G == pytest.approx(expected, rel=5e-5)
     assert r.G_energy == pytest.approx(expected, rel=5e-5)
     assert r.stress_xy == pytest.approx(0.0, abs=1e-9)   # isotropic: no prestress in shear
-    assert r.n_t1 == 0
+    assert r.n_t1 == 0 and r.n_t1_sheared == 0
     assert r.G_affine > r.G  # relaxation (the sublattice shift) softens
 
 
@@ -214,6 +214,7 @@ def test_relaxed_modulus_matches_hessian_linear_response(heterogeneous):
     assert g_hess / unit > 0.05  # a genuinely rigid, disordered tissue
     assert r.G == pytest.approx(g_hess / unit, rel=1e-3)
     assert r.G_energy == pytest.approx(r.G, rel=1e-3)
+    assert r.n_t1_sheared == 0
     assert r.G_affine == pytest.approx(g_aff / unit, rel=1e-5)
     assert r.G < r.G_affine
 
