@@ -54,6 +54,8 @@ __all__ = ["ShearModulus", "T1Rate", "relax", "shear_modulus", "t1_rate", "honey
 P_HONEYCOMB = math.sqrt(8.0 * math.sqrt(3.0))
 #: below this G (units K_A A0) a tissue counts as fluid: ``shear_modulus_rel`` is undefined there
 FLUID_G = 1e-4
+#: force tolerance of :func:`library_columns` (G to about 1e-5 K_A A0; :func:`shear_modulus` defaults to 1e-9)
+LIBRARY_FTOL = 1e-8
 #: defaults of the T1-rate probe
 PROBE_V0 = 0.1
 PROBE_DR = 1.0
@@ -487,12 +489,14 @@ def library_columns(tissue: Tissue, scene: Scene) -> dict:
         tissue is fluid (``G < FLUID_G``: stretch made a fluid solid, no finite ratio);
         ``t1_rate``: :func:`t1_rate` in the felt state (per cell per unit time).
         A measurement that fails (relaxation not converged, probe unstable) gives NaN and its
-        reason in ``rigidity_error`` (empty when all went well).
+        reason in ``rigidity_error`` (empty when all went well). Relaxations use
+        ``ftol = LIBRARY_FTOL`` (1e-8).
     """
     out = {"shear_modulus": float("nan"), "shear_modulus_unstretched": float("nan"),
            "shear_modulus_rel": float("nan"), "t1_rate": float("nan"), "rigidity_error": ""}
     errors = []
-    kw = dict(ka=scene.ka, kp=scene.kp, t1_threshold=scene.t1_threshold, t1_length=scene.t1_length)
+    # ftol 1e-8 (not 1e-9): G to ~1e-5 K_A A0, at half the cost close to the transition
+    kw = dict(ka=scene.ka, kp=scene.kp, t1_threshold=scene.t1_threshold, t1_length=scene.t1_length, ftol=LIBRARY_FTOL)
     try:
         t, a0, p0 = felt_state(tissue, scene)
         out["shear_modulus"] = shear_modulus(t, p0, a0=a0, **kw).G

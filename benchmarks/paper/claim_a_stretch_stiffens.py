@@ -32,6 +32,8 @@ def paired(rows: list[dict]) -> list[tuple[dict, dict]]:
 
 
 def analyse(rows: list[dict], scene: str) -> tuple[list[dict], list[dict]]:
+    n_all = len(rows)
+    fails = sum(1 for r in rows if not np.isfinite(r.get("shear_modulus", np.nan)))
     rows = [r for r in rows if np.isfinite(r.get("shear_modulus", np.nan))]
     summary, table = [], []
     pairs = paired(rows)
@@ -45,6 +47,8 @@ def analyse(rows: list[dict], scene: str) -> tuple[list[dict], list[dict]]:
     summary += [
         {"claim": f"{scene}: stretched tissues stiffer than their own preparation at e=0 (G1 > G0)",
          "value": float(np.mean(g1 > g0)), "n": len(pairs)},
+        {"claim": f"{scene}: ... among pairs where either is solid (G >= FLUID_G)",
+         "value": float(np.mean((g1 > g0)[np.maximum(g0, g1) >= FLUID_G])), "n": int(np.sum(np.maximum(g0, g1) >= FLUID_G))},
         {"claim": f"{scene}: ... among preparations solid at e=0: G1/G0 median",
          "value": float(np.median(g1[was_solid] / g0[was_solid])) if was_solid.any() else float("nan"),
          "n": int(was_solid.sum())},
@@ -66,6 +70,8 @@ def analyse(rows: list[dict], scene: str) -> tuple[list[dict], list[dict]]:
         if m.any():
             summary.append({"claim": f"{scene}: fraction solid after stretch, felt p0_eff in [{lo}, {hi})",
                             "value": float(np.mean(solid[m])), "n": int(m.sum())})
+    summary.append({"claim": f"{scene}: tissues whose shear modulus could not be measured (relaxation not converged)",
+                    "value": fails, "n": n_all})
     keys = sorted({(r["p0"], r["e"]) for r in rows})
     for p0, e in keys:
         sel = [r for r in rows if r["p0"] == p0 and r["e"] == e]

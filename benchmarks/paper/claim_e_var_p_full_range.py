@@ -51,6 +51,9 @@ def compare(rows, ref, label):
         out += [{"claim": f"{name}: fraction with var(p) above the unstretched curve", "value": float(np.mean(vp[m] > refv[m])),
                  "n": int(m.sum())},
                 {"claim": f"{name}: median var(p) ratio", "value": float(np.median(vp[m] / refv[m])), "n": int(m.sum())},
+                {"claim": f"{name}: median var(p), stretched", "value": float(np.median(vp[m])), "n": int(m.sum())},
+                {"claim": f"{name}: median var(p), unstretched curve at the same <p>", "value": float(np.median(refv[m])),
+                 "n": int(m.sum())},
                 {"claim": f"{name}: median excess / s.d. between unstretched preparations",
                  "value": float(np.median((vp[m] - refv[m]) / np.maximum(refsd[m], 1e-12))), "n": int(m.sum())}]
     return out, st, mp, vp, refv

@@ -298,9 +298,12 @@ def test_library_columns():
     assert set(cols) >= {"shear_modulus", "shear_modulus_rel", "t1_rate"}
     assert cols["rigidity_error"] == ""
     assert all(isinstance(cols[k], float) for k in ("shear_modulus", "shear_modulus_rel", "t1_rate"))
-    g0 = shear_modulus(unstretched_state(t, sc)[0], 3.6).G
+    from sim.rigidity import LIBRARY_FTOL
+
+    g0 = shear_modulus(unstretched_state(t, sc)[0], 3.6, ftol=LIBRARY_FTOL).G
     assert cols["shear_modulus_unstretched"] == pytest.approx(g0)
-    assert cols["shear_modulus"] == pytest.approx(shear_modulus(t, 3.6).G)
+    assert cols["shear_modulus"] == pytest.approx(shear_modulus(t, 3.6, ftol=LIBRARY_FTOL).G)
+    assert cols["shear_modulus"] == pytest.approx(shear_modulus(t, 3.6).G, abs=1e-4)  # the tighter default
     assert cols["shear_modulus"] > g0 > FLUID_G        # stretch stiffens
     assert cols["shear_modulus_rel"] == pytest.approx(cols["shear_modulus"] / g0)
     assert cols["t1_rate"] == 0.0
