@@ -144,11 +144,11 @@ WRITER = textwrap.dedent('''
     import numpy as np, pandas as pd, sim, cvtinfer
     from cvtinfer.calibration.build import write_card
     from cvtinfer.geometry.network import Network
-    from cvtinfer.observables.cvt import voronoi_network
+    from cvtinfer.geometry.voronoi import voronoi_tessellation
     out = Path(sys.argv[1])
     tissues = [sim.simulate(sim.scenes.none(p0=p0, seed=1, n_cells=100, prep_motility_steps=0,
                                             prep_relax_steps=0)) for p0 in (3.8, 4.2)]
-    nets = [voronoi_network(np.random.default_rng(s).uniform(0, 20, (400, 2)), box=[20, 20]) for s in (1, 2)]
+    nets = [voronoi_tessellation(np.random.default_rng(s).uniform(0, 20, (400, 2)), box=[20, 20]) for s in (1, 2)]
     results = [cvtinfer.analyze(n, infer=False) for n in nets]
     scenes = [sim.scenes.static(p0=p0, e=0.1) for p0 in (3.8, 4.2)]
     tables = [pd.DataFrame({"x": np.arange(20000) * (k + 1)}) for k in (0, 1)]
@@ -204,10 +204,13 @@ def test_writers_killed_mid_write_leave_whole_files(tmp_path):
         _kill_group(proc)
         proc.stderr.close()
         _check_written(folder)
-        # whatever a kill leaves (a temporary at most) never shadows a real output name
-        names = [p.name for p in folder.rglob("*") if p.is_file()]
+        # whatever a kill leaves (a temporary, or an analysis' hidden staging folder, at most) never
+        # shadows a real output name
+        names = [p.name for p in folder.rglob("*")
+                 if p.is_file() and not any(part.startswith(".") for part in p.relative_to(folder).parts[:-1])]
         assert all(n.startswith(".") or n in {"ready", "net.npz", "tissue.npz", "scene.toml", "card.json", "a.json",
-                                              "a_cells.csv", "a_vertices.csv", "a_edges.csv", "a_network.npz"}
+                                              "a_cells.csv", "a_vertices.csv", "a_edges.csv", "a_network.npz",
+                                              "a_labels.tif"}
                    or re.fullmatch(r"scene\.toml\.tmp\d+", n) for n in names), names
 
 

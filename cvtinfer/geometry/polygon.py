@@ -26,7 +26,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["ring_coordinates", "polygon_moments", "polygon_perimeter", "polygon_is_simple", "next_in_ring"]
+__all__ = ["ring_coordinates", "polygon_moments", "polygon_inertia", "polygon_perimeter", "polygon_is_simple",
+           "next_in_ring", "segment_sum"]
 
 
 def next_in_ring(offsets: np.ndarray) -> np.ndarray:
@@ -71,7 +72,7 @@ def ring_coordinates(net: Any) -> np.ndarray:
     return before - np.repeat(before[start], np.diff(offsets), axis=0)
 
 
-def _segment_sum(values: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+def segment_sum(values: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """Per-polygon sums (non-empty segments). ``reduceat``, not a global cumsum: a cumsum
     difference loses the digits of a tiny cell next to large ones."""
     return np.add.reduceat(values, offsets[:-1], axis=0)
@@ -111,9 +112,9 @@ def polygon_moments(coords: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray
     r = coords - first
     rn = r[next_in_ring(offsets)]
     cross = r[:, 0] * rn[:, 1] - rn[:, 0] * r[:, 1]
-    area = 0.5 * _segment_sum(cross, offsets)
-    moment = _segment_sum((r + rn) * cross[:, None], offsets) / 6.0
-    quad = _segment_sum((r * r + r * rn + rn * rn).sum(axis=1) * cross, offsets) / 12.0
+    area = 0.5 * segment_sum(cross, offsets)
+    moment = segment_sum((r + rn) * cross[:, None], offsets) / 6.0
+    quad = segment_sum((r * r + r * rn + rn * rn).sum(axis=1) * cross, offsets) / 12.0
     with np.errstate(divide="ignore", invalid="ignore"):
         rel = moment / area[:, None]
         polar = quad - area * (rel * rel).sum(axis=1)
@@ -123,12 +124,47 @@ def polygon_moments(coords: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray
     return area, rel + coords[offsets[:-1]], polar
 
 
+def polygon_inertia(coords: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """(C, 3) area second moments about the centroid, ``(∫x², ∫y², ∫xy)`` with x, y from the centroid.
+
+    Green's theorem with ``c_k = x_k y_{k+1} - x_{k+1} y_k``: ``∫x² = 1/12 Σ (x_k² + x_k x_{k+1}
+    + x_{k+1}²) c_k``, ``∫xy = 1/24 Σ (x_k y_{k+1} + 2 x_k y_k + 2 x_{k+1} y_{k+1} + x_{k+1} y_k) c_k``,
+    then shifted to the centroid. Their trace is the polar moment of :func:`polygon_moments`; their
+    anisotropy is the cell's elongation. NaN where the area is zero.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rect = np.array([[0., 0.], [2., 0.], [2., 1.], [0., 1.]])
+    >>> np.round(polygon_inertia(rect, np.array([0, 4]))[0] * 12, 12).tolist()   # (a³b, ab³, 0) / 12
+    [8.0, 2.0, 0.0]
+    """
+    coords = np.asarray(coords, dtype=np.float64)
+    offsets = np.asarray(offsets, dtype=np.int64)
+    first = np.repeat(coords[offsets[:-1]], np.diff(offsets), axis=0)
+    r = coords - first
+    rn = r[next_in_ring(offsets)]
+    x, y, xn, yn = r[:, 0], r[:, 1], rn[:, 0], rn[:, 1]
+    cross = x * yn - xn * y
+    area = 0.5 * segment_sum(cross, offsets)
+    mx = segment_sum((x + xn) * cross, offsets) / 6.0
+    my = segment_sum((y + yn) * cross, offsets) / 6.0
+    ixx = segment_sum((x * x + x * xn + xn * xn) * cross, offsets) / 12.0
+    iyy = segment_sum((y * y + y * yn + yn * yn) * cross, offsets) / 12.0
+    ixy = segment_sum((x * yn + 2 * x * y + 2 * xn * yn + xn * y) * cross, offsets) / 24.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cx, cy = mx / area, my / area
+        out = np.stack([ixx - area * cx * cx, iyy - area * cy * cy, ixy - area * cx * cy], axis=1)
+    out[area == 0] = np.nan
+    return out
+
+
 def polygon_perimeter(coords: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """(C,) perimeter of every polygon of unwrapped ``coords`` (see :func:`polygon_moments`)."""
     coords = np.asarray(coords, dtype=np.float64)
     offsets = np.asarray(offsets, dtype=np.int64)
     d = coords[next_in_ring(offsets)] - coords
-    return _segment_sum(np.hypot(d[:, 0], d[:, 1]), offsets)
+    return segment_sum(np.hypot(d[:, 0], d[:, 1]), offsets)
 
 
 def _pairs(k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -191,10 +227,10 @@ def polygon_is_simple(coords: np.ndarray, offsets: np.ndarray, *, rtol: float = 
     turn_dot = (ein * e).sum(axis=1)
     tol = rtol * np.repeat(diam2, n)
     spike = (np.abs(turn_cross) <= tol) & (turn_dot < 0)
-    simple = _segment_sum(spike.astype(np.float64), offsets) == 0
-    total_turn = _segment_sum(np.arctan2(turn_cross, turn_dot), offsets)
-    left = _segment_sum((turn_cross > tol).astype(np.float64), offsets) == n
-    right = _segment_sum((turn_cross < -tol).astype(np.float64), offsets) == n
+    simple = segment_sum(spike.astype(np.float64), offsets) == 0
+    total_turn = segment_sum(np.arctan2(turn_cross, turn_dot), offsets)
+    left = segment_sum((turn_cross > tol).astype(np.float64), offsets) == n
+    right = segment_sum((turn_cross < -tol).astype(np.float64), offsets) == n
     convex = (left | right) & (np.abs(np.abs(total_turn) - 2 * np.pi) < 1e-6)
     check = np.flatnonzero(simple & ~convex & (n > 3))
     for k in np.unique(n[check]):

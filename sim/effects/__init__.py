@@ -52,7 +52,23 @@ EFFECT_KINDS = {cls.kind: cls for cls in EFFECTS}
 #: position of each effect class in a step
 ORDER = {cls: i for i, cls in enumerate(EFFECTS)}
 
-__all__ = ["Effect", "Measured", "EFFECTS", "EFFECT_KINDS", "effect_from_dict", "effect_to_dict",
+
+def register(cls: type) -> type:
+    """Register an effect defined outside this package (e.g. in a user's module or a benchmark),
+    after the built-in ones; usable as a class decorator. Its module must be importable by name
+    (the generated step loops import its hooks)."""
+    global EFFECTS
+    if not (isinstance(cls, type) and issubclass(cls, Effect) and cls.kind):
+        raise SceneError(f"{cls!r} is not an effect class with a kind (see sim.effects.base)")
+    if EFFECT_KINDS.get(cls.kind, cls) is not cls:
+        raise SceneError(f"an effect of kind {cls.kind!r} is registered already")
+    if cls not in ORDER:
+        EFFECTS = EFFECTS + (cls,)
+        EFFECT_KINDS[cls.kind] = cls
+        ORDER[cls] = len(ORDER)
+    return cls
+
+__all__ = ["Effect", "Measured", "EFFECTS", "EFFECT_KINDS", "effect_from_dict", "effect_to_dict", "register",
            *(cls.__name__ for cls in EFFECTS)]
 
 
@@ -67,7 +83,7 @@ def effect_from_dict(d: dict) -> Effect:
         raise SceneError(f"an effect must be a table with a 'kind', got {d!r}")
     d = dict(d)
     kind = d.pop("kind", None)
-    if kind not in EFFECT_KINDS:
+    if not isinstance(kind, str) or kind not in EFFECT_KINDS:
         raise SceneError(f"unknown effect kind {kind!r}; valid kinds: {', '.join(EFFECT_KINDS)}")
     cls = EFFECT_KINDS[kind]
     names = {f.name for f in fields(cls)}
