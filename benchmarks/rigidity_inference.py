@@ -150,7 +150,7 @@ def g_of_p0_eff(train_pe, train_g):
 def analyse(rows: list[dict], view: str) -> list[dict]:
     from sklearn.ensemble import ExtraTreesClassifier, ExtraTreesRegressor
 
-    from cvtinfer.inference.model import select_features
+    from cvtinfer.inference.features import select_features
 
     import pandas as pd
 

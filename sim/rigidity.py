@@ -56,11 +56,21 @@ P_HONEYCOMB = math.sqrt(8.0 * math.sqrt(3.0))
 FLUID_G = 1e-4
 #: force tolerance of :func:`library_columns` (G to about 1e-5 K_A A0; :func:`shear_modulus` defaults to 1e-9)
 LIBRARY_FTOL = 1e-8
+#: FIRE iterations per relaxation in :func:`library_columns` (the unstretched reference gets fewer: it
+#: only serves ``shear_modulus_rel``)
+LIBRARY_MAX_ITER = 50_000
+LIBRARY_MAX_ITER_UNSTRETCHED = 20_000
 #: defaults of the T1-rate probe
 PROBE_V0 = 0.1
 PROBE_DR = 1.0
 PROBE_STEPS = 2000
 
+#: energy per cell (units K_A A0²) below which a relaxed tissue counts as a zero-energy state
+ZERO_ENERGY = 1e-14
+_MAX_STEP = 0.05
+#: shortest edge (units sqrt(a0)) a relaxation finished at fixed topology may leave
+_MIN_EDGE = 1e-4
+C_T1 = 0  # sim.engine.kernels.C_T1 (kept here so that importing this module does not load numba)
 #: a relaxation that runs out of iterations is accepted when its largest force is below this many ftol
 _ACCEPT = 1000.0
 #: a negative energy second difference below -_SADDLE K_A A0 means the relaxed state was a saddle
@@ -78,7 +88,9 @@ class ShearModulus:
     Attributes
     ----------
     G : float
-        Relaxed linear shear modulus from the virial stress at ``±strain``.
+        Relaxed linear shear modulus from the virial stress at ``±strain`` (for a zero-energy
+        tissue, whose cells reach their targets at either shear, the energy second difference:
+        below ``2 ZERO_ENERGY / strain²`` ≈ 2·10⁻⁷, i.e. floppy).
     G_energy : float
         The same from the second difference of the relaxed energies (a check on ``G``).
     G_affine : float
@@ -163,19 +175,50 @@ def _relax(st, ka, kp, a0v, P0v, *, ftol, max_iter, t1_threshold, t1_length, wha
     from .engine import minimize as M
 
     out = np.zeros(4)
+    # a vertex moves at most half the T1 threshold per iteration, so an edge that is longer than
+    # the threshold cannot pass through zero before the T1 check sees it
+    max_step = 0.5 * t1_threshold if t1_threshold > 0 else _MAX_STEP
+    e_stop = ZERO_ENERGY * len(a0v) * ka * float(np.mean(a0v)) ** 2
     try:
         M.fire(st.pos, st.cv, st.cn, st.vc, st.box, ka, kp, a0v, P0v, float(ftol), int(max_iter),
-               0.02, 0.2, 0.05, float(t1_threshold), float(t1_length), st.counters, out)
+               0.02, 0.2, float(min(max_step, _MAX_STEP)), float(t1_threshold), float(t1_length), e_stop,
+               st.counters, out)
     except ZeroDivisionError:  # numba's float division: an edge of exactly zero length
         raise SimulationError("energy minimisation: an edge collapsed to zero length (keep T1s on: "
                               "t1_threshold > 0)", phase=what) from None
     code = int(out[3])
     if code == 1 and out[1] < _ACCEPT * ftol:
         code = 0  # slow (near the rigidity transition) but close: accepted, max_force says how close
+    if code == 1 and t1_threshold > 0 and st.counters[C_T1] > len(a0v) // 2:
+        # T1s flickering at the threshold (a fluid whose edges wander through it): finish at fixed
+        # topology, and keep the result only if no edge collapsed and no cell tangled
+        code = _finish_fixed_topology(st, ka, kp, a0v, P0v, ftol, max_iter, e_stop, out)
     if code:
         raise SimulationError(f"energy minimisation {_FIRE_MESSAGES.get(code, f'failed ({code})')} "
                               f"after {int(out[2])} iterations (largest force {out[1]:.3g})", phase=what)
     return float(out[0]), float(out[1]), int(out[2])
+
+
+def _finish_fixed_topology(st, ka, kp, a0v, P0v, ftol, max_iter, e_stop, out) -> int:
+    from .engine import kernels as K
+    from .engine import minimize as M
+
+    pos, box = st.pos.copy(), st.box.copy()
+    try:
+        M.fire(st.pos, st.cv, st.cn, st.vc, st.box, ka, kp, a0v, P0v, float(ftol), int(max_iter), 0.02, 0.2,
+               _MAX_STEP, 0.0, 0.0, e_stop, st.counters, out)
+    except ZeroDivisionError:
+        out[3] = 1
+    ok = int(out[3]) == 0 or out[1] < _ACCEPT * ftol
+    if ok and (M.min_edge_length(st.pos, st.cv, st.cn, st.box) < _MIN_EDGE * np.sqrt(np.mean(a0v))
+               or K.count_self_intersecting(st.pos, st.cv, st.cn, st.box) > 0):
+        ok = False
+    if not ok:
+        st.pos[:] = pos
+        st.box[:] = box
+        out[3] = 1
+        return 1
+    return 0
 
 
 def _stress(st, ka, kp, a0v, P0v) -> np.ndarray:
@@ -296,6 +339,11 @@ def shear_modulus(tissue: Tissue, p0, *, ka: float = 1.0, kp: float = 1.0, a0=1.
             its += it
         G = (sig[1] - sig[-1]) / (2.0 * strain * V)
         G_e = (en[1] + en[-1] - 2.0 * e0) / (strain * strain * V)
+        e_zero = ZERO_ENERGY * C * ka * float(np.mean(a0v)) ** 2
+        if max(e0, en[1], en[-1]) <= e_zero:
+            # cells reach their targets at either shear: floppy. The relaxations stopped on the
+            # energy, where stresses are only ~sqrt(energy); the energy difference bounds G instead
+            G = G_e
         if G_e >= -_SADDLE * unit:
             break
         # the relaxed state was a saddle (e.g. a perfect honeycomb above P_hex): the shear found
@@ -490,27 +538,31 @@ def library_columns(tissue: Tissue, scene: Scene) -> dict:
         ``t1_rate``: :func:`t1_rate` in the felt state (per cell per unit time).
         A measurement that fails (relaxation not converged, probe unstable) gives NaN and its
         reason in ``rigidity_error`` (empty when all went well). Relaxations use
-        ``ftol = LIBRARY_FTOL`` (1e-8).
+        ``ftol = LIBRARY_FTOL`` (1e-8) and at most ``LIBRARY_MAX_ITER`` (50 000) FIRE iterations
+        (20 000 for the unstretched reference).
     """
     out = {"shear_modulus": float("nan"), "shear_modulus_unstretched": float("nan"),
            "shear_modulus_rel": float("nan"), "t1_rate": float("nan"), "rigidity_error": ""}
     errors = []
     # ftol 1e-8 (not 1e-9): G to ~1e-5 K_A A0, at half the cost close to the transition
-    kw = dict(ka=scene.ka, kp=scene.kp, t1_threshold=scene.t1_threshold, t1_length=scene.t1_length, ftol=LIBRARY_FTOL)
+    kw = dict(ka=scene.ka, kp=scene.kp, t1_threshold=scene.t1_threshold, t1_length=scene.t1_length, ftol=LIBRARY_FTOL,
+              max_iter=LIBRARY_MAX_ITER)
+    t, a0, p0 = felt_state(tissue, scene)
+    tu, a0u, p0u = unstretched_state(tissue, scene)
     try:
-        t, a0, p0 = felt_state(tissue, scene)
         out["shear_modulus"] = shear_modulus(t, p0, a0=a0, **kw).G
     except SimulationError as exc:
         errors.append(f"G: {exc}")
-    m = scene.meaning()
-    try:
-        if m.e_eff == 0.0 and _geometric_stretch(tissue, _targets(scene, tissue.n_cells, final=False)[0]) == 1.0:
-            out["shear_modulus_unstretched"] = out["shear_modulus"]
-        else:
-            t0, a00, p00 = unstretched_state(tissue, scene)
-            out["shear_modulus_unstretched"] = shear_modulus(t0, p00, a0=a00, **kw).G
-    except SimulationError as exc:
-        errors.append(f"G unstretched: {exc}")
+    same = (abs(_geometric_stretch(t, a0) - _geometric_stretch(tu, a0u)) < 1e-12 and np.array_equal(a0, a0u)
+            and np.array_equal(p0, p0u))
+    if same:  # the protocol left nothing to undo (no stretch felt, no quench)
+        out["shear_modulus_unstretched"] = out["shear_modulus"]
+    else:
+        try:
+            out["shear_modulus_unstretched"] = shear_modulus(tu, p0u, a0=a0u,
+                                                             **dict(kw, max_iter=LIBRARY_MAX_ITER_UNSTRETCHED)).G
+        except SimulationError as exc:
+            errors.append(f"G unstretched: {exc}")
     g, g0 = out["shear_modulus"], out["shear_modulus_unstretched"]
     if math.isfinite(g) and math.isfinite(g0) and g0 >= FLUID_G:
         out["shear_modulus_rel"] = g / g0

@@ -61,7 +61,7 @@ def test_transition_of_a_linear_modulus(mods):
 
 def test_polar_energy_matches_cvtinfer_and_honeycomb(mods):
     from cvtinfer.geometry.network import Network
-    from cvtinfer.observables.cvt import quantizer_energy
+    from cvtinfer.observables.quantizer import quantizer_energy
     from sim.engine.run import Arrays
 
     t = honeycomb()

@@ -73,7 +73,7 @@ def smooth_field(rng, pos, box, kmax=2) -> np.ndarray:
 
 def lloyd(points, box, iters=LLOYD_ITERS, tol=1e-10):
     """Lloyd iterations to the nearest CVT: (generators, Voronoi energies before and after, iterations)."""
-    from cvtinfer.observables.cvt import voronoi_of_centroids
+    from cvtinfer.geometry.voronoi import voronoi_of_centroids
 
     x = np.array(points, float)
     e_start = None
@@ -152,7 +152,7 @@ def analyse_tissue(job: dict) -> dict:
                lloyd_first_step_rms=float(np.sqrt(np.mean(np.sum(first ** 2, 1))) / np.sqrt(abar)),
                lloyd_energy_drop=float((e_start - e_end) / e_start), lloyd_iters=its,
                eq_network_over_voronoi=float(eq0 / e_start))
-    from cvtinfer.observables.cvt import quantizer_energy
+    from cvtinfer.observables.quantizer import quantizer_energy
     out["polar_check"] = float(abs(quantizer_energy(net, normalize=False) / eq0 - 1))
     return out
 

@@ -5,7 +5,7 @@ The ramp of a static stretch (or of a p0 quench) is varied over more than a deca
 4.5 and e = 0.2, 0.4, 8 preparations each (``ramp8`` sweep). The same seed is the same
 preparation at every ramp, so the ramps are compared preparation by preparation. Measured: the
 depth of the E_q minimum the tissue sits in (``eq_curvature``, the exact small-σ steepness of the
-Voronoi quantizer energy at the centroids, :func:`cvtinfer.observables.cvt.eq_steepness`, and its
+Voronoi quantizer energy at the centroids, :func:`cvtinfer.observables.quantizer.eq_steepness`, and its
 Monte-Carlo estimate ``eq_steepness``), Δ_CVT, var(p), P(6) and the shear modulus G.
 
 Run: ``python benchmarks/paper/claim_c_quench_rate.py [--quick] [--workers 2]``

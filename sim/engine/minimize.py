@@ -39,10 +39,12 @@ _F_ALPHA = 0.99
 
 @njit(cache=True)
 def fire(pos, cv, cn, vc, box, ka, kp, a0, P0, ftol, max_iter, dt0, dt_max, max_step,
-         t1_thr, t1_len, counters, out):
+         t1_thr, t1_len, e_stop, counters, out):
     """Minimise the energy over the vertex positions at fixed box (FIRE 2.0, unit masses).
 
-    Stops when the largest vertex force is below ``ftol``. With ``t1_thr > 0`` an edge shorter
+    Stops when the largest vertex force is below ``ftol``, or when the energy is below
+    ``e_stop`` (a tissue whose cells all reached their targets: a zero-energy state, approached
+    only linearly and, in a fluid, with T1s flickering at the threshold). With ``t1_thr > 0`` an edge shorter
     than ``t1_thr`` is flipped as in the simulator (new length ``t1_len``; counted in
     ``counters[C_T1]``) and the velocities are reset; with ``t1_thr <= 0`` the topology is fixed.
     No vertex moves more than ``max_step`` per iteration.
@@ -101,7 +103,7 @@ def fire(pos, cv, cn, vc, box, ka, kp, a0, P0, ftol, max_iter, dt0, dt_max, max_
             vnorm2 += vel[v, 0] * vel[v, 0] + vel[v, 1] * vel[v, 1]
             power += fx * vel[v, 0] + fy * vel[v, 1]
         fmax = np.sqrt(f2max)
-        if fmax < ftol:
+        if fmax < ftol or energy < e_stop:
             status = FIRE_OK
             break
         if power > 0.0:
@@ -214,3 +216,22 @@ def stress(pos, cv, cn, box, ka, kp, a0, P0, out):
     out[1] = syy
     out[2] = sxy
     out[3] = gaff
+
+
+@njit(cache=True)
+def min_edge_length(pos, cv, cn, box):
+    """Length of the shortest edge of the network (minimum image)."""
+    Lx = box[0]
+    Ly = box[1]
+    xy = box[2]
+    best = 1e300
+    for c in range(cn.shape[0]):
+        n = cn[c]
+        for k in range(n):
+            a = cv[c, k]
+            b = cv[c, k + 1] if k + 1 < n else cv[c, 0]
+            ex, ey = _mi2(pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], Lx, Ly, xy)
+            l2 = ex * ex + ey * ey
+            if l2 < best:
+                best = l2
+    return np.sqrt(best)

@@ -363,3 +363,28 @@ def test_relax_reaches_a_force_free_state_that_shear_modulus_starts_from():
     assert e == pytest.approx(sim.mechanics.energy(r, 3.7), rel=1e-12)
     assert e < sim.mechanics.energy(t, 3.7)
     assert shear_modulus(t, 3.7).energy * t.n_cells == pytest.approx(e, rel=1e-9)
+
+
+def test_library_columns_reuse_g_only_when_nothing_is_undone():
+    sc = _tiny("none", 3.6, 0.0)
+    cols = library_columns(sim.simulate(sc), sc)
+    assert cols["shear_modulus_unstretched"] == cols["shear_modulus"] and cols["shear_modulus_rel"] == 1.0
+    cy = _tiny("cyclic", 3.5, 0.3)      # ends unstretched, but is felt stretched: two measurements
+    cols = library_columns(sim.simulate(cy), cy)
+    assert cols["shear_modulus"] > cols["shear_modulus_unstretched"] > FLUID_G
+
+
+def test_a_flickering_fluid_is_finished_at_fixed_topology():
+    # a fluid whose relaxation with T1s does not settle (edges wander through the threshold)
+    # ends at fixed topology with every cell at its targets: floppy, G = 0
+    from sim.engine import minimize as M
+    from sim.engine.run import Arrays
+
+    t = sim.simulate(sim.scenes.static(p0=4.9, e=0.0, seed=1))
+    st = Arrays.from_tissue(t)
+    out, C = np.zeros(4), t.n_cells
+    M.fire(st.pos, st.cv, st.cn, st.vc, st.box, 1.0, 1.0, np.ones(C), np.full(C, 4.9), 1e-9, 6000, 0.02, 0.2, 0.005,
+           0.01, 0.02, 1e-14 * C, st.counters, out)
+    assert out[3] == 1 and st.counters[0] > C // 2   # with T1s: flickers, does not converge
+    r = shear_modulus(t, 4.9, max_iter=6000)
+    assert abs(r.G) < 1e-6 and r.energy < 1e-12 and r.n_t1 > C // 2
