@@ -4,7 +4,8 @@
 al. (2019): minimise the energy at fixed box (FIRE, :mod:`sim.engine.minimize`; T1s as in the
 simulator), apply a small affine simple shear ``±γ`` to the box and every vertex (``x += γ y``,
 box tilt ``xy += γ Ly``), minimise again at the fixed sheared box (a T1 there is a plastic
-event, counted; linear response has none), and read the shear stress ``σ_xy = (1/V) dE/dγ`` from the virial. Then
+event, counted; linear response has none), and read the shear stress ``σ_xy = (1/V) dE/dγ``
+from the virial. Then
 
     G = [σ_xy(+γ) − σ_xy(−γ)] / (2γ)
 
@@ -12,7 +13,9 @@ event, counted; linear response has none), and read the shear stress ``σ_xy = (
 independent numbers come with it: ``G_energy``, the second difference of the relaxed energies
 ``[E(+γ) + E(−γ) − 2 E(0)] / (V γ²)``, and ``G_affine``, the modulus of the affine shear without
 relaxation (analytic; an upper bound on ``G``). An ordered honeycomb has the closed form
-:func:`honeycomb_shear_modulus`.
+:func:`honeycomb_shear_modulus`. Relaxations stop on the force (``ftol``) or at zero energy; a
+saddle (energy falling under the shear) is relaxed again from below; a fluid whose T1s flicker
+at the threshold is finished at fixed topology (``docs/rigidity.md``).
 
 **T1 rate** (:func:`t1_rate`): the tissue is run for a while with weak self-propulsion (no
 stretch, ζ = 1); the rate is the number of T1 transitions (and the crossing repairs, which are

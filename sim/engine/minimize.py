@@ -137,11 +137,15 @@ def fire(pos, cv, cn, vc, box, ka, kp, a0, P0, ftol, max_iter, dt0, dt_max, max_
             d2 = vel[v, 0] * vel[v, 0] + vel[v, 1] * vel[v, 1]
             if d2 > d2max:
                 d2max = d2
-        step = dt
         if np.sqrt(d2max) * dt > max_step:
-            step = max_step / np.sqrt(d2max)
+            # cap the displacement by capping the velocities (so that the half step back on an
+            # uphill move, 0.5 dt v, stays within bounds too)
+            f = max_step / (np.sqrt(d2max) * dt)
+            for v in range(V):
+                vel[v, 0] *= f
+                vel[v, 1] *= f
         for v in range(V):
-            pos[v, 0], pos[v, 1] = _wrap2(pos[v, 0] + step * vel[v, 0], pos[v, 1] + step * vel[v, 1],
+            pos[v, 0], pos[v, 1] = _wrap2(pos[v, 0] + dt * vel[v, 0], pos[v, 1] + dt * vel[v, 1],
                                           Lx, Ly, xy)
         it += 1
     out[0] = energy
