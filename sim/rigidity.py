@@ -183,9 +183,8 @@ def _relax(st, ka, kp, a0v, P0v, *, ftol, max_iter, t1_threshold, t1_length, wha
     max_step = 0.5 * t1_threshold if t1_threshold > 0 else _MAX_STEP
     e_stop = ZERO_ENERGY * len(a0v) * ka * float(np.mean(a0v)) ** 2
     try:
-        M.fire(st.pos, st.cv, st.cn, st.vc, st.box, ka, kp, a0v, P0v, float(ftol), int(max_iter),
-               0.02, 0.2, float(min(max_step, _MAX_STEP)), float(t1_threshold), float(t1_length), e_stop,
-               st.counters, out)
+        M.fire(st.kernel_state(a0v, P0v), ka, kp, float(ftol), int(max_iter),
+               0.02, 0.2, float(min(max_step, _MAX_STEP)), float(t1_threshold), float(t1_length), e_stop, out)
     except ZeroDivisionError:  # numba's float division: an edge of exactly zero length
         raise SimulationError("energy minimisation: an edge collapsed to zero length (keep T1s on: "
                               "t1_threshold > 0)", phase=what) from None
@@ -208,8 +207,8 @@ def _finish_fixed_topology(st, ka, kp, a0v, P0v, ftol, max_iter, e_stop, out) ->
 
     pos, box = st.pos.copy(), st.box.copy()
     try:
-        M.fire(st.pos, st.cv, st.cn, st.vc, st.box, ka, kp, a0v, P0v, float(ftol), int(max_iter), 0.02, 0.2,
-               _MAX_STEP, 0.0, 0.0, e_stop, st.counters, out)
+        M.fire(st.kernel_state(a0v, P0v), ka, kp, float(ftol), int(max_iter), 0.02, 0.2,
+               _MAX_STEP, 0.0, 0.0, e_stop, out)
     except ZeroDivisionError:
         out[3] = 1
     ok = int(out[3]) == 0 or out[1] < _ACCEPT * ftol

@@ -38,8 +38,7 @@ _F_ALPHA = 0.99
 
 
 @njit(cache=True)
-def fire(pos, cv, cn, vc, box, ka, kp, a0, P0, ftol, max_iter, dt0, dt_max, max_step,
-         t1_thr, t1_len, e_stop, counters, out):
+def fire(s, ka, kp, ftol, max_iter, dt0, dt_max, max_step, t1_thr, t1_len, e_stop, out):
     """Minimise the energy over the vertex positions at fixed box (FIRE 2.0, unit masses).
 
     Stops when the largest vertex force is below ``ftol``, or when the energy is below
@@ -49,8 +48,17 @@ def fire(pos, cv, cn, vc, box, ka, kp, a0, P0, ftol, max_iter, dt0, dt_max, max_
     ``counters[C_T1]``) and the velocities are reset; with ``t1_thr <= 0`` the topology is fixed.
     No vertex moves more than ``max_step`` per iteration.
 
-    ``out`` (4,) receives: energy, largest force, iterations, status (module docstring).
+    ``s`` is the kernels' :class:`~sim.engine.kernels.State` (positions, loops, half-edge tables,
+    targets ``a0``/``P0``, counters), mutated in place. ``out`` (4,) receives: energy, largest
+    force, iterations, status (module docstring).
     """
+    pos = s.pos
+    cv = s.cv
+    cn = s.cn
+    box = s.box
+    a0 = s.a0
+    P0 = s.P0
+    counters = s.counters
     V = pos.shape[0]
     C = cn.shape[0]
     Lx = box[0]
@@ -60,7 +68,7 @@ def fire(pos, cv, cn, vc, box, ka, kp, a0, P0, ftol, max_iter, dt0, dt_max, max_
     vel = np.zeros((V, 2))
     area = np.zeros(C)
     perim = np.zeros(C)
-    flags = np.zeros(C, dtype=np.uint8)
+    flags = s.flags  # t1_flagged reads the short-edge bits geometry_forces sets here
     thr = t1_thr if t1_thr > 0.0 else 0.0
     dt = dt0
     alpha = _ALPHA0
@@ -73,7 +81,7 @@ def fire(pos, cv, cn, vc, box, ka, kp, a0, P0, ftol, max_iter, dt0, dt_max, max_
         energy, nshort = geometry_forces(pos, cv, cn, box, ka, kp, a0, P0, F, area, perim, flags, thr)
         if t1_thr > 0.0 and nshort > 0:
             before = counters[C_T1]
-            t1_flagged(pos, cv, cn, vc, box, t1_thr, t1_len, counters, flags)
+            t1_flagged(s, t1_thr, t1_len)
             if counters[C_T1] != before:
                 vel[:, :] = 0.0
                 npos = 0

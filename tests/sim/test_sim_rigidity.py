@@ -383,8 +383,8 @@ def test_a_flickering_fluid_is_finished_at_fixed_topology():
     t = sim.simulate(sim.scenes.static(p0=4.9, e=0.0, seed=1))
     st = Arrays.from_tissue(t)
     out, C = np.zeros(4), t.n_cells
-    M.fire(st.pos, st.cv, st.cn, st.vc, st.box, 1.0, 1.0, np.ones(C), np.full(C, 4.9), 1e-9, 6000, 0.02, 0.2, 0.005,
-           0.01, 0.02, 1e-14 * C, st.counters, out)
+    M.fire(st.kernel_state(np.ones(C), np.full(C, 4.9)), 1.0, 1.0, 1e-9, 6000, 0.02, 0.2, 0.005,
+           0.01, 0.02, 1e-14 * C, out)
     assert out[3] == 1 and st.counters[0] > C // 2   # with T1s: flickers, does not converge
     r = shear_modulus(t, 4.9, max_iter=6000)
     assert abs(r.G) < 1e-6 and r.energy < 1e-12 and r.n_t1 > C // 2
