@@ -7,6 +7,9 @@ Elasticity (the energy of the vertex model) is always on. Phase effects:
 * :class:`StaticStretch` – isotropic ramp of coordinates and box to ``1 + e``, then held;
 * :class:`CyclicStretch` – isotropic sinusoidal stretch between ``1`` and ``1 + e``;
 * :class:`CyclicSurrogate` – the static stretch ``sqrt(1 + e)`` a fast cyclic stretch is felt as;
+* :class:`AnisoStaticStretch` – anisotropic ramp to ``(1 + e_x, 1 + e_y)`` along the box axes, then held;
+* :class:`AnisoCyclicStretch` – anisotropic sinusoidal stretch between ``1`` and ``(1 + e_x, 1 + e_y)``;
+* :class:`SimpleShear` – simple shear ``x -> x + γ y`` of coordinates and box (tilt), ramped then held;
 * :class:`Quench` – the target shape index lowered linearly to ``p0_final``, then held;
 * :class:`TensionFluctuations` – active noise on every junction's line tension.
 
@@ -23,6 +26,8 @@ from __future__ import annotations
 from dataclasses import fields
 
 from ..errors import SceneError
+from .aniso_cyclic_stretch import AnisoCyclicStretch
+from .aniso_static_stretch import AnisoStaticStretch
 from .area_polydispersity import AreaPolydispersity
 from .base import Effect, Measured
 from .cyclic_stretch import CyclicStretch
@@ -31,6 +36,7 @@ from .motility import Motility
 from .noise import Noise
 from .quench import Quench
 from .shape_dispersion import ShapeDispersion
+from .simple_shear import SimpleShear
 from .static_stretch import StaticStretch
 from .tension_fluctuations import TensionFluctuations
 
@@ -41,6 +47,9 @@ EFFECTS = (
     StaticStretch,
     CyclicStretch,
     CyclicSurrogate,
+    AnisoStaticStretch,
+    AnisoCyclicStretch,
+    SimpleShear,
     Quench,
     TensionFluctuations,
     Motility,

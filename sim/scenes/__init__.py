@@ -18,6 +18,13 @@ Every scene starts with the preparation of Killeen et al. (2022) as adapted in t
     the static stretch ``sqrt(1 + e)`` that ``cyclic`` at ``e`` is felt as
     (:class:`~sim.effects.CyclicSurrogate`; fast-cycle average ``p0_eff = p0 / sqrt(1 + e)``): a
     cheap stand-in for ``cyclic``.
+``aniso_static``
+    ``stretch``: anisotropic ramp along the box axes to ``1 + e_x = (1 + e)(1 + e_aniso)``,
+    ``1 + e_y = (1 + e)/(1 + e_aniso)`` over 1 000 steps, held to 5 000 steps, ζ = 1
+    (:class:`~sim.effects.AnisoStaticStretch`; ``e_aniso = 0`` is ``static`` at ``e``).
+``aniso_cyclic``
+    ``cyclic``: the cyclic scene with the anisotropic peak stretches of ``aniso_static``
+    (:class:`~sim.effects.AnisoCyclicStretch`), ending unstretched.
 
 Every parameter can be overridden by keyword, see :data:`OVERRIDES`.
 
@@ -35,11 +42,13 @@ from __future__ import annotations
 
 import math
 
-from ..effects import CyclicStretch, CyclicSurrogate, Motility, Noise, Quench, StaticStretch
+from ..effects import (AnisoCyclicStretch, AnisoStaticStretch, CyclicStretch, CyclicSurrogate, Motility, Noise,
+                       Quench, StaticStretch)
 from ..errors import SceneError
 from ..scene import Phase, Scene
 
-__all__ = ["none", "static", "cyclic", "quench", "static_surrogate", "get", "NAMES", "OVERRIDES"]
+__all__ = ["none", "static", "cyclic", "quench", "static_surrogate", "aniso_static", "aniso_cyclic", "get", "NAMES",
+           "OVERRIDES"]
 
 #: keyword overrides every builder accepts, with their defaults
 OVERRIDES = {
@@ -156,8 +165,43 @@ def quench(p0: float, e: float = 0.0, seed: int = 0, **overrides) -> Scene:
     return _scene("quench", p0, e, seed, o, (main,))
 
 
+def aniso_static(p0: float, e: float = 0.0, seed: int = 0, e_aniso: float = 0.0, **overrides) -> Scene:
+    """Preparation, then static anisotropic stretch along the box axes (ramp 1 000 steps, ζ = 1).
+
+    Parameters
+    ----------
+    p0 : float
+        Target shape index.
+    e : float
+        Isotropic (areal) stretch: cell areas scale by ``(1 + e)**2``.
+    seed : int
+        Random seed.
+    e_aniso : float
+        Anisotropy: ``1 + e_x = (1 + e)(1 + e_aniso)`` along x, ``1 + e_y = (1 + e)/(1 + e_aniso)``
+        along y (:class:`~sim.effects.AnisoStaticStretch`).
+    **overrides
+        Any key of :data:`OVERRIDES`.
+    """
+    o = _options(overrides)
+    steps = 5000 if o["steps"] is None else o["steps"]
+    zeta = 1.0 if o["zeta"] is None else o["zeta"]
+    main = Phase("stretch", steps, zeta, (AnisoStaticStretch(e, e_aniso, o["ramp_steps"]),) + _noise(o))
+    return _scene("aniso_static", p0, e, seed, o, (main,))
+
+
+def aniso_cyclic(p0: float, e: float = 0.0, seed: int = 0, e_aniso: float = 0.0, **overrides) -> Scene:
+    """Preparation, then cyclic anisotropic stretch along the box axes (ζ = 100), ending unstretched:
+    the peaks of :func:`aniso_static` at ``(e, e_aniso)``, the period and duration of :func:`cyclic`."""
+    o = _options(overrides)
+    per = o["period_steps"]
+    steps = o["cycles"] * per if o["steps"] is None else o["steps"]
+    zeta = 100.0 if o["zeta"] is None else o["zeta"]
+    main = Phase("cyclic", steps, zeta, (AnisoCyclicStretch(e, e_aniso, per),) + _noise(o))
+    return _scene("aniso_cyclic", p0, e, seed, o, (main,))
+
+
 _BUILDERS = {"none": none, "static": static, "cyclic": cyclic, "quench": quench,
-             "static_surrogate": static_surrogate}
+             "static_surrogate": static_surrogate, "aniso_static": aniso_static, "aniso_cyclic": aniso_cyclic}
 #: names accepted by :func:`get`
 NAMES = tuple(_BUILDERS)
 
