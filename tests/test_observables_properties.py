@@ -7,6 +7,7 @@ from hypothesis import strategies as st
 
 from cvtinfer.geometry.voronoi import voronoi_tessellation
 from cvtinfer.geometry.network import Network
+from cvtinfer.observables.anisotropy import DIRECTIONAL
 from cvtinfer.observables.summary import measure
 
 SETTINGS = settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -70,8 +71,9 @@ def test_open_rotation_translation_scale(seed, n, angle, scale, shift):
     v = np.asarray(net.vertices) @ np.array([[c, s], [-s, c]]) * scale + shift
     got = measure(rebuilt(net, v, box=None))
     # rotation turns the configuration under the same noise draws: only the MC estimate moves
-    # (by its sampling error, large for the ~10-40 interior cells here; see test_cvt for its mean)
-    same(ref, got, skip=MC, rtol=1e-7)
+    # (by its sampling error, large for the ~10-40 interior cells here; see test_cvt for its mean);
+    # directions turn with the tissue (tests/test_anisotropy.py checks by how much)
+    same(ref, got, skip=MC + DIRECTIONAL, rtol=1e-7)
     assert np.isfinite(got["eq_steepness"])
 
 

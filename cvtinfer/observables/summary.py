@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from cvtinfer.observables.quantizer import EQ_SIGMA, eq_steepness
+from cvtinfer.observables.anisotropy import ANISOTROPY_OBSERVABLES, anisotropy_statistics  # shape anisotropy (issue 13)
 from cvtinfer.observables.cvt import DeltaCVT, delta_cvt
 from cvtinfer.errors import InputError
 from cvtinfer.geometry.polygon import (polygon_inertia, polygon_is_simple, polygon_moments, polygon_perimeter,
@@ -104,6 +105,7 @@ OBSERVABLES = {k: OBSERVABLES[k] for k in (
     "dcvt_frac_swapped", "dcvt_frac_fallback",
 )}  # fmt: skip
 """Every key :func:`measure` returns, in order, with what it means."""
+OBSERVABLES.update(ANISOTROPY_OBSERVABLES)  # shape anisotropy (issue 13): cvtinfer/observables/anisotropy.py
 
 _EXTENDED = ("eq_steepness",)
 
@@ -281,6 +283,10 @@ def measure_network(net: Any, *, extended: bool = True, sigma: float = EQ_SIGMA,
     out.update(_neighbour_correlations(net, cells))
     out.update(_quantizer_statistics(net, dc, extended=extended, sigma=sigma, pairs=pairs, seed=seed))
     out.update(_counts(net, cells, dc))
+    # --- shape anisotropy (issue 13): cvtinfer/observables/anisotropy.py ---
+    out.update(anisotropy_statistics(net, used=u, area=cells.area, inertia=cells.inertia, entry_nb=cells.entry_nb,
+                                     elongation=elongation(cells.inertia), dcvt=dc))
+    # --- end shape anisotropy ---
     keys = [k for k in OBSERVABLES if extended or k not in _EXTENDED]
     out = {k: out[k] for k in keys}
     bad = [k for k, v in out.items() if not np.isfinite(v)]

@@ -118,4 +118,5 @@ def principal_stretches(F: np.ndarray) -> tuple[float, float, float]:
     disc = math.sqrt(max(0.25 * tr * tr - det, 0.0))
     l1, l2 = 0.5 * tr + disc, max(0.5 * tr - disc, 0.0)
     theta = 0.5 * math.degrees(math.atan2(2.0 * b[0, 1], b[0, 0] - b[1, 1])) if disc > 1e-15 else 0.0
-    return math.sqrt(l1) - 1.0, math.sqrt(l2) - 1.0, theta % 180.0
+    theta %= 180.0
+    return math.sqrt(l1) - 1.0, math.sqrt(l2) - 1.0, 0.0 if theta >= 180.0 else theta
