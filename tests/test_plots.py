@@ -69,3 +69,41 @@ def test_library_map_places_the_tissue_and_its_interval():
     stars = [c for c in axes[0].collections if c.get_offsets().shape == (1, 2)]
     np.testing.assert_allclose(stars[0].get_offsets()[0], [3.9, 0.5])
     assert "do not trust" in fig._suptitle.get_text()
+
+
+def test_the_overlay_shows_cell_axes_principal_axes_and_the_stretch_ellipse():
+    from matplotlib.patches import Ellipse
+
+    from cvtinfer.geometry.network import Network
+    from cvtinfer.plots.overlay import cell_axis_segments, overlay_figure
+
+    base = voronoi_network(80, seed=4, lloyd=10)
+    net = Network(base.vertices * [1.5, 1.0], base.cell_vertices, base.cell_offsets, border=base.border)
+    from cvtinfer.observables.summary import cell_table, measure
+
+    obs = measure(net, extended=False)
+    inf = {"e1": {"value": 0.3, "low": 0.2, "high": 0.4}, "e2": {"value": 0.0, "low": -0.05, "high": 0.05},
+           "theta_deg": {"value": 10.0, "low": 4.0, "high": 16.0}, "e": {"value": 0.1, "low": 0, "high": 0.2}}
+    fig = overlay_figure(net, observables=obs, inference=inf)
+    ax = fig.axes[0]
+    used = cell_table(net)["used"].to_numpy(bool)
+    bars = [c for c in ax.collections if isinstance(c, LineCollection) and len(c.get_segments()) == used.sum()]
+    assert bars, "one elongation bar per used cell"
+    # the bars of a tissue stretched along x point along x
+    d = np.array([s[1] - s[0] for s in bars[0].get_segments()])
+    assert np.median(np.abs(d[:, 0]) > np.abs(d[:, 1])) == 1
+    ellipses = [p for p in ax.patches if isinstance(p, Ellipse)]
+    assert len(ellipses) == 3  # the estimate and the two ends of its interval
+    main = max(ellipses, key=lambda p: p.get_linewidth())
+    assert main.angle == pytest.approx(10.0) and main.width / main.height == pytest.approx(1.3)
+    labels = _legend_texts(fig)
+    assert any("principal axes" in t for t in labels) and any("inferred stretch" in t for t in labels)
+    assert "θ = 10°" in ax.get_title(loc="left")
+    # no tensor inference: no ellipse, the axes stay
+    plain = overlay_figure(net, observables=obs, inference={"e": {"value": 0.1, "low": 0, "high": 0.2}})
+    assert not [p for p in plain.axes[0].patches if isinstance(p, Ellipse)]
+    off = overlay_figure(net, observables=obs, anisotropy=False)
+    assert not any("elongation" in t for t in _legend_texts(off))
+    seg = cell_axis_segments(np.array([[0.0, 0.0], [1.0, 1.0]]), np.array([0.0, np.nan]), np.array([0.0, 0.0]),
+                             np.array([1.0, 1.0]))
+    assert seg.shape == (1, 2, 2) and np.allclose(seg[0], 0.0)

@@ -81,6 +81,10 @@ def infer(lib, observables: Mapping[str, Any], *, reference_area: float | None =
             res[t]["low"], res[t]["high"] = min(lo, res[t]["value"]), max(hi, res[t]["value"])
     res["identifiable"] = _identifiable(res, model, pinned=e_pinned is not None)
     res["e_source"] = "reference_area" if e_pinned is not None else "geometry"
+    if isinstance(lib.card.get("tensor"), Mapping):  # hook: stretch-tensor libraries add theta_deg
+        from cvtinfer.inference.tensor import add_tensor
+
+        add_tensor(res, lib, obs)
     return res
 
 

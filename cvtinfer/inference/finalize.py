@@ -42,6 +42,12 @@ def finalize(lib, *, method: str | None = None, k: int | None = None, targets: S
     table = lib.training_table
     inf["targets"] = list(targets or default_targets(table))
     feats = select_features(table.columns, table=table)
+    # hook: a library may add observables the default selection leaves out (tensor libraries,
+    # cvtinfer/inference/tensor.py: rotation-invariant anisotropy observables)
+    for f in inf.get("extra_features", ()):
+        v = table[f].to_numpy(float) if f in table and f not in feats else np.zeros(0)
+        if v.size and np.isfinite(v).mean() > 0.95 and np.nanstd(v) > 1e-12:
+            feats.append(f)
     inf["features"] = feats
     common = dict(method=inf["method"], k=inf["k"], targets=inf["targets"])
     inf["calibration"] = calibrate_intervals(table, features=feats, **common)
@@ -62,6 +68,10 @@ def finalize(lib, *, method: str | None = None, k: int | None = None, targets: S
     inf["adequacy"] = adequacy.calibrate(table, cv)
     lib.card["inference"] = inf
     lib._models.clear()
+    if isinstance(lib.card.get("tensor"), dict):  # hook: the axis of a stretch-tensor library
+        from cvtinfer.inference.tensor import calibrate_theta
+
+        lib.card["tensor"] = calibrate_theta(table, lib.model(), k=inf["k"])
     return inf
 
 

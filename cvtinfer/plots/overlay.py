@@ -12,6 +12,12 @@ What it shows (see ``docs/analyze.md``):
 * the Voronoi tessellation of the cell centroids in red, as in the insets of Fig. 1 of the
   paper: where it coincides with the outlines the tiling is a CVT;
 * optionally (``cell_ids``) each cell's label at its centroid;
+* the shape anisotropy (``docs/anisotropy.md``): every used cell's elongation axis as a short bar
+  through its centroid (length growing with its elongation ε), the tissue's principal axes (the
+  axes of the cells' mean elongation tensor, scaled by ``1 ± |Q|``) and, when the inference carries
+  the stretch tensor (``e1``, ``e2``, ``theta_deg``), the inferred stretch ellipse ``(1 + e1,
+  1 + e2)`` at ``theta_deg`` with the ellipses of its interval ends and the ends of the θ
+  interval as rays;
 * a title with the number of cells, ``<p>``, ``P(6)``, ``Delta_CVT`` and the inference, with a
   red warning when the inference should not be trusted.
 
@@ -30,7 +36,8 @@ import numpy as np
 
 from cvtinfer.geometry.network import Network
 
-__all__ = ["overlay_figure", "overlay_for_result", "library_map_figure", "voronoi_segments", "P_RANGE"]
+__all__ = ["overlay_figure", "overlay_for_result", "library_map_figure", "voronoi_segments", "cell_axis_segments",
+           "P_RANGE"]
 
 #: Colour range of the shape index in every overlay.
 P_RANGE = (3.5, 4.6)
@@ -89,6 +96,91 @@ def voronoi_segments(points: np.ndarray, keep: np.ndarray | None = None, *, box:
     return vor.vertices[rv[finite]]
 
 
+def cell_axis_segments(centroids: np.ndarray, elongation: np.ndarray, axis_deg: np.ndarray, area: np.ndarray,
+                       keep: np.ndarray | None = None) -> np.ndarray:
+    """Short bars along every cell's elongation axis, through its centroid.
+
+    A bar's half length is ``sqrt(A) * min(ε, 0.5)``: a round cell gets none, a cell twice as
+    long as wide (ε = 0.6) one as long as the cell is wide.
+
+    Parameters
+    ----------
+    centroids : (C, 2) ndarray
+    elongation : (C,) ndarray
+        ε = (λ1 − λ2)/(λ1 + λ2) of each cell's second-moment tensor.
+    axis_deg : (C,) ndarray
+        Its axis, ``atan2(dy, dx)`` in degrees.
+    area : (C,) ndarray
+    keep : (C,) ndarray of bool, optional
+        Cells to draw (default: every cell with finite values).
+
+    Returns
+    -------
+    (K, 2, 2) ndarray of float
+        Segment end points.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> seg = cell_axis_segments(np.array([[5.0, 5.0]]), np.array([0.25]), np.array([90.0]), np.array([16.0]))
+    >>> np.round(seg, 12).tolist()
+    [[[5.0, 4.0], [5.0, 6.0]]]
+    """
+    c = np.asarray(centroids, dtype=np.float64)
+    eps, ang, a = (np.asarray(v, dtype=np.float64) for v in (elongation, axis_deg, area))
+    ok = np.all(np.isfinite(c), axis=1) & np.isfinite(eps) & np.isfinite(ang) & (a > 0)
+    if keep is not None:
+        ok &= np.asarray(keep, bool)
+    half = np.sqrt(a[ok]) * np.minimum(eps[ok], 0.5)
+    t = np.radians(ang[ok])
+    d = np.stack([np.cos(t), np.sin(t)], axis=1) * half[:, None]
+    return np.stack([c[ok] - d, c[ok] + d], axis=1)
+
+
+def _tensor_number(inf: Mapping[str, Any] | None, key: str, part: str = "value") -> float:
+    try:
+        return float((inf or {})[key][part])
+    except (KeyError, TypeError, ValueError):
+        return float("nan")
+
+
+def _draw_anisotropy(ax, observables, inference, centre, radius, lw) -> list:
+    """The tissue's principal axes and the inferred stretch ellipse; returns legend handles."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Ellipse
+
+    handles = []
+    obs = observables or {}
+    q = complex(float(obs.get("elong_qxx", np.nan)), float(obs.get("elong_qxy", np.nan)))
+    if np.isfinite(q.real) and np.isfinite(q.imag):
+        t = 0.5 * np.angle(q)
+        order = min(abs(q), 0.9)
+        for length, angle in ((1.0 + order, t), (1.0 - order, t + np.pi / 2)):
+            d = radius * length * np.array([np.cos(angle), np.sin(angle)])
+            ax.plot([centre[0] - d[0], centre[0] + d[0]], [centre[1] - d[1], centre[1] + d[1]], color="deepskyblue",
+                    lw=2 * lw, solid_capstyle="round", zorder=6)
+        handles.append(Line2D([], [], color="deepskyblue", lw=2, label=f"principal axes (|Q| = {abs(q):.2f})"))
+    e1, e2, th = (_tensor_number(inference, k) for k in ("e1", "e2", "theta_deg"))
+    if np.isfinite([e1, e2, th]).all():
+        style = dict(fill=False, zorder=7)
+        ax.add_patch(Ellipse(centre, 2 * radius * (1 + e1), 2 * radius * (1 + e2), angle=th, ec="magenta",
+                             lw=2 * lw, **style))
+        for part in ("low", "high"):
+            a, b = _tensor_number(inference, "e1", part), _tensor_number(inference, "e2", part)
+            if np.isfinite([a, b]).all() and a > -1 and b > -1:
+                ax.add_patch(Ellipse(centre, 2 * radius * (1 + a), 2 * radius * (1 + b), angle=th, ec="magenta",
+                                     lw=0.8 * lw, ls="--", alpha=0.8, **style))
+        lo, hi = _tensor_number(inference, "theta_deg", "low"), _tensor_number(inference, "theta_deg", "high")
+        if np.isfinite([lo, hi]).all() and hi - lo < 179.0:
+            for ang in (lo, hi):
+                d = radius * (1 + e1) * 1.15 * np.array([np.cos(np.radians(ang)), np.sin(np.radians(ang))])
+                ax.plot([centre[0] - d[0], centre[0] + d[0]], [centre[1] - d[1], centre[1] + d[1]], color="magenta",
+                        lw=0.8 * lw, ls=":", zorder=7)
+        handles.append(Line2D([], [], color="magenta", lw=2,
+                              label="inferred stretch ellipse (90 %: dashed)"))
+    return handles
+
+
 def _polygons(net: Network) -> list[np.ndarray]:
     return [net.cell_coordinates(c) for c in range(net.n_cells)]
 
@@ -106,6 +198,8 @@ def overlay_figure(
     style: str = "outline",
     used: np.ndarray | None = None,
     cell_ids: np.ndarray | None = None,
+    cell_elongation: tuple[np.ndarray, np.ndarray] | None = None,
+    anisotropy: bool = True,
 ):
     """Draw the overlay of a network on its image.
 
@@ -131,6 +225,13 @@ def overlay_figure(
         The cells in the statistics (``cells["used"]``); default: not border, finite ``p``.
     cell_ids : (C,) array_like, optional
         Written at each complete cell's centroid (e.g. the ``label`` column).
+    cell_elongation : ((C,) ndarray, (C,) ndarray), optional
+        Every cell's elongation ε and axis in degrees (the cell table's ``elongation``,
+        ``elongation_axis_deg``); computed from the network if omitted.
+    anisotropy : bool, default True
+        Draw the cells' elongation bars, the tissue's principal axes (from the observables'
+        ``elong_qxx``, ``elong_qxy``) and the inferred stretch ellipse (from the inference's ``e1``,
+        ``e2``, ``theta_deg``, when present).
 
     Returns
     -------
@@ -219,6 +320,19 @@ def overlay_figure(
         for c in np.flatnonzero(inner):
             ax.text(centroids[c, 0], centroids[c, 1], str(ids[c]), fontsize=size, ha="center", va="center",
                     color="white", path_effects=_halo())
+    extra_handles = []
+    if anisotropy:
+        if cell_elongation is None:
+            from cvtinfer.observables.summary import cell_table
+
+            t = cell_table(net)
+            cell_elongation = (t["elongation"].to_numpy(float), t["elongation_axis_deg"].to_numpy(float))
+        bars = cell_axis_segments(centroids, cell_elongation[0], cell_elongation[1], np.abs(net.cell_area()), inner)
+        if len(bars):
+            ax.add_collection(LineCollection(bars, colors="gold", linewidths=max(lw, 0.4), alpha=0.9, zorder=5))
+            extra_handles.append(Line2D([], [], color="gold", lw=1.2, label="cell elongation axes"))
+        centre = np.array([0.5 * (xlim[0] + xlim[1]), 0.5 * (ylim[0] + ylim[1])])
+        extra_handles += _draw_anisotropy(ax, observables, inference, centre, 0.12 * extent, lw)
     ax.set_xlim(*xlim)
     ax.set_ylim(*ylim)
     ax.set_aspect("equal")
@@ -231,6 +345,7 @@ def overlay_figure(
             Line2D([], [], color="tab:red", lw=1.2, label="Voronoi of centroids"),
             (Patch(facecolor="0.6", alpha=0.55, label=f"left out ({left_out} cells)") if style == "fill" else
              Line2D([], [], color="0.55", lw=1.2, ls="--", label=f"left out ({left_out} cells)")),
+            *extra_handles,
         ],
         loc="upper left", bbox_to_anchor=(0, -0.01), ncol=3, frameon=False, fontsize=8,
     )
@@ -279,6 +394,9 @@ def overlay_for_result(result: Any, *, width_in: float = 8.0, style: str = "outl
     if shape_index is not None and shape_index.shape != (n,):
         shape_index = None
     used = np.asarray(cells["used"], bool) if "used" in cols and len(cells) == n else None
+    elong = None
+    if {"elongation", "elongation_axis_deg"} <= set(cols) and len(cells) == n:
+        elong = (np.asarray(cells["elongation"], float), np.asarray(cells["elongation_axis_deg"], float))
     image = result.image if result.kind == "raw" else None
     labels = result.labels if result.kind != "skeleton" else None
     if result.kind == "skeleton" and result.image is not None:
@@ -288,7 +406,7 @@ def overlay_for_result(result: Any, *, width_in: float = 8.0, style: str = "outl
     return overlay_figure(result.network, image=image, labels=labels, shape_index=shape_index,
                           observables=result.observables, inference=result.inference,
                           title=f"{Path(result.input).name}   ({result.kind})", width_in=width_in, style=style,
-                          used=used, cell_ids=cell_labels(result) if show_ids else None)
+                          used=used, cell_ids=cell_labels(result) if show_ids else None, cell_elongation=elong)
 
 
 def library_map_figure(observables: Mapping[str, Any], inference: Mapping[str, Any], table: Any, *,
@@ -403,4 +521,11 @@ def _title(first: str | None, obs: Mapping[str, Any] | None, inf: Mapping[str, A
             f"p0_eff = {_fmt(p0e.get('value'), 2)}   {inf.get('phase', '?')} (P(solid) = {_fmt(inf.get('p_solid'), 2)})"
             f"   scene: {inf.get('scene', '?')}{ind}"
         )
+        if all(isinstance(inf.get(k), Mapping) for k in ("e1", "e2", "theta_deg")):
+            th = inf["theta_deg"]
+            lines.append(
+                f"e1 = {_fmt(inf['e1'].get('value'), 2)} [{_fmt(inf['e1'].get('low'), 2)}, {_fmt(inf['e1'].get('high'), 2)}]   "
+                f"e2 = {_fmt(inf['e2'].get('value'), 2)} [{_fmt(inf['e2'].get('low'), 2)}, {_fmt(inf['e2'].get('high'), 2)}]   "
+                f"θ = {_fmt(th.get('value'), 0)}° [{_fmt(th.get('low'), 0)}, {_fmt(th.get('high'), 0)}]"
+            )
     return "\n".join(lines)

@@ -1,0 +1,153 @@
+"""The stretch-tensor inference on a synthetic library: the axis, its calibrated interval, e1 >= e2,
+and what a not-confident answer says; the design and the turned views of a tensor library."""
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cvtinfer.calibration.aniso import (AnisoRanges, aniso_design, render_turned, tensor_truth, tile_periodic,
+                                        with_anisotropy, wrap_half_turn)
+from cvtinfer.errors import LibraryError
+from cvtinfer.inference.library import Library
+from cvtinfer.inference.tensor import HALF_TURN, add_tensor, is_tensor_library, predict_theta
+
+
+def _synthetic(n, seed):
+    """Tissues whose elongation order grows with e_aniso; the measured axis scatters about the true
+    one by 20° / (1 + 40 * order), so the axis is sharp for anisotropic tissues and lost for round ones."""
+    rng = np.random.default_rng(seed)
+    p0 = rng.uniform(3.6, 4.6, n)
+    e = rng.uniform(0, 0.4, n)
+    a = np.where(rng.random(n) < 0.2, 0.0, rng.uniform(0, 0.25, n))
+    order = 1.2 * a + 0.01 * rng.random(n)
+    theta = rng.uniform(0, 180, n)
+    scatter = np.where(a > 0.02, 20.0 / (1 + 40 * order), 90.0)
+    axis = (theta + scatter * rng.standard_normal(n)) % 180
+    t = pd.DataFrame({
+        "p0": p0, "e": e, "p0_eff": p0 / (1 + e), "seed": np.arange(n), "view": "img0", "e_aniso": a,
+        "e1": (1 + e) * (1 + a) - 1, "e2": (1 + e) / (1 + a) - 1, "theta_deg": theta, "elong_axis_deg": axis,
+        "theta_offset_deg": wrap_half_turn(theta - axis), "n_cells": 200,
+        "mean_p": 3.7 + 0.3 * (p0 / (1 + e) - 3.6) + 0.2 * a + 0.005 * rng.standard_normal(n),
+        "var_p": 0.01 * p0 + 0.002 * rng.standard_normal(n), "p6": 0.9 - 0.4 * (p0 - 3.6) + 0.01 * rng.standard_normal(n),
+        "delta_cvt": 0.05 * e + 0.1 * a + 0.002 * rng.standard_normal(n),
+        "elong_order": order, "shape_log_ratio": 2 * np.log1p(a) * 0.9 + 0.005 * rng.standard_normal(n),
+    })
+    return t
+
+
+@pytest.fixture(scope="module")
+def lib():
+    table = _synthetic(240, 0)
+    lib = Library(table, {"name": "synthetic_tensor", "tensor": {"axis": "elong_axis_deg"},
+                          "inference": {"extra_features": ["shape_log_ratio"]}})
+    lib.finalize_card(method="knn", k=10, targets=("e", "p0", "p0_eff", "e_aniso", "e1", "e2"))
+    return lib
+
+
+def test_the_card_carries_the_axis_calibration(lib):
+    assert is_tensor_library(lib)
+    ten = lib.card["tensor"]
+    assert {"axis", "k", "q", "floor", "cv"} <= set(ten)
+    assert 0.85 <= ten["cv"]["cover_theta"] <= 0.95
+    assert "shape_log_ratio" in lib.card["inference"]["features"]
+
+
+def test_theta_intervals_cover_and_narrow_with_anisotropy(lib):
+    test = _synthetic(300, 1)
+    hit, half_aniso, half_iso = [], [], []
+    for _, r in test.iterrows():
+        theta, half = predict_theta(lib, r.to_dict())
+        assert theta == pytest.approx(r.elong_axis_deg % 180)
+        if r.e_aniso > 0.02:
+            hit.append(abs(wrap_half_turn(r.theta_deg - theta)) <= half)
+            half_aniso.append(half) if r.e_aniso > 0.15 else None
+        else:
+            half_iso.append(half)
+    assert 0.83 <= np.mean(hit) <= 0.97
+    assert np.median(half_aniso) < 10 and np.median(half_iso) >= 60
+
+
+def test_answers_order_the_principal_stretches_and_report_theta(lib):
+    obs = _synthetic(5, 7).iloc[3].to_dict()
+    res = lib.infer(obs)
+    assert res["e1"]["value"] >= res["e2"]["value"]
+    th = res["theta_deg"]
+    assert 0 <= th["value"] < 180 and th["low"] <= th["value"] <= th["high"]
+    assert "theta_deg" in res["identifiable"]
+    # crossed point estimates are reported with the larger as e1
+    fake = {"e1": {"value": 0.1, "low": 0, "high": 0.2}, "e2": {"value": 0.2, "low": 0.1, "high": 0.3},
+            "confident": False, "identifiable": {}}
+    out = add_tensor(fake, lib, obs)
+    assert out["e1"]["value"] == 0.2 and out["e2"]["value"] == 0.1
+    # not confident: no direction
+    assert out["theta_deg"]["high"] - out["theta_deg"]["low"] == pytest.approx(2 * HALF_TURN)
+    assert out["identifiable"]["theta_deg"] is False
+
+
+def test_a_library_without_the_offsets_is_refused(lib):
+    from cvtinfer.inference.tensor import calibrate_theta
+
+    with pytest.raises(LibraryError, match="theta_offset_deg"):
+        calibrate_theta(_synthetic(60, 3).drop(columns="theta_offset_deg"), lib.model())
+
+
+def test_the_design_covers_its_ranges_and_turns_every_view():
+    ranges = AnisoRanges(p0=(3.7, 4.5), e=(0.0, 0.3), e_aniso=(0.0, 0.2), isotropic_fraction=0.25)
+    pts = aniso_design(64, ranges=ranges, seed=2)
+    a = np.array([p.nuisance["e_aniso"] for p in pts])
+    assert np.mean(a == 0) == pytest.approx(0.25, abs=0.05) and a.max() <= 0.2
+    assert all(3.7 <= p.p0 <= 4.5 and 0 <= p.e <= 0.3 for p in pts)
+    turns = [v["rotation_deg"] for p in pts for v in p.nuisance["views"]]
+    assert len(turns) == 128 and 0 <= min(turns) and max(turns) < 180
+    assert [p.nuisance for p in aniso_design(64, ranges=ranges, seed=2)] == [p.nuisance for p in pts]
+    with pytest.raises(LibraryError):
+        AnisoRanges(e_aniso=(0.3, 0.1))
+
+
+def test_with_anisotropy_sets_the_stretch_and_refuses_a_scene_without_one():
+    import sim
+
+    s = with_anisotropy(sim.scenes.aniso_static(p0=3.8, e=0.1, n_cells=16), 0.2)
+    assert s.phases[-1].effect("aniso_static_stretch").e_aniso == 0.2
+    truth = tensor_truth(s)
+    assert truth["e1"] == pytest.approx(1.1 * 1.2 - 1) and truth["e_aniso"] == pytest.approx(0.2)
+    with pytest.raises(LibraryError, match="no anisotropic stretch"):
+        with_anisotropy(sim.scenes.static(p0=3.8, e=0.1, n_cells=16), 0.2)
+    assert with_anisotropy(sim.scenes.static(p0=3.8, e=0.1, n_cells=16), 0.0).phases[-1].effect("static_stretch")
+
+
+def _stretched_honeycomb(fx, fy):
+    from sim._start import honeycomb
+
+    from cvtinfer.geometry.network import Network
+
+    pos, cells, box = honeycomb(64, 1.0)
+    offsets = np.concatenate([[0], np.cumsum([len(c) for c in cells])])
+    return Network(np.asarray(pos) * [fx, fy], np.concatenate(cells), offsets, box=np.asarray(box) * [fx, fy])
+
+
+def test_the_tiling_joins_its_copies_exactly():
+    from cvtinfer.observables.summary import measure
+
+    net = _stretched_honeycomb(1.2, 1 / 1.2)
+    tiled = tile_periodic(net, reach=1)
+    assert tiled.n_cells == 9 * net.n_cells
+    assert np.bincount(np.asarray(tiled.cell_vertices)).max() == 3  # no vertex in more cells than a junction holds
+    np.testing.assert_allclose(np.sort(tiled.cell_area())[: net.n_cells], np.sort(net.cell_area()), rtol=1e-12)
+    o, t = measure(net, extended=False), measure(tiled, extended=False)
+    assert t["n_cells"] >= 5 * net.n_cells  # every cell but the outer ring is complete: the copies are joined
+    assert t["shape_log_ratio"] == pytest.approx(o["shape_log_ratio"], rel=1e-9)
+
+
+@pytest.mark.parametrize("turn", [0.0, 35.0, 90.0, 151.0])
+def test_a_turned_view_turns_every_direction(turn):
+    from cvtinfer.observables.summary import measure
+
+    net = _stretched_honeycomb(1.25, 1 / 1.25)
+    r = render_turned(net, turn, cell_diameter_px=20, snr=None, seed=1)
+    o = measure(r.network, extended=False)
+    assert abs(wrap_half_turn(o["shape_axis_deg"] - turn)) < 0.5
+    assert o["shape_log_ratio"] == pytest.approx(2 * math.log(1.25), rel=0.02)
+    assert 0.6 * net.n_cells <= o["n_cells"] <= net.n_cells
