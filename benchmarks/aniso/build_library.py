@@ -69,7 +69,8 @@ def write_markdown(card: dict, path: Path) -> None:
     ten = card["tensor"]
     lines = [f"# Model card: `{card['name']}` (stretch tensor)", "",
              f"Scene `{card.get('scene')}`, protocol hash `{card['protocol_hash']}`, {card['n_tissues']} tissues, "
-             f"{card['n_rows']} rows; built with `{card.get('build_command', '')}` in {card['cpu_s'] / 60:.1f} CPU-minutes.",
+             f"{card['n_rows']} rows; built with `{card.get('build_command', '')}` in {card['cpu_s'] / 60:.1f} CPU-minutes; "
+             f"CSV SHA-256 `{card['csv_sha256']}`.",
              "", "## Protocol", "", card.get("protocol", ""), "",
              f"Design: {json.dumps(card['grid'].get('ranges', {}))}; nuisance prior of the shipped libraries.", "",
              "## Inference", "",

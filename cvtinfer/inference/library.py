@@ -119,7 +119,7 @@ class Library:
         >>> Library.load("no-such-library")
         Traceback (most recent call last):
         ...
-        cvtinfer.errors.LibraryError: no shipped library 'no-such-library'; valid names: cyclic, quench, static; or pass a library .csv or a scene .toml
+        cvtinfer.errors.LibraryError: no shipped library 'no-such-library'; valid names: aniso_static, cyclic, quench, static; or pass a library .csv or a scene .toml
         """
         text = os.fspath(source)
         if text.endswith(".toml"):
