@@ -45,17 +45,45 @@ def main(argv=None) -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--resume", action="store_true")
+    ap.add_argument("--card-only", action="store_true",
+                    help="rewrite the card's end-to-end figures and the Markdown card of a built library")
     args = ap.parse_args(argv)
+    if args.card_only:
+        from cvtinfer.inference.card import card_path, read_card, write_card
+
+        card = read_card(card_path(args.out))
+        _merge_end_to_end(card)
+        write_card(card_path(args.out), card)
+        write_markdown(card, Path(args.out).with_suffix(".md"))
+        return
     t0 = time.time()
     lib = build_aniso_library(args.out, n=args.n, seed=args.seed, workers=args.workers, resume=args.resume)
     lib.card.update(protocol=PROTOCOL, limitations=LIMITATIONS, scene="aniso_static",
                     build_command=f"python benchmarks/aniso/build_library.py --n {args.n}")
+    _merge_end_to_end(lib.card)
     lib.save(args.out)
     write_markdown(lib.card, Path(args.out).with_suffix(".md"))
     inf = lib.card["inference"]
     print(f"built {args.out}: {lib.card['n_tissues']} tissues, {lib.card['n_rows']} rows, "
           f"{lib.card['cpu_s'] / 60:.1f} CPU-min, {time.time() - t0:.0f} s wall")
     print(json.dumps({"cv": inf["cv"], "tensor": lib.card["tensor"]}, indent=1))
+
+
+E2E = ROOT / "benchmarks" / "results" / "aniso" / "table.csv"
+
+
+def _merge_end_to_end(card: dict) -> None:
+    """The held-out figures of ``benchmarks/aniso/bench_tensor.py`` (when it has run) into the card."""
+    import pandas as pd
+
+    if not E2E.exists():
+        return
+    t = pd.read_csv(E2E)
+    keep = t[t["part"].isin(["all", "iso (e_aniso = 0)", "e_aniso >= 0.1"])]
+    card["end_to_end"] = {
+        "source": "benchmarks/aniso/bench_tensor.py (benchmarks/results/aniso/table.md)",
+        "rows": [{k: (None if isinstance(v, float) and v != v else v) for k, v in r.items()}
+                 for r in keep.to_dict("records")]}
 
 
 def _fmt(v, nd=3):
@@ -90,8 +118,18 @@ def write_markdown(card: dict, path: Path) -> None:
     lines += ["", f"theta: MAE {tc['mae_theta_deg']:.1f}° (all), {_fmt(tc['mae_theta_deg_solid_aniso'], 1)}° on "
               f"{tc['n_solid_aniso']} solid rows with e_aniso >= 0.1; 90 % intervals cover {tc['cover_theta']:.2f} "
               f"({_fmt(tc['cover_theta_solid_aniso'], 2)} there).", "",
-              "End-to-end figures on held-out tissues: `benchmarks/results/aniso/` (`benchmarks/aniso/bench_tensor.py`).",
-              "", "## Limitations", "", card.get("limitations", ""), ""]
+              "End-to-end figures on held-out tissues: `benchmarks/results/aniso/table.md` (`benchmarks/aniso/bench_tensor.py`).",
+              ""]
+    e2e = card.get("end_to_end", {}).get("rows", [])
+    if e2e:
+        lines += ["| set | answer | phase | part | n | MAE e1 | MAE e2 | MAE e_aniso | θ error (°) | cover e1 / e2 / θ |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for r in e2e:
+            lines.append(f"| {r['set']} | {r['answer']} | {r['phase']} | {r['part']} | {r['n']} | {_fmt(r.get('mae_e1'))} | "
+                         f"{_fmt(r.get('mae_e2'))} | {_fmt(r.get('mae_e_aniso'))} | {_fmt(r.get('mae_theta_deg'), 1)} | "
+                         f"{_fmt(r.get('cover_e1'), 2)} / {_fmt(r.get('cover_e2'), 2)} / {_fmt(r.get('cover_theta'), 2)} |")
+        lines.append("")
+    lines += ["## Limitations", "", card.get("limitations", ""), ""]
     path.write_text("\n".join(lines))
 
 
