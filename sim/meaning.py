@@ -50,6 +50,11 @@ class Meaning:
         The phase the tissue is measured after (the last one).
     drivers : tuple of str
         Kinds of the effects that follow the calibration grid's ``e`` (or ``p0``).
+    felt : float
+        Isotropic stretch factor the cells feel at measurement (``sqrt(1 + e)`` under fast
+        cyclic stretch); ``p0_eff = p0 * p0_factor / felt``.
+    p0_factor : float
+        Target shape index at measurement over the scene's ``p0`` (below 1 after a quench).
     """
 
     e_eff: float
@@ -58,6 +63,8 @@ class Meaning:
     area_pins_e: bool
     measured_phase: str | None
     drivers: tuple[str, ...]
+    felt: float = 1.0
+    p0_factor: float = 1.0
 
 
 def _measured(scene) -> Measured:
@@ -79,4 +86,4 @@ def meaning(scene) -> Meaning:
     lo, hi = (_measured(scene.retarget(e=v)).length for v in (0.1, 0.3))
     return Meaning(e_eff=scene.p0 / p0_eff - 1.0, p0_eff=p0_eff, image_stretch=m.length,
                    area_pins_e=abs(hi - lo) > 1e-9, measured_phase=scene.phases[-1].name if scene.phases else None,
-                   drivers=drivers)
+                   drivers=drivers, felt=m.felt, p0_factor=m.p0_factor)

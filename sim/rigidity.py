@@ -440,10 +440,8 @@ def felt_state(tissue: Tissue, scene: Scene) -> tuple[Tissue, np.ndarray, np.nda
     a0, p0 : (C,) ndarray
         Every cell's target area and target shape index.
     """
-    from .meaning import _measured
-
     a0, p0 = _targets(scene, tissue.n_cells, final=True)
-    felt = _measured(scene).felt
+    felt = scene.meaning().felt
     return _scaled(tissue, felt / _geometric_stretch(tissue, a0)), a0, p0
 
 

@@ -376,7 +376,7 @@ TINY = dict(n_cells=36, prep_motility_steps=30, prep_relax_steps=30, steps=30, r
 
 def build(a: SimpleNamespace, scene: str, out: Path, **kw):
     return a.calibrate(scene, out, views=(a.View("exact"),), workers=1, progress=False, overrides=TINY,
-                       _job_fn=fake_job, **JOURNAL_GRID, **kw)
+                       job_fn=fake_job, **JOURNAL_GRID, **kw)
 
 
 def interrupted_journal(a: SimpleNamespace, scene: str, out: Path, after: int) -> list[bytes]:

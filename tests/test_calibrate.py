@@ -155,11 +155,11 @@ def test_interrupted_run_resumes_to_the_same_table(reference, tmp_path):
     def counting(job):
         calls.append(job["key"])
         return run_job(job)
-    _cal(out, resume=True, _job_fn=counting)
+    _cal(out, resume=True, job_fn=counting)
     assert len(calls) == 7  # only what was missing
     assert out.read_bytes() == reference.read_bytes()
     # resuming a finished build does nothing
-    _cal(out, resume=True, _job_fn=lambda j: pytest.fail("nothing should run"))
+    _cal(out, resume=True, job_fn=lambda j: pytest.fail("nothing should run"))
 
 
 def test_killed_process_resumes_to_the_same_table(reference, tmp_path):
@@ -195,7 +195,7 @@ def test_failed_simulations_are_recorded_not_fatal(tmp_path):
         if job["key"][0] == 4.0:
             return {"key": job["key"], "rows": [], "error": "SimulationError: blew up", "cpu_s": 0.0}
         return run_job(job)
-    out = _cal(tmp_path / "f.csv", _job_fn=flaky)
+    out = _cal(tmp_path / "f.csv", job_fn=flaky)
     card = json.loads(out.with_suffix(".json").read_text())
     assert card["n_failed"] == 4 and "blew up" in card["failures"][0]
     assert 4.0 not in set(pd.read_csv(out)["p0"])

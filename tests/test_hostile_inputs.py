@@ -45,7 +45,7 @@ def _rss_mib() -> float:
 
 # =============================================================================== 1. journals
 def _cal(scene, out, **kw):
-    args = dict(GRID, views=EXACT, workers=1, progress=False, _job_fn=fake_job)
+    args = dict(GRID, views=EXACT, workers=1, progress=False, job_fn=fake_job)
     if isinstance(scene, str):
         args["overrides"] = TINY
     args.update(kw)
@@ -149,7 +149,7 @@ def test_damaged_job_lines_are_rerun_and_the_result_is_identical(tmp_path, refer
     def counting(job):
         calls.append(job["key"])
         return fake_job(job)
-    _cal("static", out, resume=True, _job_fn=counting)
+    _cal("static", out, resume=True, job_fn=counting)
     assert len(calls) == 6 - 2  # two damaged lines redone, two intact ones kept
     assert out.read_bytes() == reference.read_bytes()
 

@@ -329,7 +329,7 @@ def build_aniso_library(out, *, n: int = 256, scene: Any = "aniso_static", range
     info = {"kind": "sobol+aniso", "ranges": ranges.describe(), "prior": prior.describe(), "seed": int(seed),
             "rotation": "uniform 0-180 deg per view"}
     path = calibrate(scene, out, design=design, design_info=info, workers=workers, resume=resume, progress=progress,
-                     overrides=overrides, _job_fn=run_aniso_job)
+                     overrides=overrides, job_fn=run_aniso_job)
     return finalize_tensor_library(path, method=method, k=k)
 
 

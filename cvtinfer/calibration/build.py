@@ -65,7 +65,7 @@ def calibrate(
     overrides: Mapping[str, Any] | None = None,
     design: Sequence[Any] | None = None,
     design_info: Mapping[str, Any] | None = None,
-    _job_fn: Callable[[Mapping[str, Any]], dict] = run_job,
+    job_fn: Callable[[Mapping[str, Any]], dict] = run_job,
     _stop_after: int | None = None,
 ) -> Path:
     """Build a calibration library and write it as CSV with its model card.
@@ -97,6 +97,12 @@ def calibrate(
         nuisance, :func:`cvtinfer.calibration.design.sobol_design`).
     design_info : mapping, optional
         How the design was made (prior, ranges), recorded in the card.
+    job_fn : callable, optional
+        Runs one job (a mapping from :func:`make_jobs`) and returns its result record
+        (default :func:`run_job`: simulate, render the views, measure). A library whose tissues
+        need more than the scene at the design point (e.g. the stretch tensor's turned views,
+        :func:`cvtinfer.calibration.aniso.build_aniso_library`) passes its own; it must be
+        picklable for worker processes.
 
     Returns
     -------
@@ -155,7 +161,7 @@ def calibrate(
                    transient=False)
     with bar:
         task = bar.add_task(template.name, total=len(jobs), completed=len(jobs) - len(todo))
-        for n, res in enumerate(run_jobs(todo, workers, scheduler, _job_fn)):
+        for n, res in enumerate(run_jobs(todo, workers, scheduler, job_fn)):
             if not started:
                 journal.start()
                 started = True

@@ -426,7 +426,7 @@ def _print_single(con, res, written, summary) -> None:
             v = ident.get(key)
             return "–" if v is None else ("yes" if v else "no")
 
-        for key in ("e", "p0", "p0_eff"):
+        for key in ("e", "p0", "p0_eff", "e1", "e2", "e_aniso", "theta_deg"):  # tensor rows when the library has them
             q = inf.get(key)
             if isinstance(q, dict):
                 ti.add_row(key, _fmt(q.get("value")), f"[{_fmt(q.get('low'))}, {_fmt(q.get('high'))}]", yes(key))

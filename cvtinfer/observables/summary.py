@@ -370,11 +370,12 @@ def _size_and_elongation(cells: _Cells) -> dict:
     eps, theta = elongation(cells.inertia[u])
     q = np.mean(eps * np.cos(2 * theta)), np.mean(eps * np.sin(2 * theta))
     moors = moors_kurtosis(la)
+    axis = float(np.degrees(np.mod(0.5 * np.arctan2(q[1], q[0]), np.pi)))
     if not np.isfinite(moors):  # too few cells or no spread: the normal value, as kurt falls back to 0
         moors = MOORS_NORMAL
     return {"log_area_skew": skew, "log_area_kurt": kurt, "log_area_moors": moors,
             "elong_mean": float(eps.mean()),
-            "elong_order": float(np.hypot(*q)), "elong_axis_deg": float(np.degrees(np.mod(0.5 * np.arctan2(q[1], q[0]), np.pi)))}
+            "elong_order": float(np.hypot(*q)), "elong_axis_deg": axis if axis < 180.0 else 0.0}  # a tiny negative angle rounds up to 180
 
 
 def _neighbour_correlations(net: Any, cells: _Cells) -> dict:
