@@ -74,3 +74,19 @@ def test_fewer_cells_than_the_library_widen_the_predictive_spread(world):
     z_big = ad.predictive({**row, "n_cells": 200}, est)["area_cv"]["z"]
     z_small = ad.predictive({**row, "n_cells": 50}, est)["area_cv"]["z"]
     assert z_small == pytest.approx(z_big / 2.0, rel=1e-6)
+
+
+def test_a_value_no_library_tissue_has_is_flagged_even_where_the_neighbourhood_is_broad(world):
+    """Two cell types give a moment kurtosis no library tissue has, beside library tissues so
+    varied that no z-score stands out: the envelope names it."""
+    lib, ad, cal = world
+    broad = {"theta": {"value": 0.5, "low": 0.0, "high": 1.0}}  # every library tissue is a neighbour
+    hi = float(lib["area_cv"].max())
+    row = {"mean_p": 0.3, "var_p": 0.31, "area_cv": hi + 0.03, "n_cells": 200}
+    res = ad.assess(row, broad)
+    assert abs(res["ppc"]["area_cv"]["z"]) < cal["ppc_z"]  # the predictive check alone would pass it
+    assert not res["ok"] and list(res["outside_envelope"]) == ["area_cv"]
+    assert "above every library tissue's" in res["verdict"] and "\n" not in res["verdict"]
+    inside = [not ad.outside_envelope(r) for r in _world(n=600, seed=2).to_dict("records")]
+    assert np.mean(inside) > 0.99  # fresh in-model tissues stay inside
+    assert not ad.outside_envelope({**row, "n_cells": 20})  # a small image's statistics are noisier

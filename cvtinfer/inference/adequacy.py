@@ -15,6 +15,13 @@ Two questions decide whether an answer can be backed:
    image's observables gets a z-score. A tissue fails when an observable lies further out than
    ``z_crit``, calibrated like the distance: for held-out library tissues at their out-of-fold
    inferences only ~2 % fail.
+3. **Is every checked observable inside the library's envelope?** The predictive spread is that
+   of a neighbourhood; a tissue whose cell sizes are bimodal (two cell types, moment kurtosis
+   near −2) may sit beside library tissues with so broad a spread that no z-score stands out,
+   yet no library tissue at all has such a value. The envelope is the library's 0.05–99.95 %
+   range of each observable, widened by :data:`ENVELOPE_MARGIN` of its span (and by a further
+   ``2 (f − 1)`` margins for an image with ``1/f²`` of the library's cell count); about 0.3 % of
+   library rows fall outside it.
 
 :class:`Adequacy` is rebuilt from the library table at load (milliseconds); its two calibrated
 thresholds live in the model card.
@@ -42,7 +49,8 @@ import pandas as pd
 
 from cvtinfer.inference.features import Standardizer, table_matrix
 
-__all__ = ["Adequacy", "PPC_OBSERVABLES", "K_MIN", "DISTANCE_LEVEL", "PPC_LEVEL"]
+__all__ = ["Adequacy", "PPC_OBSERVABLES", "K_MIN", "DISTANCE_LEVEL", "PPC_LEVEL", "ENVELOPE_QUANTILE",
+           "ENVELOPE_MARGIN"]
 
 #: Observables the predictive check compares (those the library has), in report order.
 PPC_OBSERVABLES = ("mean_p", "var_p", "p6", "delta_cvt", "area_cv", "pn_5", "pn_7", "p_q10", "p_q90",
@@ -53,6 +61,10 @@ K_MIN = 40
 DISTANCE_LEVEL = 0.99
 #: Fraction of in-model tissues the predictive check passes.
 PPC_LEVEL = 0.98
+#: Library quantiles that bound the envelope of every checked observable (lower; upper = 1 − it).
+ENVELOPE_QUANTILE = 0.0005
+#: Widening of the envelope, as a fraction of its span.
+ENVELOPE_MARGIN = 0.05
 #: Variance floor of the whitening, relative to the mean variance (keeps near-collinear
 #: observables from turning measurement noise into distance).
 _EIG_FLOOR = 0.01
@@ -78,6 +90,7 @@ class Adequacy:
     ppc_names: list[str]
     ppc_values: np.ndarray        # (N, K) the library's values of the checked observables
     n_cells_ref: float            # median cell count of the library's images
+    envelope: np.ndarray          # (2, K) low and high ends of every checked observable's envelope
     calibration: dict = field(default_factory=dict)
     _tree: Any = field(default=None, repr=False, compare=False)
 
@@ -105,8 +118,8 @@ class Adequacy:
         groups = table["seed"].to_numpy() if "seed" in table else np.arange(len(table))
         return cls(features=feats, targets=targets, k=int(min(k, len(table) - 1)), standardizer=std,
                    whitener=whitener, W=W, groups=groups, theta=theta, theta_span=np.where(span > 0, span, 1.0),
-                   ppc_names=names, ppc_values=table_matrix(table, names), n_cells_ref=n_ref,
-                   calibration=dict(calibration or {}), _tree=cKDTree(W))
+                   ppc_names=names, ppc_values=(vals := table_matrix(table, names)), n_cells_ref=n_ref,
+                   envelope=_envelope(vals), calibration=dict(calibration or {}), _tree=cKDTree(W))
 
     # -- the joint distance -----------------------------------------------------------------
     def whiten(self, rows: pd.DataFrame | Mapping[str, Any]) -> np.ndarray:
@@ -158,14 +171,7 @@ class Adequacy:
         """Per observable: the image's value, the predictive median and spread, and the z-score."""
         idx = self.neighbourhood(estimate, exclude_group=exclude_group)
         vals = self.ppc_values[idx]
-        n = row.get("n_cells")
-        try:
-            n = float(n)
-        except (TypeError, ValueError):
-            n = math.nan
-        # fewer cells than the library's images: more sampling noise in every statistic
-        inflate = math.sqrt(max(1.0, self.n_cells_ref / n)) if math.isfinite(n) and n > 0 and math.isfinite(
-            self.n_cells_ref) else 1.0
+        inflate = self._inflation(row)
         out = {}
         for j, name in enumerate(self.ppc_names):
             v = row.get(name)
@@ -182,6 +188,33 @@ class Adequacy:
             out[name] = {"value": v, "expected": med, "sd": sd, "z": (v - med) / sd}
         return out
 
+    def _inflation(self, row: Mapping[str, Any]) -> float:
+        """Fewer cells than the library's images: more sampling noise in every statistic."""
+        try:
+            n = float(row.get("n_cells"))
+        except (TypeError, ValueError):
+            n = math.nan
+        if math.isfinite(n) and n > 0 and math.isfinite(self.n_cells_ref):
+            return math.sqrt(max(1.0, self.n_cells_ref / n))
+        return 1.0
+
+    def outside_envelope(self, row: Mapping[str, Any]) -> dict[str, dict[str, float]]:
+        """The checked observables outside the library's envelope: value and the envelope's ends."""
+        inflate = self._inflation(row)
+        out = {}
+        for j, name in enumerate(self.ppc_names):
+            lo, hi = self.envelope[:, j]
+            try:
+                v = float(row.get(name))
+            except (TypeError, ValueError):
+                continue
+            if not (math.isfinite(v) and math.isfinite(lo) and math.isfinite(hi)):
+                continue
+            pad = (inflate - 1.0) * 2.0 * ENVELOPE_MARGIN * (hi - lo)  # noisier statistics of a small image
+            if v < lo - pad or v > hi + pad:
+                out[name] = {"value": v, "low": float(lo - pad), "high": float(hi + pad)}
+        return out
+
     def z_threshold(self) -> float:
         """The calibrated z-score threshold (default 4 before calibration)."""
         return float(self.calibration.get("ppc_z", 4.0))
@@ -194,25 +227,31 @@ class Adequacy:
         -------
         dict
             ``ok``, ``verdict`` (one sentence), ``distance``, ``distance_threshold``, ``ppc``
-            (per observable ``value``, ``expected``, ``sd``, ``z``), ``z_threshold`` and
-            ``failed`` (observables beyond it, worst first).
+            (per observable ``value``, ``expected``, ``sd``, ``z``), ``z_threshold``,
+            ``failed`` (observables beyond it, worst first) and ``outside_envelope`` (per
+            observable outside the library's envelope: ``value``, ``low``, ``high``).
         """
         dist = self.distance(row)
         thr = self.distance_threshold()
         ppc = self.predictive(row, estimate)
         zc = self.z_threshold()
         failed = sorted((n for n, p in ppc.items() if abs(p["z"]) > zc), key=lambda n: -abs(ppc[n]["z"]))
+        outside = self.outside_envelope(row)
         far = dist > thr
-        if not far and not failed:
+        ok = not far and not failed and not outside
+        if ok:
             verdict = "the model reproduces this tissue"
         else:
-            parts = [f"{n} {abs(ppc[n]['z']):.1f} σ {'high' if ppc[n]['z'] > 0 else 'low'}" for n in failed[:3]]
+            parts = [f"{n} = {o['value']:.3g} {'below' if o['value'] < o['low'] else 'above'} every library "
+                     f"tissue's ({o['low']:.3g} to {o['high']:.3g})" for n, o in outside.items()][:2]
+            parts += [f"{n} {abs(ppc[n]['z']):.1f} σ {'high' if ppc[n]['z'] > 0 else 'low'}" for n in failed[:3]
+                      if n not in outside]
             if far:
                 parts.insert(0, f"its observables combine as no library tissue's do "
                                 f"(distance {dist:.2f} > {thr:.2f})")
             verdict = "the model does not reproduce this tissue: " + "; ".join(parts)
-        return {"ok": not far and not failed, "verdict": verdict, "distance": dist, "distance_threshold": thr,
-                "ppc": ppc, "z_threshold": zc, "failed": failed}
+        return {"ok": ok, "verdict": verdict, "distance": dist, "distance_threshold": thr,
+                "ppc": ppc, "z_threshold": zc, "failed": failed, "outside_envelope": outside}
 
     # -- calibration --------------------------------------------------------------------------
     def calibrate(self, table: pd.DataFrame, oof: pd.DataFrame) -> dict:
@@ -233,3 +272,15 @@ class Adequacy:
                 worst.append(max(abs(p["z"]) for p in ppc.values()))
         return {"distance_threshold": float(np.quantile(self.library_distances(), DISTANCE_LEVEL)),
                 "ppc_z": float(np.quantile(worst, PPC_LEVEL)) if worst else 4.0, "k": int(self.k)}
+
+
+def _envelope(values: np.ndarray) -> np.ndarray:
+    """(2, K) the envelope of every column (see the module docstring); NaN for an empty column."""
+    env = np.full((2, values.shape[1]), np.nan)
+    for j in range(values.shape[1]):
+        col = values[:, j][np.isfinite(values[:, j])]
+        if len(col):
+            lo, hi = np.quantile(col, [ENVELOPE_QUANTILE, 1.0 - ENVELOPE_QUANTILE])
+            pad = ENVELOPE_MARGIN * (hi - lo)
+            env[:, j] = lo - pad, hi + pad
+    return env

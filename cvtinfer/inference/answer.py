@@ -68,7 +68,10 @@ def infer(lib, observables: Mapping[str, Any], *, reference_area: float | None =
     if far:
         reasons.append(f"its observables combine as no library tissue's do (distance {adequacy['distance']:.2f}, "
                        f"library tissues within {adequacy['distance_threshold']:.2f})")
-    res["in_distribution"] = bool(in_range and not few and not far)
+    outside = adequacy["outside_envelope"]
+    for name, o in list(outside.items())[:2]:
+        reasons.append(f"{name} = {o['value']:.3g} is outside every library tissue's ({o['low']:.3g} to {o['high']:.3g})")
+    res["in_distribution"] = bool(in_range and not few and not far and not outside)
     res["why_out_of_distribution"] = "; ".join(reasons) if reasons else None
     res["adequacy"] = adequacy
     res["confident"] = bool(res["in_distribution"] and adequacy["ok"])
