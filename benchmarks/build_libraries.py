@@ -1,14 +1,18 @@
 """Build the shipped calibration libraries in ``models/`` with their model cards (JSON + .md).
 
-Run (both cores, about 10 + 10 minutes on an idle 2-core machine)::
+Run (both cores; an idle 2-core machine takes about 35 min for static, 30 for cyclic, 8 for quench)::
 
     python benchmarks/build_libraries.py            # static, cyclic and quench
     python benchmarks/build_libraries.py static     # one of them
 
-Each library is built with :func:`cvtinfer.calibration.build.calibrate` (resumable: rerun after a kill),
-then fitted, conformally calibrated and cross-validated (grouped by seed) into its card.
-End-to-end figures on held-out raw images come from ``bench_inference_e2e.py`` and are merged
-into the card when ``benchmarks/results/library/e2e_<name>_summary.csv`` exists.
+Every library is a scrambled Sobol design over ``p0``, ``e`` and the nuisance prior
+:data:`cvtinfer.calibration.nuisance.DEFAULT_PRIOR` (preparation, cell-size and tension
+variability, microscope; ``docs/library.md``), built with
+:func:`cvtinfer.calibration.build.calibrate` (resumable: rerun after a kill), then fitted,
+conformally calibrated and cross-validated (grouped by tissue) into its card, for raw images and,
+separately, for exact label images. Every tissue's shear modulus and T1 rate are measured too
+(``sim.rigidity.library_columns``), and the model infers the shear modulus. Held-out figures (``benchmarks/bench_real_tissue.py``) are
+merged into the card when ``benchmarks/results/realtissue/summary_<name>.csv`` exists.
 """
 
 from __future__ import annotations
@@ -22,68 +26,51 @@ import pandas as pd
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
-RESULTS = ROOT / "benchmarks" / "results" / "library"
+HELD_OUT = ROOT / "benchmarks" / "results" / "realtissue"
 
-#: What each shipped library is built from. Grids are START:STOP:STEP, both ends included.
+_PREP = ("Each tissue's preparation, variability and microscope come from the nuisance prior: a third in the "
+         "paper's world (the scene's own preparation, uniform cells), two thirds varied (honeycomb or random "
+         "start, motility strength and duration, lognormal cell-size spread sigma_area 0-0.5, per-cell p0 spread "
+         "sigma_p0 0-0.06, junction-tension fluctuations 0-0.15); each tissue is rendered twice, each time with a random "
+         "microscope (cell diameter 14-60 px, blur, junction width, SNR, illumination, field of view 20-100 %), "
+         "segmented as a user's raw image would be, and measured again from the render's exact labels.")
+
+#: What each shipped library is built from: a Sobol design of ``n`` tissues over these ranges.
 SPECS = {
     "static": {
-        "scene": "static", "p0": "3.7:5.8:0.1", "e": "0:0.5:0.05", "seeds": 2, "method": "gbr", "k": 10,
-        "area_pins_e": True,
-        "defaults_rationale": "From benchmarks/results/library/accuracy_vs_cost.csv (end-to-end error on the same 100 held-out "
-                              "raw images): 2 seeds, not 1 -- solid MAE(e) 0.043 vs 0.055 (1 seed misses the 0.05 target), "
-                              "fluid MAE(p0_eff) 0.016 vs 0.019, for twice the cost (3-8 seeds were not measured: out of this "
-                              "session's CPU budget); p0 step 0.1, not 0.2 -- fluid MAE(p0_eff) 0.016 vs 0.034, the fluid's <p> "
-                              "tracks p0_eff and needs the finer grid; e step 0.05, not 0.1 -- fluid MAE(e) 0.064 vs 0.075 and "
-                              "MAE(p0_eff) 0.016 vs 0.022 at 1.8x the cost (the whole build stays at 5.6 CPU-minutes, under 3 "
-                              "minutes on two idle cores); 256 cells and the paper's step counts -- on the coarse sweep grid "
-                              "(66 tissues, one view) 64/256/1024 cells gave MAE(e) 0.074/0.080/0.081, not resolved by so small "
-                              "a library, so the paper's N stays (images hold ~200 interior cells, as a rendered 256-cell tissue "
-                              "does); a quarter of the steps clearly hurts (MAE(e) 0.092, fluid MAE(p0_eff) 0.18) while x1/2 and "
-                              "x2 are within the sweep's noise of x1, and the library must follow the experiment's protocol, "
-                              "so x1 stays.",
-        "limitations": "End to end on 100 held-out raw images: fluid MAE(e) 0.064 misses the 0.03 target -- in the fluid "
-                       "e is identified only through the imprint of the preparation on the topology, and p0 = p0_eff (1 + e) "
-                       "inherits that error (fluid MAE(p0) 0.25); the intervals say so (e intervals 0.27 wide on average, "
-                       "identifiable: false). The e intervals over-cover (0.98; 1.00 in the solid, above the 85-95 % band): "
-                       "conservative where e is weakly identified. The CV coverage (0.90) is 0.90 by construction (the "
-                       "conformal quantile is fitted on those out-of-fold predictions); the end-to-end coverage is the "
-                       "independent check. A reference area (--reference-area with --pixel-size) pins e for this scene.",
-        "protocol": "Paper's static scene: 256 cells, honeycomb start; 3000 steps with self-propelled cells "
-                    "(v0 = 0.5, Dr = 1, the simulator default, see scene_template) and 3000 of relaxation (zeta = 1); isotropic stretch of coordinates and box "
-                    "to 1 + e over 1000 steps, held to 5000 steps; dt = 0.01, KA = KP = 1, A0 = 1.",
+        "scene": "static", "n": 2048, "seed": 21, "p0": (3.7, 5.4), "e": (0.0, 0.5), "method": "gbr", "k": 10,
+        "protocol": "Paper's static scene: 256 cells; a preparation (3000 steps with self-propelled cells, 3000 of "
+                    "relaxation, zeta = 1), then an isotropic stretch of coordinates and box to 1 + e over 1000 steps, "
+                    "held to 5000 steps; dt = 0.01, KA = KP = 1. " + _PREP,
+        "limitations": "Held-out heterogeneous tissues prepared by thermal noise (a preparation the library never "
+                       "uses) are read worse than the library's own CV says, most near the transition where a spread "
+                       "of p0 makes tissues with p0_eff just above 3.81 rigid (benchmarks/results/realtissue/). A "
+                       "two-cell-type tissue imaged raw is not told from a broad single population. A reference area "
+                       "(--reference-area with --pixel-size) pins e for this scene.",
     },
     "cyclic": {
-        "scene": "static_surrogate", "card_scene": "cyclic", "p0": "3.7:5.8:0.1", "e": "0:0.5:0.1", "seeds": 2,
-        "method": "gbr", "k": 10, "area_pins_e": False,
-        "surrogate": "Built from sim's static_surrogate scene (static stretch to e_h = sqrt(1 + e) - 1), not from the "
-                     "150 000-step cyclic scene, to keep regeneration to minutes. Checked end to end on 24 raw images of "
-                     "tissues run through the real cyclic scene (unseen seeds, random p0 in 3.7-5.8 and e in 0-0.5): phase "
-                     "24/24, MAE(p0_eff) 0.038 with a bias of +0.033 (the real cyclic tissues look slightly less stretched "
-                     "than the surrogate at the same e), MAE(e) 0.085; the exact-network control reads them with MAE(p0_eff) "
-                     "0.21. Build from the cyclic scene itself (cvtinfer calibrate --scene cyclic ...) for a "
-                     "surrogate-free library (several times the CPU time: 150 000 instead of 11 000 steps per tissue).",
-        "limitations": "e is coarser here (step 0.1) and weakly identified: CV MAE(e) 0.10. A reference area does not pin e: "
-                       "cyclic-stretch images are taken at some phase of the cycle and the simulation ends unstretched.",
-        "protocol": "Cyclic stretch (paper: sinusoid between 1 and 1 + e, period 50 steps, zeta = 100, ends "
-                    "unstretched) represented by the simulator's static surrogate: the static scene at "
-                    "e_h = sqrt(1 + e) - 1 (the fast-cycle average of the stretch felt by the perimeter term). "
-                    "p0_eff = p0 / sqrt(1 + e). Shape observables are scale-free, so the surrogate's stretched "
-                    "final state and the cyclic scene's unstretched one measure alike.",
+        "scene": "cyclic", "n": 1024, "seed": 22, "p0": (3.7, 5.4), "e": (0.0, 0.5), "method": "gbr", "k": 10,
+        "protocol": "Paper's cyclic scene (zebrafish heartbeat): the static scene's preparation, then 150 000 steps "
+                    "of a sinusoidal stretch between 1 and 1 + e with period 50 steps at zeta = 100, measured "
+                    "unstretched at the end of a cycle; p0_eff = p0 / sqrt(1 + e). " + _PREP,
+        "limitations": "e is weakly identified (the tissue is imaged unstretched); a reference area does not pin it.",
     },
     "quench": {
-        "scene": "quench", "p0": "3.7:5.8:0.1", "e": "0:0.5:0.1", "seeds": 2, "method": "gbr", "k": 10,
-        "area_pins_e": False,
-        "protocol": "Paper's quench scene (Fig. S4): preparation as static, then p0 lowered linearly to p0 / (1 + e) "
-                    "over 1000 steps and held to 5000 steps (zeta = 1); no stretch, so cell areas do not change and "
-                    "p0_eff = p0 / (1 + e).",
-        "limitations": "Coarser e grid (0.1) than static. A reference area does not pin e (a quench does not change areas). "
-                       "End-to-end figures from 24 held-out raw quench images only.",
+        "scene": "quench", "n": 512, "seed": 23, "p0": (3.7, 5.4), "e": (0.0, 0.5), "method": "gbr", "k": 10,
+        "protocol": "Paper's quench scene (Fig. S4): the static scene's preparation, then p0 lowered linearly to "
+                    "p0 / (1 + e) over 1000 steps and held to 5000 steps (zeta = 1); no stretch, so cell areas do not "
+                    "change and p0_eff = p0 / (1 + e). " + _PREP,
+        "limitations": "A reference area does not pin e (a quench does not change areas). A quench and a static "
+                       "stretch of the same depth give nearly the same shapes: the image does not tell them apart.",
     },
 }
 
 
-def build(name: str, workers: int = 2, card_only: bool = False, models: Path = MODELS) -> dict:
+def build(name: str, workers: int | None = None, card_only: bool = False, models: Path = MODELS) -> dict:
     from cvtinfer.calibration.build import calibrate
+    from cvtinfer.calibration.design import sobol_design
+    from cvtinfer.calibration.nuisance import DEFAULT_PRIOR
+    from cvtinfer.calibration.views import View
     from cvtinfer.inference.library import Library
 
     spec = SPECS[name]
@@ -91,32 +78,28 @@ def build(name: str, workers: int = 2, card_only: bool = False, models: Path = M
     if card_only:
         lib = Library.read(out)
     else:
+        pts = sobol_design(spec["n"], p0=spec["p0"], e=spec["e"], prior=DEFAULT_PRIOR, seed=spec["seed"])
+        info = {"kind": "sobol", "seed": spec["seed"], "prior": DEFAULT_PRIOR.describe(),
+                "p0": list(spec["p0"]), "e": list(spec["e"])}
         t0 = time.perf_counter()
-        calibrate(spec["scene"], out, p0=spec["p0"], e=spec["e"], seeds=spec["seeds"], workers=workers, resume=True)
+        calibrate(spec["scene"], out, design=pts, design_info=info, views=[View("exact")], workers=workers,
+                  resume=True, rigidity=True)
         wall = time.perf_counter() - t0
         lib = Library.read(out)
         lib.card["name"] = name
-        lib.finalize_card(method=spec["method"], k=spec["k"])
         t1 = time.perf_counter()
-        lib.model()
+        lib.finalize_card(method=spec["method"], k=spec["k"])
         lib.card["fit_s"] = time.perf_counter() - t1
         lib.card["wall_s_build"] = lib.card.get("wall_s_last_run", wall)
     lib.card["protocol"] = spec["protocol"]
-    lib.card["area_pins_e"] = spec["area_pins_e"]
-    if "card_scene" in spec:
-        lib.card["built_from_scene"] = spec["scene"]
-        lib.card["scene"] = spec["card_scene"]
+    lib.card["limitations"] = spec["limitations"]
     lib.card["build_command"] = f"python benchmarks/build_libraries.py {name}"
-    lib.card["cli_equivalent"] = (f"cvtinfer calibrate --scene {spec['scene']} --p0 {spec['p0']} --e {spec['e']} "
-                                  f"--seeds {spec['seeds']} --out {name}.csv")
-    e2e = RESULTS / f"e2e_{name}_summary.csv"
-    if e2e.exists():
-        s = pd.read_csv(e2e, index_col=0)
-        lib.card["end_to_end"] = {idx: {c: (None if pd.isna(v) else float(v)) for c, v in row.items()}
-                                  for idx, row in s.to_dict("index").items()}
-    notes = MODELS / f"{name}.notes.json"
-    if notes.exists():
-        lib.card.update(json.loads(notes.read_text()))
+    held = HELD_OUT / f"summary_{name}.csv"
+    if held.exists():
+        s = pd.read_csv(held)
+        s = s[s["stratum"] == "all"]
+        lib.card["held_out"] = [{k: (None if pd.isna(v) else (v if isinstance(v, str) else float(v)))
+                                 for k, v in r.items() if k != "stratum"} for r in s.to_dict("records")]
     lib.save(out)
     write_markdown(lib.card, Path(models) / f"{name}.md")
     return lib.card
@@ -127,50 +110,65 @@ def _fmt(v, nd=3):
 
 
 def write_markdown(card: dict, path: Path) -> None:
-    inf = card.get("inference", {})
+    """The card as Markdown: what the library is, what it costs, how accurate it is."""
     g = card["grid"]
+    prior = g.get("prior", {})
     lines = [
         f"# Model card: `{card['name']}` calibration library",
         "",
         f"- **Scene**: `{card['scene']}` (protocol hash `{card['protocol_hash']}`). {card.get('protocol', '')}",
-        f"- **Grid**: p0 {g['p0'][0]}–{g['p0'][-1]} ({len(g['p0'])} values), e {g['e'][0]}–{g['e'][-1]} "
-        f"({len(g['e'])} values), {g['seeds']} seeds per point; {card['n_tissues']} tissues "
-        f"({card.get('n_failed', 0)} failed to simulate and are absent), {card['n_rows']} rows.",
-        "- **Measured like images**: every tissue is measured as the exact periodic network (view `exact`, "
-        "diagnostics only) and as three rendered raw micrographs (`img16`, `img24`, `img36`: cell diameter 16/24/36 px, "
-        "SNR 6/10/15) segmented and measured by `cvtinfer.analyze(image, kind='raw')`, exactly as a user's image. "
-        "The model is fitted on the image views.",
-        f"- **Cost**: {card['cpu_s'] / 60:.1f} CPU-minutes to generate "
-        f"(wall {_fmt(card.get('wall_s_build'), 0)} s on the shared 2-core machine); model refit at load {_fmt(card.get('fit_s'), 1)} s.",
-        f"- **Model**: `{inf.get('method')}` (k = {inf.get('k')}) on {len(inf.get('features', []))} standardised, "
-        "scale-free observables; 90 % normalised conformal intervals (normaliser: target spread over the k nearest library "
-        "tissues in an importance-weighted metric); p_solid from a gradient-boosting classifier.",
+        f"- **Design**: {card['n_tissues']} tissues ({card.get('n_failed', 0)} failed to simulate and are absent), "
+        f"a scrambled Sobol sequence (seed {g.get('seed')}) over p0 {g['p0'][0]}–{g['p0'][-1]}, e {g['e'][0]}–{g['e'][-1]} "
+        f"and the nuisance prior below; {card['n_rows']} rows (exact network, raw image, exact labels).",
+        f"- **Cost**: {card['cpu_s'] / 60:.1f} CPU-minutes to generate (wall {_fmt(card.get('wall_s_build'), 0)} s "
+        f"on the 2-core machine); fitting and calibrating the models {_fmt(card.get('fit_s'), 0)} s, stored as "
+        "`.trees.npz` beside the CSV (no refit at load).",
+        f"- **Model**: `{card.get('inference', {}).get('method')}` quantile trees (k = {card.get('inference', {}).get('k')}); "
+        "90 % conformal intervals; one model for raw images, one for label images, skeletons and networks; the "
+        "adequacy test (joint distance, predictive check, envelope) decides whether an answer is backed.",
         f"- **Version**: cvtinfer {card.get('version')}; CSV SHA-256 `{card.get('csv_sha256')}`.",
         "",
-        "## Accuracy",
+        "## Nuisance prior",
         "",
-        "| evaluation | part | n | MAE e | MAE p0 | MAE p0_eff | phase acc | cover e | cover p0 | cover p0_eff |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| key | prior |",
+        "|---|---|",
     ]
-    for label, block in (("CV (grouped by seed)", inf.get("cv", {})), ("end to end, raw images", card.get("end_to_end", {}))):
-        for part in ("all", "solid", "fluid"):
-            r = block.get(part)
-            if not r:
-                continue
-            lines.append(f"| {label} | {part} | {int(r['n'])} | {_fmt(r.get('mae_e'))} | {_fmt(r.get('mae_p0'))} | "
-                         f"{_fmt(r.get('mae_p0_eff'))} | {_fmt(r.get('phase_acc'))} | {_fmt(r.get('cover_e'), 2)} | "
-                         f"{_fmt(r.get('cover_p0'), 2)} | {_fmt(r.get('cover_p0_eff'), 2)} |")
-    for key in ("defaults_rationale", "limitations", "surrogate"):
+    for scope in ("tissue", "view"):
+        for k, v in prior.get(scope, {}).items():
+            lines.append(f"| {k} | {v} |")
+    lines += ["", "## Accuracy", "",
+              "Cross-validated over the whole prior (grouped by tissue):", "",
+              "| input | n | MAE e | MAE p0 | MAE p0_eff | MAE sigma_area | phase acc | cover e | cover p0_eff |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    blocks = [("raw images", card.get("inference", {}).get("cv", {}).get("all"))]
+    for kind, block in card.get("inference_by_input", {}).items():
+        blocks.append((f"{kind} (exact labels)", block.get("cv", {}).get("all")))
+    for label, r in blocks:
+        if r:
+            lines.append(f"| {label} | {int(r['n'])} | {_fmt(r.get('mae_e'))} | {_fmt(r.get('mae_p0'))} | "
+                         f"{_fmt(r.get('mae_p0_eff'))} | {_fmt(r.get('mae_sigma_area'))} | {_fmt(r.get('phase_acc'))} | "
+                         f"{_fmt(r.get('cover_e'), 2)} | {_fmt(r.get('cover_p0_eff'), 2)} |")
+    held = card.get("held_out")
+    if held:
+        lines += ["", "On held-out tissues made the way no library is (`benchmarks/heldout_tissues.py`, "
+                  "`benchmarks/bench_real_tissue.py`; *flagged*: answer not backed):", "",
+                  "| set | input | n | flagged | solid MAE e | fluid MAE p0_eff | phase acc | cover e | cover p0_eff |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for r in held:
+            lines.append(f"| {r['set']} | {r['input']} | {int(r['n'])} | {_fmt(r.get('flagged'), 2)} | "
+                         f"{_fmt(r.get('mae_e_solid'))} | {_fmt(r.get('mae_p0eff_fluid'))} | {_fmt(r.get('phase_acc'), 2)} | "
+                         f"{_fmt(r.get('cover_e'), 2)} | {_fmt(r.get('cover_p0_eff'), 2)} |")
+    for key in ("limitations",):
         if card.get(key):
-            lines += ["", f"## {key.replace('_', ' ').capitalize()}", "", card[key]]
-    lines += ["", f"Regenerate: `{card.get('build_command')}` (or `{card.get('cli_equivalent')}`).", ""]
+            lines += ["", f"## {key.capitalize()}", "", card[key]]
+    lines += ["", f"Regenerate: `{card.get('build_command')}`.", ""]
     path.write_text("\n".join(lines))
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("names", nargs="*", default=list(SPECS))
-    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--workers", type=int, default=None, help="worker processes (default: every core)")
     ap.add_argument("--card-only", action="store_true", help="merge results into the cards of existing libraries")
     ap.add_argument("--models", type=Path, default=MODELS, help="folder to build in (default: models/)")
     a = ap.parse_args(argv)

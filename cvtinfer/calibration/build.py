@@ -66,6 +66,7 @@ def calibrate(
     design: Sequence[Any] | None = None,
     design_info: Mapping[str, Any] | None = None,
     job_fn: Callable[[Mapping[str, Any]], dict] = run_job,
+    rigidity: bool = False,
     _stop_after: int | None = None,
 ) -> Path:
     """Build a calibration library and write it as CSV with its model card.
@@ -103,6 +104,10 @@ def calibrate(
         need more than the scene at the design point (e.g. the stretch tensor's turned views,
         :func:`cvtinfer.calibration.aniso.build_aniso_library`) passes its own; it must be
         picklable for worker processes.
+    rigidity : bool
+        Add every tissue's shear modulus and T1 rate to its rows (columns ``shear_modulus``,
+        ``shear_modulus_unstretched``, ``shear_modulus_rel``, ``t1_rate``, ``rigidity_error``;
+        ``docs/rigidity.md``); the fitted model then also infers ``shear_modulus``.
 
     Returns
     -------
@@ -132,8 +137,10 @@ def calibrate(
         design = list(design)
         check_grid_work(template, len(design), error=LibraryError)
         grid = {"design": design_hash(design), "n_tissues": len(design), **dict(design_info or {})}
+    if rigidity:
+        grid["rigidity"] = True  # part of the run's identity: a journal without G does not resume it
     grid = json.loads(json.dumps(grid))  # as it reads back from a journal or card (tuples become lists)
-    jobs = make_jobs(template, design, views=views)
+    jobs = make_jobs(template, design, views=views, rigidity=rigidity)
     header = run_header(template, grid, views)
     journal = Journal(journal_path(out), header)
     done: dict[tuple, dict] = {}

@@ -77,7 +77,7 @@ def labels(scene) -> dict:
     return {"p0": float(scene.p0), "e": float(scene.e), "e_eff": float(m.e_eff), "p0_eff": float(m.p0_eff)}
 
 
-def make_jobs(template, design: Sequence, *, views: Sequence[View] = DEFAULT_VIEWS) -> list[dict]:
+def make_jobs(template, design: Sequence, *, views: Sequence[View] = DEFAULT_VIEWS, rigidity: bool = False) -> list[dict]:
     """The job specs (plain dicts, picklable) of a design, in its order.
 
     Parameters
@@ -88,6 +88,9 @@ def make_jobs(template, design: Sequence, *, views: Sequence[View] = DEFAULT_VIE
         The tissues (:mod:`cvtinfer.calibration.design`).
     views : sequence of View
         How tissues without drawn microscope settings are measured.
+    rigidity : bool
+        Also measure every tissue's shear modulus and T1 rate (:func:`sim.rigidity.library_columns`;
+        about twice the simulation's CPU time).
     """
     from cvtinfer.calibration.nuisance import apply, views_for
 
@@ -104,6 +107,7 @@ def make_jobs(template, design: Sequence, *, views: Sequence[View] = DEFAULT_VIE
             "views": [asdict(v) for v in views_for(pt.nuisance, views)],
             "measure_seed": derive_seed(proto + "/measure", pt.p0, pt.e, pt.replicate),
             "truth": {"p0": pt.p0, "e": pt.e, "seed": pt.replicate, **nuisance},
+            **({"rigidity": True} if rigidity else {}),
         })
     return jobs
 
@@ -138,6 +142,8 @@ def run_job(job: Mapping[str, Any]) -> dict:
                 "cpu_s": time.process_time() - t0}
     truth = {**job["truth"], **labels(scene)}
     base = {**truth, "start": scene.start, "sim_seed": scene.seed, "n_cells_sim": scene.n_cells}
+    if job.get("rigidity"):  # NaN and a reason in rigidity_error where a relaxation fails
+        base.update(sim.rigidity.library_columns(tissue, scene))
     tail = {"version": __version__, "sim_version": sim.__version__, "scene_hash": scene.hash(),
             "protocol_hash": job["protocol"]}
     out = [{**base, **r, **tail} for r in rows]

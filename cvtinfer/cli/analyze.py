@@ -426,7 +426,8 @@ def _print_single(con, res, written, summary) -> None:
             v = ident.get(key)
             return "–" if v is None else ("yes" if v else "no")
 
-        for key in ("e", "p0", "p0_eff", "e1", "e2", "e_aniso", "theta_deg"):  # tensor rows when the library has them
+        # optional rows when the library has them: variability, shear modulus, the stretch tensor
+        for key in ("e", "p0", "p0_eff", "sigma_area", "sigma_p0", "shear_modulus", "e1", "e2", "e_aniso", "theta_deg"):
             q = inf.get(key)
             if isinstance(q, dict):
                 ti.add_row(key, _fmt(q.get("value")), f"[{_fmt(q.get('low'))}, {_fmt(q.get('high'))}]", yes(key))

@@ -26,6 +26,8 @@ def register(app: typer.Typer) -> None:
         scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (tcp://host:port)."),
         resume: bool = typer.Option(False, "--resume", help="Finish an interrupted run of the same grid."),
         cells: Optional[int] = typer.Option(None, "--cells", help="Cells per tissue (built-in scenes; default 256)."),
+        rigidity: bool = typer.Option(False, "--rigidity", help="Also measure every tissue's shear modulus and T1 rate "
+                                      "(about 2x the simulation's CPU time); the model then infers shear_modulus."),
         fit: bool = typer.Option(True, "--fit/--no-fit", help="Cross-validate and calibrate the model into the card."),
         progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bar with ETA on stderr."),
     ) -> None:
@@ -42,7 +44,7 @@ def register(app: typer.Typer) -> None:
         overrides = {"n_cells": cells} if cells is not None else None
         try:
             path = calibrate(scene, out, p0=p0, e=e, seeds=seeds, workers=workers, scheduler=scheduler,
-                             resume=resume, progress=progress, overrides=overrides)
+                             resume=resume, progress=progress, overrides=overrides, rigidity=rigidity)
         except KeyboardInterrupt:
             from cvtinfer.calibration.journal import journal_path
 

@@ -37,6 +37,7 @@ NOT_FEATURES = {
     "junction_texture", "vertex_brightness", "cytoplasm", "nuclei", "psf_anisotropy", "psf_angle_deg",
     "elong_axis_deg",  # a direction, not a shape
     "input", "field", "world",  # how the row was made and measured
+    "shear_modulus", "shear_modulus_unstretched", "shear_modulus_rel", "t1_rate",  # mechanics, not geometry
 }
 
 

@@ -12,6 +12,7 @@ import math
 from typing import Any, Sequence
 
 import numpy as np
+import pandas as pd
 
 from cvtinfer.inference.features import select_features
 from cvtinfer.inference.model import TARGETS
@@ -21,12 +22,21 @@ __all__ = ["finalize", "default_targets", "INFERENCE_FORMAT"]
 #: Version of the card's ``inference`` block (2: targets, adequacy).
 INFERENCE_FORMAT = 2
 #: Targets a library adds when it varies them across its tissues.
-OPTIONAL_TARGETS = ("sigma_area", "sigma_p0")
+OPTIONAL_TARGETS = ("sigma_area", "sigma_p0", "shear_modulus")
+#: Fewest rows with a measured value for an optional target to be inferred (G fails to converge
+#: for some tissues near the transition: those rows are left out of the fit, see Library.training_table).
+MIN_FINITE = 0.8
 
 
 def default_targets(table) -> tuple:
-    """e, p0, p0_eff, plus each optional target the table varies (``sigma_area``, ``sigma_p0``)."""
-    extra = [t for t in OPTIONAL_TARGETS if t in table and np.nanstd(table[t].to_numpy(float)) > 1e-9]
+    """e, p0, p0_eff, plus each optional target the table varies (``sigma_area``, ``sigma_p0``)
+    and ``shear_modulus`` where it was measured for at least :data:`MIN_FINITE` of the rows."""
+    extra = []
+    for t in OPTIONAL_TARGETS:
+        if t in table:
+            v = pd.to_numeric(table[t], errors="coerce").to_numpy(float)
+            if np.isfinite(v).mean() >= MIN_FINITE and np.nanstd(v) > 1e-9:
+                extra.append(t)
     return (*TARGETS, *extra)
 
 
@@ -39,8 +49,9 @@ def finalize(lib, *, method: str | None = None, k: int | None = None, targets: S
     inf["format"] = INFERENCE_FORMAT
     inf["method"] = method or inf.get("method", "knn")
     inf["k"] = int(k or inf.get("k", 10))
-    table = lib.training_table
-    inf["targets"] = list(targets or default_targets(table))
+    inf["targets"] = list(targets or default_targets(lib.training_table))
+    lib.card["inference"] = inf
+    table = lib.training_table  # less the rows where a target (a shear modulus) was not measured
     feats = select_features(table.columns, table=table)
     # hook: a library may add observables the default selection leaves out (tensor libraries,
     # cvtinfer/inference/tensor.py: rotation-invariant anisotropy observables)
