@@ -94,6 +94,9 @@ def build(name: str, workers: int | None = None, card_only: bool = False, models
     lib.card["protocol"] = spec["protocol"]
     lib.card["limitations"] = spec["limitations"]
     lib.card["build_command"] = f"python benchmarks/build_libraries.py {name}"
+    lib.card["cli_equivalent"] = (f"cvtinfer calibrate --scene {spec['scene']} --tissues {spec['n']} --design-seed "
+                                  f"{spec['seed']} --p0 {spec['p0'][0]}:{spec['p0'][1]} --e {spec['e'][0]}:{spec['e'][1]} "
+                                  f"--rigidity --out {name}.csv")
     held = HELD_OUT / f"summary_{name}.csv"
     if held.exists():
         s = pd.read_csv(held)
@@ -161,7 +164,7 @@ def write_markdown(card: dict, path: Path) -> None:
     for key in ("limitations",):
         if card.get(key):
             lines += ["", f"## {key.capitalize()}", "", card[key]]
-    lines += ["", f"Regenerate: `{card.get('build_command')}`.", ""]
+    lines += ["", f"Regenerate: `{card.get('build_command')}` (or `{card.get('cli_equivalent')}`).", ""]
     path.write_text("\n".join(lines))
 
 

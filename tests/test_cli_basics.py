@@ -149,3 +149,27 @@ def test_ctrl_c_on_calibrate_says_how_to_resume(tmp_path, monkeypatch):
                                    "--seeds", "2"])
     assert res.exit_code == 130
     assert "--resume" in res.stderr and "Traceback" not in res.output
+
+
+def test_calibrate_tissues_builds_a_sobol_nuisance_design(tmp_path):
+    """``--tissues N`` draws N tissues over the p0 and e ranges and the nuisance prior, as the
+    shipped libraries are built; each tissue gives a raw-image and an exact-labels row per view."""
+    import json
+
+    import pandas as pd
+    from typer.testing import CliRunner
+
+    from cvtinfer.cli import app
+
+    out = tmp_path / "lib.csv"
+    r = CliRunner().invoke(app, ["calibrate", "--tissues", "4", "--p0", "3.8:4.4", "--e", "0:0.2", "--cells", "64",
+                                 "--no-fit", "--workers", "1", "--no-progress", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    t = pd.read_csv(out)
+    assert t["p0"].between(3.8, 4.4).all() and t["e"].between(0, 0.2).all()
+    assert t[["p0", "e"]].drop_duplicates().shape[0] == 4 and set(t["input"]) <= {"raw", "labels"}
+    assert {"sigma_area", "world", "cell_diameter_px"} <= set(t.columns)
+    grid = json.loads(out.with_suffix(".json").read_text())["grid"]
+    assert grid["kind"] == "sobol" and grid["n_tissues"] == 4
+    bad = CliRunner().invoke(app, ["calibrate", "--tissues", "0", "--out", str(tmp_path / "b.csv")])
+    assert bad.exit_code == 2 and "--tissues" in bad.output

@@ -22,6 +22,11 @@ def register(app: typer.Typer) -> None:
         p0: str = typer.Option("3.7:4.5:0.05", "--p0", help="p0 grid START:STOP:STEP (both ends included) or one value."),
         e: str = typer.Option("0:0.5:0.05", "--e", help="Stretch grid START:STOP:STEP (both ends included) or one value."),
         seeds: int = typer.Option(2, "--seeds", help="Replicate tissues per grid point."),
+        tissues: Optional[int] = typer.Option(None, "--tissues", help="Instead of a grid: this many tissues on a "
+                                              "Sobol design over the --p0 and --e ranges (START:STOP) and the "
+                                              "default nuisance prior (preparation, variability, microscope), as "
+                                              "the shipped libraries are built (a power of two keeps it balanced)."),
+        design_seed: int = typer.Option(0, "--design-seed", help="Scrambling seed of the --tissues design."),
         workers: Optional[int] = typer.Option(None, "--workers", help="Local worker processes (default: every CPU available)."),
         scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (tcp://host:port)."),
         resume: bool = typer.Option(False, "--resume", help="Finish an interrupted run of the same grid."),
@@ -37,14 +42,20 @@ def register(app: typer.Typer) -> None:
 
         if workers is not None and workers < 1:
             fail(f"--workers must be at least 1, got {workers}")
-        if fit and seeds < 2:
+        if tissues is not None and tissues < 1:
+            fail(f"--tissues must be at least 1, got {tissues}")
+        if fit and tissues is None and seeds < 2:
             # Say so before simulating: the model card's cross-validation is grouped by seed.
             fail(f"--seeds {seeds}: fitting the model (its cross-validation is grouped by seed) needs at least 2 "
                  "seeds; pass --seeds 2 or more, or --no-fit to only write the table")
         overrides = {"n_cells": cells} if cells is not None else None
+        design = info = views = None
+        if tissues is not None:
+            design, info, views = _sobol(tissues, p0, e, design_seed)
         try:
             path = calibrate(scene, out, p0=p0, e=e, seeds=seeds, workers=workers, scheduler=scheduler,
-                             resume=resume, progress=progress, overrides=overrides, rigidity=rigidity)
+                             resume=resume, progress=progress, overrides=overrides, rigidity=rigidity,
+                             design=design, design_info=info, **({"views": views} if views else {}))
         except KeyboardInterrupt:
             from cvtinfer.calibration.journal import journal_path
 
@@ -66,3 +77,25 @@ def register(app: typer.Typer) -> None:
         if cv:
             msg += f"; CV MAE(e) {cv['mae_e']:.3f}, MAE(p0_eff) {cv['mae_p0_eff']:.3f}, phase {100 * cv['phase_acc']:.1f} %"
         typer.echo(msg)
+
+
+def _range(text: str, name: str) -> tuple[float, float]:
+    """``LO:HI`` (or a grid's ``START:STOP:STEP``, whose step is ignored) as a range."""
+    parts = text.split(":")
+    try:
+        lo, hi = float(parts[0]), float(parts[1] if len(parts) > 1 else parts[0])
+    except ValueError:
+        fail(f"{name}: expected LO:HI for a --tissues design, got {text!r}")
+    return lo, hi
+
+
+def _sobol(n: int, p0: str, e: str, seed: int):
+    """The design, its description and views of ``--tissues N`` (see the option's help)."""
+    from cvtinfer.calibration.design import sobol_design
+    from cvtinfer.calibration.nuisance import DEFAULT_PRIOR
+    from cvtinfer.calibration.views import View
+
+    p0r, er = _range(p0, "--p0"), _range(e, "--e")
+    design = sobol_design(n, p0=p0r, e=er, prior=DEFAULT_PRIOR, seed=seed)
+    info = {"kind": "sobol", "seed": seed, "prior": DEFAULT_PRIOR.describe(), "p0": list(p0r), "e": list(er)}
+    return design, info, [View("exact")]  # the prior draws each tissue's microscope views

@@ -52,9 +52,11 @@ from cvtinfer.inference.features import Standardizer, table_matrix
 __all__ = ["Adequacy", "PPC_OBSERVABLES", "K_MIN", "DISTANCE_LEVEL", "PPC_LEVEL", "ENVELOPE_QUANTILE",
            "ENVELOPE_MARGIN"]
 
-#: Observables the predictive check compares (those the library has), in report order.
+#: Observables the predictive check compares (those the library has), in report order. Not the
+#: moment kurtosis of log areas: one merged or split cell in a raw segmentation sends it to ~100
+#: in a homogeneous tissue (Moors' octile kurtosis carries the same information robustly).
 PPC_OBSERVABLES = ("mean_p", "var_p", "p6", "delta_cvt", "area_cv", "pn_5", "pn_7", "p_q10", "p_q90",
-                   "dcvt_q50", "eq", "log_area_kurt", "log_area_moors", "elong_mean", "elong_order")
+                   "dcvt_q50", "eq", "log_area_moors", "elong_mean", "elong_order")
 #: Fewest library rows in a predictive neighbourhood.
 K_MIN = 40
 #: Fraction of in-model tissues the joint distance flags.
