@@ -118,12 +118,12 @@ def test_with_anisotropy_sets_the_stretch_and_refuses_a_scene_without_one():
     assert with_anisotropy(sim.scenes.static(p0=3.8, e=0.1, n_cells=16), 0.0).phases[-1].effect("static_stretch")
 
 
-def _stretched_honeycomb(fx, fy):
+def _stretched_honeycomb(fx, fy, n=64):
     from sim._start import honeycomb
 
     from cvtinfer.geometry.network import Network
 
-    pos, cells, box = honeycomb(64, 1.0)
+    pos, cells, box = honeycomb(n, 1.0)
     offsets = np.concatenate([[0], np.cumsum([len(c) for c in cells])])
     return Network(np.asarray(pos) * [fx, fy], np.concatenate(cells), offsets, box=np.asarray(box) * [fx, fy])
 
@@ -151,3 +151,16 @@ def test_a_turned_view_turns_every_direction(turn):
     assert abs(wrap_half_turn(o["shape_axis_deg"] - turn)) < 0.5
     assert o["shape_log_ratio"] == pytest.approx(2 * math.log(1.25), rel=0.02)
     assert 0.6 * net.n_cells <= o["n_cells"] <= net.n_cells
+
+
+def test_a_turned_view_shows_its_field_of_view():
+    """The prior's ``field`` (a fraction of the box's area) shrinks the window, not the cells."""
+    from cvtinfer.observables.summary import measure
+
+    net = _stretched_honeycomb(1.25, 1 / 1.25, n=256)
+    full = measure(render_turned(net, 20.0, cell_diameter_px=20, snr=None, seed=1).network, extended=False)
+    part = measure(render_turned(net, 20.0, field=0.25, cell_diameter_px=20, snr=None, seed=1).network, extended=False)
+    assert 0.12 * full["n_cells"] < part["n_cells"] < 0.4 * full["n_cells"]
+    assert part["shape_log_ratio"] == pytest.approx(2 * math.log(1.25), rel=0.05)
+    with pytest.raises(ValueError, match="field"):
+        render_turned(net, 0.0, field=0.0)

@@ -187,7 +187,7 @@ def tile_periodic(net, reach: int = 1):
     return Network(all_xy[first_of], inverse.astype(np.int64), tiled_offsets)
 
 
-def render_turned(net, rotation_deg: float, **render):
+def render_turned(net, rotation_deg: float, *, field: float = 1.0, **render):
     """Render a periodic network turned by ``rotation_deg`` (counter-clockwise in x, y).
 
     The periodic tiling is rotated about the box centre and cropped to the centred square of the
@@ -199,6 +199,10 @@ def render_turned(net, rotation_deg: float, **render):
     net : Network
         Periodic.
     rotation_deg : float
+    field : float, default 1
+        Fraction of the box's area the image shows (a field of view with fewer cells, as the
+        nuisance prior's ``field`` draws; the periodic tiling makes every place alike, so the
+        window stays centred).
     **render
         Keyword arguments of :func:`cvtinfer.front.render.render_network` (``seed`` included).
 
@@ -212,7 +216,9 @@ def render_turned(net, rotation_deg: float, **render):
     space = net.space
     lattice = space.lattice
     centre = 0.5 * (lattice[0] + lattice[1])
-    side = math.sqrt(space.area)
+    if not 0.0 < float(field) <= 1.0:
+        raise ValueError(f"field must be in (0, 1], got {field!r}")
+    side = math.sqrt(space.area * float(field))
     # the tiling must cover the window's circumscribed disc, padded by a few cells
     radius = side / math.sqrt(2.0) + 4.0 * math.sqrt(space.area / net.n_cells)
     height = min(space.ly, space.area / math.hypot(*lattice[1]))

@@ -256,7 +256,22 @@ class CentroidVoronoi:
 
 
 def region_moments(tiled, simplices, cc, n, bad, edges: bool = False):
-    """Area, centroid, polar moment (and, with ``edges``, Σ_j ∫_{e_ij} |x − x_i|² / d_ij ds) per region."""
+    """Area, centroid, polar moment (and, with ``edges``, Σ_j ∫_{e_ij} |x − x_i|² / d_ij ds) per region.
+
+    Regions in ``bad`` (missing or unbounded) come out NaN, and so do the regions of a flat
+    triangle's corners: collinear generators on the hull of an open diagram (a lattice) give a
+    triangle with an infinite circumcentre, whose regions have no finite moments.
+    """
+    with np.errstate(invalid="ignore", over="ignore"):
+        return _region_moments(tiled, simplices, cc, n, bad, edges)
+
+
+def _region_moments(tiled, simplices, cc, n, bad, edges):
+    flat = ~np.isfinite(cc).all(axis=1)
+    if flat.any():
+        corners = simplices[flat]
+        bad = np.asarray(bad, bool).copy()
+        bad[corners[corners < n]] = True
     own = simplices < n  # (T, 3): corners that are original generators
     t_idx, k_idx = np.nonzero(own)
     io = simplices[t_idx, k_idx]
