@@ -23,9 +23,11 @@ __all__ = ["finalize", "default_targets", "INFERENCE_FORMAT"]
 INFERENCE_FORMAT = 2
 #: Targets a library adds when it varies them across its tissues.
 OPTIONAL_TARGETS = ("sigma_area", "sigma_p0", "shear_modulus")
-#: Fewest rows with a measured value for an optional target to be inferred (G fails to converge
-#: for some tissues near the transition: those rows are left out of the fit, see Library.training_table).
-MIN_FINITE = 0.8
+#: Fewest rows with a measured value for an optional target to be inferred. The rows without one
+#: leave the whole fit (Library.training_table), so the bar is high: in a nuisance library the
+#: shear modulus fails to converge for 5 % of tissues, 28 % of those at p0_eff 3.9-4.2, and
+#: dropping them would thin the library exactly where the transition is hardest to read.
+MIN_FINITE = 0.98
 
 
 def default_targets(table) -> tuple:
