@@ -122,7 +122,7 @@ def write_markdown(card: dict, path: Path) -> None:
         f"- **Scene**: `{card['scene']}` (protocol hash `{card['protocol_hash']}`). {card.get('protocol', '')}",
         f"- **Design**: {card['n_tissues']} tissues ({card.get('n_failed', 0)} failed to simulate and are absent), "
         f"a scrambled Sobol sequence (seed {g.get('seed')}) over p0 {g['p0'][0]}–{g['p0'][-1]}, e {g['e'][0]}–{g['e'][-1]} "
-        f"and the nuisance prior below; {card['n_rows']} rows (exact network, raw image, exact labels).",
+        f"and the nuisance prior below; {card['n_rows']} rows (two renders per tissue, each measured as a raw image and from its exact labels).",
         f"- **Cost**: {card['cpu_s'] / 60:.1f} CPU-minutes to generate (wall {_fmt(card.get('wall_s_build'), 0)} s "
         f"on the 2-core machine); fitting and calibrating the models {_fmt(card.get('fit_s'), 0)} s, stored as "
         "`.trees.npz` beside the CSV (no refit at load).",

@@ -190,9 +190,16 @@ def test_shipped_library_loads_with_a_consistent_card(name):
     lib = Library.load(name)  # verifies the CSV's SHA-256 against the card
     card = lib.card
     g = card["grid"]
-    assert card["n_tissues"] + card["n_failed"] == len(g["p0"]) * len(g["e"]) * g["seeds"]
-    assert lib.table.groupby(["p0", "e", "seed"]).ngroups == card["n_tissues"]
-    assert set(lib.table["view"]) == {"exact", "img16", "img24", "img36"}
+    if g.get("kind") == "sobol":  # a design over p0, e and the nuisance prior
+        assert card["n_tissues"] + card["n_failed"] == g["n_tissues"]
+        assert lib.table.groupby(["p0", "e", "seed"]).ngroups == card["n_tissues"]
+        assert lib.table["p0"].between(*g["p0"]).all() and lib.table["e"].between(*g["e"]).all()
+        assert set(lib.table["input"]) == {"raw", "labels"} and "labels" in card["inference_by_input"]
+        assert {"sigma_area", "world", "field", "shear_modulus", "t1_rate"} <= set(lib.table.columns)
+    else:  # a grid in the paper's world, three fixed image views
+        assert card["n_tissues"] + card["n_failed"] == len(g["p0"]) * len(g["e"]) * g["seeds"]
+        assert lib.table.groupby(["p0", "e", "seed"]).ngroups == card["n_tissues"]
+        assert set(lib.table["view"]) == {"exact", "img16", "img24", "img36"}
     np.testing.assert_allclose(lib.table["p0_eff"], lib.table["p0"] / (1 + lib.table["e_eff"]))
     inf = card["inference"]
     assert inf["method"] in ("knn", "gbr", "trees") and inf["features"]
