@@ -341,7 +341,9 @@ def test_memory_per_pixel_of_a_raw_image_stays_within_the_stated_bound(tmp_path)
     code = textwrap.dedent('''
         import resource, sys, json
         import cvtinfer
-        from cvtinfer import observables, segment, labels, imageio, analyze as _a
+        # import what the analysis uses first, so that the peak measures the analysis, not imports
+        import cvtinfer.front.measurement, cvtinfer.front.segmentation, cvtinfer.front.labels  # noqa: F401
+        import cvtinfer.io.images, cvtinfer.observables.summary, cvtinfer.pipeline  # noqa: F401
         base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
         res = cvtinfer.analyze(sys.argv[1], infer=False)
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
