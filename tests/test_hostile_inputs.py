@@ -422,7 +422,7 @@ MALFORMED_CARDS = {
     "adequacy k beyond the table": ("inference.adequacy.k", 500, "inference.adequacy.k"),
     "adequacy a list": ("inference.adequacy", [], "inference.adequacy"),
     "targets naming a missing column": ("inference.targets", ["e", "p0", "p0_eff", "sigma_area", "sigma_p0",
-                                                              "no_such_target"], "inference.targets"),
+                                                              "shear_modulus", "no_such_target"], "inference.targets"),
     "weights of an unknown target": ("inference.weights.sigma_x", [1.0], "inference.weights.sigma_x"),
 }
 

@@ -45,15 +45,36 @@ def test_a_run_with_rigidity_is_another_run_for_its_journal():
     assert run_header(scene, plain, EXACT) != run_header(scene, rigid, EXACT)
 
 
-def test_shear_modulus_is_a_target_where_measured_and_its_failures_leave_the_fit():
+def test_shear_modulus_is_a_target_where_measured_and_its_failures_leave_only_its_own_fit():
+    from cvtinfer.inference.model import fit_model
+    from cvtinfer.inference.validation import calibrate_intervals, cross_validate, summarize_errors
+
     rng = np.random.default_rng(0)
-    n = 200
-    t = pd.DataFrame({"p0": rng.uniform(3.7, 4.5, n), "e": rng.uniform(0, 0.5, n), "view": "img"})
+    n = 400
+    t = pd.DataFrame({"p0": rng.uniform(3.7, 4.5, n), "e": rng.uniform(0, 0.5, n), "view": "img", "seed": np.arange(n)})
     t["p0_eff"] = t.p0 / (1 + t.e)
+    t["mean_p"] = np.maximum(t.p0_eff, 3.75) + 0.01 * rng.standard_normal(n)
+    t["p6"] = 0.9 - 0.5 * (t.p0_eff - 3.7).clip(0) + 0.02 * rng.standard_normal(n)
+    t["var_p"] = 0.01 + 0.01 * t.e + 0.001 * rng.standard_normal(n)
     t["shear_modulus"] = np.clip(3.81 - t.p0_eff, 0, None)
+    t["eq"] = 0.16 + 0.05 * t["shear_modulus"] + 0.001 * rng.standard_normal(n)  # an observable that sees G
     assert "shear_modulus" in default_targets(t)
-    t.loc[: int(n * (1 - MIN_FINITE)) + 5, "shear_modulus"] = np.nan  # too few measured: not inferred
-    assert "shear_modulus" not in default_targets(t)
+    failed = rng.random(n) < 0.1  # relaxations that did not converge
+    t.loc[failed, "shear_modulus"] = np.nan
+    assert "shear_modulus" in default_targets(t)  # 90 % measured: still a target
+    many = t.copy()
+    many.loc[: int(n * (1 - MIN_FINITE)) + 5, "shear_modulus"] = np.nan
+    assert "shear_modulus" not in default_targets(many)
+    targets = ("e", "p0", "p0_eff", "shear_modulus")
+    cal = calibrate_intervals(t, method="gbr", targets=targets, k=10)
+    assert np.isfinite(cal["q"]["shear_modulus"])
+    m = fit_model(t, method="gbr", targets=targets, k=10, calibration=cal)
+    pred = m.predict(t)
+    assert np.isfinite(pred[["e", "p0_eff", "shear_modulus", "shear_modulus_low"]].to_numpy()).all()
+    assert m.ranges["shear_modulus"][1] == pytest.approx(float(np.nanmax(t["shear_modulus"])))
+    oof = cross_validate(t, method="gbr", targets=targets, k=10, calibration=cal)
+    s = summarize_errors(oof, targets=targets).loc["all"]
+    assert s["mae_shear_modulus"] < 0.05 and 0.8 < s["cover_shear_modulus"] <= 1.0
     lib = Library.__new__(Library)
-    lib.table, lib.card, lib.input_kind = t, {"inference": {"targets": ["e", "p0", "p0_eff", "shear_modulus"]}}, "raw"
-    assert len(lib.training_table) == int(np.isfinite(t["shear_modulus"]).sum())
+    lib.table, lib.card, lib.input_kind = t, {"inference": {"targets": list(targets)}}, "raw"
+    assert len(lib.training_table) == n  # the other targets keep every tissue

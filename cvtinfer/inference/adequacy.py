@@ -114,7 +114,7 @@ class Adequacy:
         W = Z @ whitener
         targets = tuple(t for t in targets if t in table)
         theta = table[list(targets)].to_numpy(float) if targets else np.zeros((len(table), 0))
-        span = np.ptp(theta, axis=0) if targets else np.zeros(0)
+        span = (np.nanmax(theta, axis=0) - np.nanmin(theta, axis=0)) if targets else np.zeros(0)
         names = [o for o in PPC_OBSERVABLES if o in table]
         n_ref = float(np.nanmedian(pd.to_numeric(table["n_cells"], errors="coerce"))) if "n_cells" in table else math.nan
         groups = table["seed"].to_numpy() if "seed" in table else np.arange(len(table))
@@ -160,7 +160,7 @@ class Adequacy:
         centre = np.array([estimate[t]["value"] for t in self.targets])
         half = np.array([max(0.5 * (estimate[t]["high"] - estimate[t]["low"]), 0.03 * s)
                          for t, s in zip(self.targets, self.theta_span)])
-        d = np.sqrt((((self.theta - centre) / half) ** 2).sum(axis=1))
+        d = np.sqrt(np.nansum(((self.theta - centre) / half) ** 2, axis=1))  # an unmeasured target does not count
         if exclude_group is not None:
             d = np.where(self.groups == exclude_group, np.inf, d)
         inside = np.flatnonzero(d <= 1.0)

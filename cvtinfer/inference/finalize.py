@@ -23,11 +23,9 @@ __all__ = ["finalize", "default_targets", "INFERENCE_FORMAT"]
 INFERENCE_FORMAT = 2
 #: Targets a library adds when it varies them across its tissues.
 OPTIONAL_TARGETS = ("sigma_area", "sigma_p0", "shear_modulus")
-#: Fewest rows with a measured value for an optional target to be inferred. The rows without one
-#: leave the whole fit (Library.training_table), so the bar is high: in a nuisance library the
-#: shear modulus fails to converge for 5 % of tissues, 28 % of those at p0_eff 3.9-4.2, and
-#: dropping them would thin the library exactly where the transition is hardest to read.
-MIN_FINITE = 0.98
+#: Fewest rows with a measured value for an optional target to be inferred; the rows without one
+#: (a shear modulus whose relaxation failed) leave only that target's fit.
+MIN_FINITE = 0.8
 
 
 def default_targets(table) -> tuple:
@@ -51,9 +49,8 @@ def finalize(lib, *, method: str | None = None, k: int | None = None, targets: S
     inf["format"] = INFERENCE_FORMAT
     inf["method"] = method or inf.get("method", "knn")
     inf["k"] = int(k or inf.get("k", 10))
-    inf["targets"] = list(targets or default_targets(lib.training_table))
-    lib.card["inference"] = inf
-    table = lib.training_table  # less the rows where a target (a shear modulus) was not measured
+    table = lib.training_table
+    inf["targets"] = list(targets or default_targets(table))
     feats = select_features(table.columns, table=table)
     # hook: a library may add observables the default selection leaves out (tensor libraries,
     # cvtinfer/inference/tensor.py: rotation-invariant anisotropy observables)

@@ -285,10 +285,8 @@ class Library:
     @property
     def training_table(self):
         """The rows the model is fitted on: those of this library's input kind (when the table has
-        an ``input`` column) and of the card's ``inference.views`` (by default every image view),
-        less rows where a target was not measured (a shear modulus whose relaxation failed)."""
-        inf = self.card.get("inference", {})
-        views = inf.get("views")
+        an ``input`` column) and of the card's ``inference.views`` (by default every image view)."""
+        views = self.card.get("inference", {}).get("views")
         t = self.table
         if "input" in t:
             t = t[t["input"].astype(str) == self.input_kind]
@@ -296,10 +294,6 @@ class Library:
             t = t[t["view"].isin(views)] if views else t[t["view"] != "exact"]
             if len(t) == 0:
                 t = self.table
-        if "shear_modulus" in inf.get("targets", ()) and "shear_modulus" in t:
-            import pandas as pd
-
-            t = t[np.isfinite(pd.to_numeric(t["shear_modulus"], errors="coerce").to_numpy(float))]
         return t.reset_index(drop=True)
 
     def model(self, *, condition_on_e: bool = False):

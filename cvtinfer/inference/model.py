@@ -72,12 +72,22 @@ def neighbours(Zlib: np.ndarray, Z: np.ndarray, k: int, *, exclude_self: bool = 
 
 
 def _weighted_spread(values: np.ndarray, idx: np.ndarray, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Inverse-distance weighted mean and standard deviation of ``values[idx]`` per row."""
-    w = 1.0 / (dist + 1e-3)
-    w /= w.sum(axis=1, keepdims=True)
+    """Inverse-distance weighted mean and standard deviation of ``values[idx]`` per row.
+
+    Neighbours without a value (NaN: a target not measured for that tissue) do not count; a
+    row none of whose neighbours has one gets NaN.
+    """
     v = values[idx]
-    mean = (w * v).sum(axis=1)
-    var = (w * (v - mean[:, None]) ** 2).sum(axis=1)
+    have = np.isfinite(v)
+    w = np.where(have, 1.0 / (dist + 1e-3), 0.0)
+    total = w.sum(axis=1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        w = w / total
+        v = np.where(have, v, 0.0)
+        mean = (w * v).sum(axis=1)
+        var = (w * (v - mean[:, None]) ** 2).sum(axis=1)
+    none = total[:, 0] == 0
+    mean[none], var[none] = np.nan, np.nan
     return mean, np.sqrt(var)
 
 
@@ -331,7 +341,9 @@ def fit_model(
         std = Standardizer(center=std.center, scale=std.scale.copy())
         std.scale[j] /= 5.0
     Y = {t: table[t].to_numpy(float) for t in targets}
-    bad = [t for t, y in Y.items() if not np.isfinite(y).all()]
+    # the default targets are known for every tissue; an optional one (a shear modulus whose
+    # relaxation failed) may be missing for some, which then only leave that target's fit
+    bad = [t for t, y in Y.items() if not (np.isfinite(y).all() if t in TARGETS else np.isfinite(y).sum() >= 2 * k)]
     if bad:
         raise LibraryError(f"library targets must be finite; {', '.join(bad)} is not")
     solid = table["p0_eff"].to_numpy(float) < P_RIGIDITY
@@ -353,7 +365,7 @@ def fit_model(
         calibration = UNCALIBRATED
     return FittedModel(
         features=features, targets=targets, method=method, k=int(k), standardizer=std, Z=Z, Y=Y,
-        solid=solid.astype(float), ranges={t: (float(Y[t].min()), float(Y[t].max())) for t in targets},
+        solid=solid.astype(float), ranges={t: (float(np.nanmin(Y[t])), float(np.nanmax(Y[t]))) for t in targets},
         calibration=dict(calibration),
         feature_ranges={f: (float(np.nanmin(X[:, j])), float(np.nanmax(X[:, j]))) for j, f in enumerate(features)},
         weights=weights, regressors=regressors, classifier=classifier,
@@ -371,7 +383,8 @@ def _fit_trees(Z: np.ndarray, Y: Mapping[str, np.ndarray], solid: np.ndarray, *,
     from cvtinfer.inference.trees import export_estimator
 
     with threadpool_limits(limits=1):
-        regressors = {t: export_estimator(_make_regressor(method, seed).fit(Z, y)) for t, y in Y.items()}
+        regressors = {t: export_estimator(_make_regressor(method, seed).fit(Z[np.isfinite(y)], y[np.isfinite(y)]))
+                      for t, y in Y.items()}
         classifier = None
         if 0 < solid.sum() < len(solid):
             classifier = export_estimator(_make_classifier(method, seed).fit(Z, solid))
@@ -401,8 +414,9 @@ def feature_weights(Z: np.ndarray, Y: Mapping[str, np.ndarray], *, seed: int = 0
     F = Z.shape[1]
     with threadpool_limits(limits=1):
         for t, y in Y.items():
+            have = np.isfinite(y)
             et = ExtraTreesRegressor(n_estimators=25, min_samples_leaf=5, max_features=0.5, n_jobs=1,
-                                     random_state=seed).fit(Z, y)
+                                     random_state=seed).fit(Z[have], y[have])
             imp = np.clip(et.feature_importances_, 0.0, None)
             imp = imp / imp.sum() if imp.sum() > 0 else np.full(F, 1.0 / F)
             out[t] = np.sqrt(F * imp).round(6).tolist()

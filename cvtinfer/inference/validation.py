@@ -107,11 +107,15 @@ def calibrate_intervals(
     for t in targets:
         resid = np.abs(oof[t] - oof[f"{t}_pred"]).to_numpy()
         sigma = oof[f"{t}_sigma"].to_numpy()
-        span = float(np.ptp(table[t].to_numpy(float))) or 1.0
-        floor[t] = max(float(np.median(sigma)) * 0.1, 1e-3 * span)
+        y = table[t].to_numpy(float)
+        span = float(np.nanmax(y) - np.nanmin(y)) or 1.0
+        med = float(np.nanmedian(sigma)) if np.isfinite(sigma).any() else 0.0
+        floor[t] = max(med * 0.1, 1e-3 * span)
         score = resid / (sigma + floor[t])
-        n = np.isfinite(score).sum()
-        level = min(1.0, math.ceil((n + 1) * COVERAGE) / max(n, 1))
+        n = int(np.isfinite(score).sum())
+        if n == 0:  # pragma: no cover - a target with no measured value among the folds
+            raise LibraryError(f"target {t} has no out-of-fold prediction to calibrate its intervals on")
+        level = min(1.0, math.ceil((n + 1) * COVERAGE) / n)
         q[t] = float(np.quantile(score[np.isfinite(score)], level))
     # nearest-neighbour distances inside the library, leaving each tissue's own seed out
     if features is None:
@@ -150,14 +154,15 @@ def summarize_errors(pred: pd.DataFrame, *, truth: pd.DataFrame | None = None,
         r: dict[str, float] = {"n": int(mask.sum())}
         for t in targets:
             col = f"{t}_pred" if f"{t}_pred" in pred else t
-            err = np.abs(pred[col].to_numpy(float) - truth[t].to_numpy(float))[mask]
-            r[f"mae_{t}"] = float(err.mean()) if mask.any() else math.nan
+            known = mask & np.isfinite(truth[t].to_numpy(float))  # an optional target may be unmeasured
+            err = np.abs(pred[col].to_numpy(float) - truth[t].to_numpy(float))[known]
+            r[f"mae_{t}"] = float(err.mean()) if known.any() else math.nan
             if f"{t}_low" in pred:
-                y = truth[t].to_numpy(float)[mask]
-                lo = pred[f"{t}_low"].to_numpy(float)[mask] - 1e-9
-                hi = pred[f"{t}_high"].to_numpy(float)[mask] + 1e-9
-                r[f"cover_{t}"] = float(((y >= lo) & (y <= hi)).mean()) if mask.any() else math.nan
-                r[f"width_{t}"] = float((hi - lo).mean()) if mask.any() else math.nan
+                y = truth[t].to_numpy(float)[known]
+                lo = pred[f"{t}_low"].to_numpy(float)[known] - 1e-9
+                hi = pred[f"{t}_high"].to_numpy(float)[known] + 1e-9
+                r[f"cover_{t}"] = float(((y >= lo) & (y <= hi)).mean()) if known.any() else math.nan
+                r[f"width_{t}"] = float((hi - lo).mean()) if known.any() else math.nan
         ps = pred["p_solid"].to_numpy(float)[mask]
         r["phase_acc"] = float(((ps >= 0.5) == true_solid[mask]).mean()) if mask.any() else math.nan
         rows[name] = r
