@@ -1,7 +1,7 @@
 """The cyclic library from the real cyclic scene vs the shipped static-surrogate one, side by side.
 
-    python benchmarks/cyclic_library_compare.py \\
-        --library benchmarks/results/library/cyclic_scene.csv    # writes cyclic_scene_vs_surrogate.{md,csv}
+    python benchmarks/cyclic_library_compare.py cyclic "0.1 surrogate=/path/cyclic_0_1.csv" \\
+        "grid cyclic scene=benchmarks/results/library/cyclic_scene.csv"   # writes cyclic_scene_vs_surrogate.{md,csv}
 
 Both libraries infer the same held-out raw images of tissues run through the real cyclic scene
 (ζ = 100 sinusoid, 3 000 cycles, measured at s = 1, seeds no library used), rendered at random
@@ -28,8 +28,7 @@ RESULTS = HERE / "results" / "library"
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--library", type=Path, default=RESULTS / "cyclic_scene.csv")
-    ap.add_argument("--baseline", default="cyclic", help="shipped name or CSV of the surrogate library")
+    ap.add_argument("libraries", nargs="+", help="shipped names or CSVs, each optionally as LABEL=PATH")
     ap.add_argument("--extra", type=int, default=40)
     ap.add_argument("--workers", type=int, default=2)
     a = ap.parse_args(argv)
@@ -41,7 +40,10 @@ def main(argv=None):
     if a.extra:
         sets.append(e2e.holdout_set("cyclic", a.extra, p0_range=(3.7, 4.3), seed=1, workers=a.workers))
     hold = pd.concat(sets, ignore_index=True)
-    libs = {"surrogate (shipped)": Library.load(a.baseline), "cyclic scene": Library.read(a.library)}
+    libs = {}
+    for spec in a.libraries:
+        label, _, where = spec.rpartition("=")
+        libs[label or where] = Library.load(where)
     rows, per_image = [], []
     for name, lib in libs.items():
         pred = e2e.evaluate(lib, hold)
@@ -60,8 +62,8 @@ def main(argv=None):
     RESULTS.mkdir(parents=True, exist_ok=True)
     table.to_csv(RESULTS / "cyclic_scene_vs_surrogate.csv", index=False)
     pd.concat(per_image).to_csv(RESULTS / "cyclic_scene_vs_surrogate_images.csv", index=False)
-    lines = ["# Cyclic library: real cyclic scene vs static surrogate, on the same held-out images", "",
-             f"`python benchmarks/cyclic_library_compare.py --library {a.library.relative_to(HERE.parent) if a.library.is_absolute() else a.library}`: "
+    lines = ["# Cyclic libraries on the same held-out images of the real cyclic scene", "",
+             f"`python benchmarks/cyclic_library_compare.py {' '.join(repr(x) if ' ' in x else x for x in a.libraries)}`: "
              f"{len(hold)} held-out raw images of real cyclic-scene tissues ({len(sets[0])} of the shipped card's "
              f"evaluation, {len(hold) - len(sets[0])} more at p0 3.7-4.3). Targets (issue 12): solid MAE(e) <= 0.05, "
              "fluid MAE(p0_eff) <= 0.02, phase >= 98 %, 90 % intervals covering 85-95 %.", "",
