@@ -53,7 +53,13 @@ SPECS = {
         "protocol": "Paper's cyclic scene (zebrafish heartbeat): the static scene's preparation, then 150 000 steps "
                     "of a sinusoidal stretch between 1 and 1 + e with period 50 steps at zeta = 100, measured "
                     "unstretched at the end of a cycle; p0_eff = p0 / sqrt(1 + e). " + _PREP,
-        "limitations": "e is weakly identified (the tissue is imaged unstretched); a reference area does not pin it.",
+        "limitations": "e is weakly identified (the tissue is imaged unstretched); a reference area does not pin it. "
+                       "On 64 held-out raw images of cyclic runs in the paper's world "
+                       "(benchmarks/results/library/cyclic_scene_vs_surrogate.md): fluid MAE(p0_eff) 0.058, phase 98 %, "
+                       "but solid MAE(e) 0.104 and solid MAE(p0_eff) 0.224 (intervals covering 100 %): with the "
+                       "preparation unknown a cyclically stretched solid does not report how far into the solid it is. "
+                       "The paper-world grid library benchmarks/results/library/cyclic_scene.csv (--library) reads "
+                       "those images with solid MAE(e) 0.051 and fluid MAE(p0_eff) 0.017.",
     },
     "quench": {
         "scene": "quench", "n": 512, "seed": 23, "p0": (3.7, 5.4), "e": (0.0, 0.5), "method": "gbr", "k": 10,
