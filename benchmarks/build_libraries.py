@@ -55,14 +55,13 @@ SPECS = {
                     "unstretched at the end of a cycle; p0_eff = p0 / sqrt(1 + e). " + _PREP,
         "limitations": "e is weakly identified (the tissue is imaged unstretched); a reference area does not pin it. "
                        "On 64 held-out raw images of cyclic runs in the paper's world "
-                       "(benchmarks/results/library/cyclic_scene_vs_surrogate.md): fluid MAE(p0_eff) 0.058, phase 98 %, "
-                       "but solid MAE(e) 0.104 and solid MAE(p0_eff) 0.224 (intervals covering 100 %): with the "
-                       "preparation unknown a cyclically stretched solid does not report how far into the solid it is. "
-                       "The paper-world grid library benchmarks/results/library/cyclic_scene.csv (--library) reads "
-                       "those images with solid MAE(e) 0.051 and fluid MAE(p0_eff) 0.017.",
+                       "(benchmarks/results/library/cyclic_scene_vs_surrogate.md): solid MAE(e) 0.095, fluid "
+                       "MAE(p0_eff) 0.042, phase 98 %, intervals covering 0.90-0.94; the paper-world grid library "
+                       "benchmarks/results/library/cyclic_scene.csv (--library) reads them with solid MAE(e) 0.055 "
+                       "and fluid MAE(p0_eff) 0.035: sharper where the preparation is known.",
     },
     "quench": {
-        "scene": "quench", "n": 512, "seed": 23, "p0": (3.7, 5.4), "e": (0.0, 0.5), "method": "gbr", "k": 10,
+        "scene": "quench", "n": 1024, "seed": 23, "p0": (3.7, 5.8), "e": (0.0, 0.5), "method": "gbr", "k": 10,
         "protocol": "Paper's quench scene (Fig. S4): the static scene's preparation, then p0 lowered linearly to "
                     "p0 / (1 + e) over 1000 steps and held to 5000 steps (zeta = 1); no stretch, so cell areas do not "
                     "change and p0_eff = p0 / (1 + e). " + _PREP,
