@@ -1,6 +1,6 @@
 """Build the shipped calibration libraries in ``models/`` with their model cards (JSON + .md).
 
-Run (both cores; an idle 2-core machine takes about 35 min for static, 30 for cyclic, 8 for quench)::
+Run (both cores; an idle 2-core machine takes about 21 min for static, 38 for cyclic, 12 for quench)::
 
     python benchmarks/build_libraries.py            # static, cyclic and quench
     python benchmarks/build_libraries.py static     # one of them
