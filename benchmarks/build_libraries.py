@@ -66,7 +66,12 @@ SPECS = {
                     "p0 / (1 + e) over 1000 steps and held to 5000 steps (zeta = 1); no stretch, so cell areas do not "
                     "change and p0_eff = p0 / (1 + e). " + _PREP,
         "limitations": "A reference area does not pin e (a quench does not change areas). A quench and a static "
-                       "stretch of the same depth give nearly the same shapes: the image does not tell them apart.",
+                       "stretch of the same depth give nearly the same shapes: the image does not tell them apart. "
+                       "On 24 held-out raw quench images in the paper's world (benchmarks/bench_inference_e2e.py "
+                       "--library quench --scene quench --n 24): MAE(e) 0.065, MAE(p0_eff) 0.046, phase 96 %, "
+                       "intervals covering 0.92-1.00, against 0.036, 0.028 and 96 % for cvtinfer 0.1's paper-world grid "
+                       "library. 21 tissues (random starts at high p0 with strong motility) could not be prepared and "
+                       "are absent.",
     },
 }
 
