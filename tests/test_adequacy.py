@@ -90,3 +90,20 @@ def test_a_value_no_library_tissue_has_is_flagged_even_where_the_neighbourhood_i
     inside = [not ad.outside_envelope(r) for r in _world(n=600, seed=2).to_dict("records")]
     assert np.mean(inside) > 0.99  # fresh in-model tissues stay inside
     assert not ad.outside_envelope({**row, "n_cells": 20})  # a small image's statistics are noisier
+
+
+def test_the_envelope_also_checks_the_cells_two_fold_shape_order():
+    """``gamma2_order`` is not compared by the predictive check but bounded by the envelope: an
+    anisotropic stretch gives an order no isotropic library tissue has."""
+    from cvtinfer.inference.adequacy import ENVELOPE_ONLY
+
+    lib = _world()
+    lib["gamma2_order"] = np.random.default_rng(3).uniform(0.0, 0.2, len(lib))
+    ad = Adequacy.fit(lib, FEATURES, targets=("theta",), k=10)
+    assert "gamma2_order" in ENVELOPE_ONLY and "gamma2_order" in ad.envelope_names
+    assert "gamma2_order" not in ad.ppc_names
+    row = {"mean_p": 0.3, "var_p": 0.31, "area_cv": 0.25, "n_cells": 200}
+    est = {"theta": {"value": 0.5, "low": 0.45, "high": 0.55}}
+    assert not ad.outside_envelope({**row, "gamma2_order": 0.1})
+    res = ad.assess({**row, "gamma2_order": 0.35}, est)
+    assert not res["ok"] and "gamma2_order" in res["outside_envelope"] and "gamma2_order" in res["verdict"]

@@ -19,7 +19,7 @@ Two questions decide whether an answer can be backed:
    of a neighbourhood; a tissue whose cell sizes are bimodal (two cell types, moment kurtosis
    near −2) may sit beside library tissues with so broad a spread that no z-score stands out,
    yet no library tissue at all has such a value. The envelope is the library's 0.05–99.95 %
-   range of each observable, widened by :data:`ENVELOPE_MARGIN` of its span (and by a further
+   range of each observable (and of :data:`ENVELOPE_ONLY`), widened by :data:`ENVELOPE_MARGIN` of its span (and by a further
    ``2 (f − 1)`` margins for an image with ``1/f²`` of the library's cell count); about 0.3 % of
    library rows fall outside it.
 
@@ -49,8 +49,8 @@ import pandas as pd
 
 from cvtinfer.inference.features import Standardizer, table_matrix
 
-__all__ = ["Adequacy", "PPC_OBSERVABLES", "K_MIN", "DISTANCE_LEVEL", "PPC_LEVEL", "ENVELOPE_QUANTILE",
-           "ENVELOPE_MARGIN"]
+__all__ = ["Adequacy", "PPC_OBSERVABLES", "ENVELOPE_ONLY", "K_MIN", "DISTANCE_LEVEL", "PPC_LEVEL",
+           "ENVELOPE_QUANTILE", "ENVELOPE_MARGIN"]
 
 #: Observables the predictive check compares (those the library has), in report order. Not the
 #: moment kurtosis of log areas: one merged or split cell in a raw segmentation sends it to ~100
@@ -63,6 +63,10 @@ K_MIN = 40
 DISTANCE_LEVEL = 0.99
 #: Fraction of in-model tissues the predictive check passes.
 PPC_LEVEL = 0.98
+#: Observables only the envelope checks (beside :data:`PPC_OBSERVABLES`): the tissue-wide order of
+#: the cells' two-fold shape function catches an anisotropic stretch the isotropic libraries
+#: never make (60 % of held-out solids with e_aniso >= 0.15, none of the isotropic ones).
+ENVELOPE_ONLY = ("gamma2_order",)
 #: Library quantiles that bound the envelope of every checked observable (lower; upper = 1 − it).
 ENVELOPE_QUANTILE = 0.0005
 #: Widening of the envelope, as a fraction of its span.
@@ -92,7 +96,8 @@ class Adequacy:
     ppc_names: list[str]
     ppc_values: np.ndarray        # (N, K) the library's values of the checked observables
     n_cells_ref: float            # median cell count of the library's images
-    envelope: np.ndarray          # (2, K) low and high ends of every checked observable's envelope
+    envelope_names: list[str]     # the observables the envelope checks (the PPC's and ENVELOPE_ONLY)
+    envelope: np.ndarray          # (2, K') low and high ends of every one's envelope
     calibration: dict = field(default_factory=dict)
     _tree: Any = field(default=None, repr=False, compare=False)
 
@@ -121,7 +126,9 @@ class Adequacy:
         return cls(features=feats, targets=targets, k=int(min(k, len(table) - 1)), standardizer=std,
                    whitener=whitener, W=W, groups=groups, theta=theta, theta_span=np.where(span > 0, span, 1.0),
                    ppc_names=names, ppc_values=(vals := table_matrix(table, names)), n_cells_ref=n_ref,
-                   envelope=_envelope(vals), calibration=dict(calibration or {}), _tree=cKDTree(W))
+                   envelope_names=(env := names + [o for o in ENVELOPE_ONLY if o in table and o not in names]),
+                   envelope=_envelope(table_matrix(table, env)), calibration=dict(calibration or {}),
+                   _tree=cKDTree(W))
 
     # -- the joint distance -----------------------------------------------------------------
     def whiten(self, rows: pd.DataFrame | Mapping[str, Any]) -> np.ndarray:
@@ -204,7 +211,7 @@ class Adequacy:
         """The checked observables outside the library's envelope: value and the envelope's ends."""
         inflate = self._inflation(row)
         out = {}
-        for j, name in enumerate(self.ppc_names):
+        for j, name in enumerate(self.envelope_names):
             lo, hi = self.envelope[:, j]
             try:
                 v = float(row.get(name))
