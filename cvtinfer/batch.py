@@ -27,7 +27,7 @@ from __future__ import annotations
 import dataclasses
 import os
 from pathlib import Path
-from typing import Any, Callable, Iterator, Mapping, Sequence
+from typing import Any, Iterator, Mapping, Sequence
 
 from cvtinfer.options import AnalyzeOptions, library_for
 
@@ -216,66 +216,12 @@ def run_tasks(tasks: Sequence[Mapping[str, Any]], opts: AnalyzeOptions, *, worke
     """
     from functools import partial
 
-    fn: Callable = partial(analyze_task, opts=opts)
-    if scheduler is not None:
-        yield from _on_dask(tasks, fn, scheduler)
-        return
-    if workers <= 1 or len(tasks) <= 1:
+    from cvtinfer.calibration.executors import run_jobs
+    from cvtinfer.errors import InputError
+
+    if scheduler is None and (workers <= 1 or len(tasks) <= 1):
         for t in tasks:
             yield analyze_task(t, opts, library=library, keep_result=len(tasks) == 1)
         return
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=limit_threads) as pool:
-        futures = [pool.submit(fn, t) for t in tasks]
-        try:
-            for fut in as_completed(futures):
-                yield fut.result()
-        except BaseException:
-            for f in futures:
-                f.cancel()
-            raise
-
-
-def limit_threads() -> None:
-    """One thread per native pool (OpenMP, BLAS, numba) in a worker process.
-
-    Each worker of a pool analyses its own image; letting every worker's scikit-learn/BLAS
-    pools use every core oversubscribes the machine (measured on 2 cores: 2 workers ran at 0.48x
-    the speed of one without this, 1.84x with it; benchmarks/bench_batch.py).
-    """
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
-        os.environ[var] = "1"
-    try:
-        from threadpoolctl import threadpool_limits
-
-        threadpool_limits(1)
-    except ImportError:  # pragma: no cover - threadpoolctl comes with scikit-learn
-        pass
-
-
-def _on_dask(tasks: Sequence[Mapping[str, Any]], fn: Callable, scheduler: Any) -> Iterator[dict]:
-    from cvtinfer.errors import InputError
-
-    try:
-        from distributed import Client, as_completed
-    except ImportError:  # pragma: no cover - dask is a declared extra
-        raise InputError("--scheduler needs dask[distributed]; pip install 'cvtinfer[dask]'") from None
-    if hasattr(scheduler, "submit"):
-        client = scheduler
-    else:
-        try:
-            client = Client(scheduler, timeout="20s")
-        except (OSError, ValueError, TimeoutError) as exc:
-            raise InputError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler ({exc})") from None
-    try:
-        client.run(limit_threads)
-        futures = [client.submit(fn, dict(t), pure=False, key=f"cvtinfer-analyze-{i}-{t['stem']}")
-                   for i, t in enumerate(tasks)]
-        for fut in as_completed(futures):
-            yield fut.result()
-    finally:
-        if client is not scheduler:
-            client.close()
+    yield from run_jobs([dict(t) for t in tasks], workers, scheduler, partial(analyze_task, opts=opts),
+                        error=InputError, key=lambda i, t: f"cvtinfer-analyze-{i}-{t['stem']}")

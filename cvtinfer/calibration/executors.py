@@ -2,8 +2,9 @@
 
 A library job is single-threaded (numba kernels, Qhull, segmentation), so a machine is used by
 one worker process per core (:func:`default_workers`); each worker caps the thread pools of the
-numerical libraries to one thread (:func:`_one_thread`), so that workers never oversubscribe the
-cores (``benchmarks/sim_parallel.py`` measured a process pool against numba ``prange`` over an
+numerical libraries to one thread (:func:`limit_threads`), so that workers never oversubscribe the
+cores (2 batch workers on 2 cores ran at 0.48x the speed of one without it, 1.84x with it,
+``benchmarks/bench_batch.py``; ``benchmarks/sim_parallel.py`` measured a process pool against numba ``prange`` over an
 ensemble of tissues: see ``benchmarks/results/sim/parallel.md``).
 """
 
@@ -14,7 +15,7 @@ from typing import Any, Callable, Mapping
 
 from cvtinfer.errors import LibraryError
 
-__all__ = ["run_jobs", "default_workers"]
+__all__ = ["run_jobs", "default_workers", "limit_threads"]
 
 #: environment of a worker: one thread for every numerical library that reads these
 _ONE_THREAD = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
@@ -29,7 +30,7 @@ def default_workers() -> int:
     return max(1, os.cpu_count() or 1)
 
 
-def _one_thread() -> None:
+def limit_threads() -> None:
     """Worker initialiser: single-threaded numerical libraries (the pool gives the parallelism)."""
     os.environ.update(_ONE_THREAD)
     try:
@@ -39,23 +40,40 @@ def _one_thread() -> None:
     threadpool_limits(1)
 
 
-def run_jobs(jobs: list[dict], workers: int, scheduler: str | None,
-                   fn: Callable[[Mapping[str, Any]], dict]):
-    """Yield job results as they finish, from a process pool, a Dask cluster or in-process."""
+def run_jobs(jobs: list, workers: int, scheduler: Any, fn: Callable[[Any], Any], *,
+             error: type[Exception] = LibraryError, key: Callable[[int, Any], str] | None = None):
+    """Yield job results as they finish, from a process pool, a Dask cluster or in-process.
+
+    Parameters
+    ----------
+    jobs : list
+        Picklable job specs; ``fn(job)`` runs one.
+    workers : int
+        Local worker processes (1: in this process).
+    scheduler : str or distributed.Client, optional
+        A Dask scheduler address or client; overrides ``workers``.
+    error : exception class
+        Raised, in one line, when the scheduler cannot be reached or dask is missing
+        (:class:`~cvtinfer.errors.LibraryError` for library builds, ``InputError`` for batches).
+    key : callable, optional
+        ``key(i, job)``: the job's Dask key (default: from its protocol and seeds).
+    """
     if scheduler is not None:
         try:
             from distributed import Client, as_completed
         except ImportError:  # pragma: no cover - dask is a declared extra
-            raise LibraryError("--scheduler needs dask[distributed]; install cvtinfer[dask]") from None
+            raise error("--scheduler needs dask[distributed]; install cvtinfer[dask]") from None
         if hasattr(scheduler, "submit"):
             client = scheduler
         else:
             try:
                 client = Client(scheduler, timeout="20s")
             except (OSError, ValueError, TimeoutError) as exc:
-                raise LibraryError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler ({exc})") from None
+                raise error(f"--scheduler {scheduler}: cannot connect to a Dask scheduler ({exc})") from None
+        key = key or _dask_key
         try:
-            futures = [client.submit(fn, j, pure=False, key=_dask_key(i, j)) for i, j in enumerate(jobs)]
+            client.run(limit_threads)  # the cluster's workers, like the pool's, run one thread each
+            futures = [client.submit(fn, j, pure=False, key=key(i, j)) for i, j in enumerate(jobs)]
             for fut in as_completed(futures):
                 yield fut.result()
         finally:
@@ -70,7 +88,7 @@ def run_jobs(jobs: list[dict], workers: int, scheduler: str | None,
     from concurrent.futures import ProcessPoolExecutor, as_completed as cf_completed
 
     ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_one_thread) as pool:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=limit_threads) as pool:
         futures = [pool.submit(fn, j) for j in jobs]
         try:
             for fut in cf_completed(futures):
