@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,22 +9,12 @@ import pytest
 from cvtinfer.io.images import read_image
 from cvtinfer.front.labels import network_from_labels
 from cvtinfer.front.segmentation import segment
+from realdata_path import real_root
 
 pytestmark = pytest.mark.realdata
 
 
-def _real_root() -> Path | None:
-    env = os.environ.get("CVTINFER_REAL_DATA")
-    cands = [Path(env)] if env else []
-    here = Path(__file__).resolve()
-    cands += [here.parents[k] / ".." / "shared" / "data" / "real" for k in (1, 2)]
-    for c in cands:
-        if c.is_dir():
-            return c.resolve()
-    return None
-
-
-ROOT = _real_root()
+ROOT = real_root()
 needs_data = pytest.mark.skipif(ROOT is None, reason="real data folder (../shared/data/real) not present")
 
 # file -> (kind auto picks, minimum interior cells found)

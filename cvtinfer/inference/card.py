@@ -45,7 +45,6 @@ as they are. Numbers must be finite (JSON cannot hold NaN here).
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
@@ -57,6 +56,7 @@ import numpy as np
 
 from cvtinfer.errors import LibraryError
 from cvtinfer.io.atomic import atomic_path
+from cvtinfer.io.outputset import file_sha256
 from cvtinfer.io.untrusted import read_json
 
 __all__ = ["card_path", "file_sha256", "write_card", "read_card", "validate_card", "validate_table",
@@ -69,15 +69,6 @@ _TARGETS = ("e", "p0", "p0_eff")
 _MIN_MEASURED = 0.8
 _METHODS = ("knn", "gbr", "trees")  # == cvtinfer.inference.model.METHODS (tested)
 MAX_K = 1000
-
-
-def file_sha256(path: str | os.PathLike) -> str:
-    """SHA-256 of a file's bytes (hex)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def card_path(library_csv: str | os.PathLike) -> Path:
