@@ -192,26 +192,7 @@ def test_semantically_broken_network_files(tmp_path, case):
 
 
 # ---------------------------------------------------------------------------- libraries and scenes
-@pytest.fixture(scope="module")
-def small_library(tmp_path_factory):
-    """300 image-view rows of the tracked static library (kNN model), with a card whose checksum matches."""
-    import pandas as pd
-
-    from cvtinfer.inference.card import file_sha256
-
-    src = Path(__file__).resolve().parents[1] / "models" / "static.csv"
-    assert src.exists(), "the tracked shipped library models/static.csv is missing"
-    folder = tmp_path_factory.mktemp("lib")
-    p = folder / "lib.csv"
-    t = pd.read_csv(src)
-    t[t["view"] != "exact"].head(300).to_csv(p, index=False)
-    card = json.loads(src.with_suffix(".json").read_text())
-    card["inference"]["method"] = "knn"
-    card["csv_sha256"] = file_sha256(p)
-    p.with_suffix(".json").write_text(json.dumps(card))
-    return p
-
-
+# (small_library: tests/conftest.py)
 def test_corrupted_library_tables_and_cards_are_refused_or_read(small_library, tmp_path):
     from cvtinfer.inference.library import Library
 

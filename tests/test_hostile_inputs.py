@@ -358,24 +358,7 @@ def test_a_hostile_scene_name_through_the_scene_file(tmp_path, monkeypatch):
 
 
 # =============================================================================== 4. readers
-@pytest.fixture(scope="module")
-def small_library(tmp_path_factory):
-    """The first 300 image-view rows of the tracked static library, with a card that matches them."""
-    from cvtinfer.inference.card import file_sha256
-
-    src = ROOT / "models" / "static.csv"
-    assert src.exists(), "the tracked shipped library models/static.csv is missing"
-    folder = tmp_path_factory.mktemp("lib")
-    p = folder / "lib.csv"
-    t = pd.read_csv(src)
-    t[t["view"] != "exact"].head(300).to_csv(p, index=False)
-    card = json.loads(src.with_suffix(".json").read_text())
-    card["inference"]["method"] = "knn"
-    card["csv_sha256"] = file_sha256(p)
-    p.with_suffix(".json").write_text(json.dumps(card))
-    return p
-
-
+# (small_library: tests/conftest.py)
 def _with_card(small_library, tmp_path, change) -> Path:
     p = tmp_path / "lib.csv"
     p.write_bytes(small_library.read_bytes())
