@@ -78,7 +78,7 @@ SPECS = {
 
 def build(name: str, workers: int | None = None, card_only: bool = False, models: Path = MODELS) -> dict:
     from cvtinfer.calibration.build import calibrate
-    from cvtinfer.calibration.design import sobol_design
+    from cvtinfer.calibration.design import sobol_design, sobol_info
     from cvtinfer.calibration.nuisance import DEFAULT_PRIOR
     from cvtinfer.calibration.views import View
     from cvtinfer.inference.library import Library
@@ -88,9 +88,8 @@ def build(name: str, workers: int | None = None, card_only: bool = False, models
     if card_only:
         lib = Library.read(out)
     else:
-        pts = sobol_design(spec["n"], p0=spec["p0"], e=spec["e"], prior=DEFAULT_PRIOR, seed=spec["seed"])
-        info = {"kind": "sobol", "seed": spec["seed"], "prior": DEFAULT_PRIOR.describe(),
-                "p0": list(spec["p0"]), "e": list(spec["e"])}
+        how = dict(p0=spec["p0"], e=spec["e"], prior=DEFAULT_PRIOR, seed=spec["seed"])
+        pts, info = sobol_design(spec["n"], **how), sobol_info(**how)
         t0 = time.perf_counter()
         calibrate(spec["scene"], out, design=pts, design_info=info, views=[View("exact")], workers=workers,
                   resume=True, rigidity=True)

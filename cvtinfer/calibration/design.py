@@ -28,7 +28,7 @@ import numpy as np
 
 from cvtinfer.errors import LibraryError
 
-__all__ = ["DesignPoint", "grid_design", "sobol_design", "design_hash"]
+__all__ = ["DesignPoint", "grid_design", "sobol_design", "sobol_info", "design_hash"]
 
 
 @dataclass(frozen=True)
@@ -97,6 +97,12 @@ def sobol_design(n: int, *, p0: tuple[float, float], e: tuple[float, float], pri
                                e=round(float(e[0] + (e[1] - e[0]) * row[1]), 10), replicate=i,
                                nuisance=prior.values(row[2:])))
     return pts
+
+
+def sobol_info(*, p0: tuple[float, float], e: tuple[float, float], prior, seed: int = 0) -> dict:
+    """How a :func:`sobol_design` with these arguments was drawn, for the model card's ``grid``."""
+    return {"kind": "sobol", "seed": int(seed), "prior": prior.describe(),
+            "p0": [float(v) for v in p0], "e": [float(v) for v in e]}
 
 
 def design_hash(points: Sequence[DesignPoint]) -> str:

@@ -91,11 +91,9 @@ def _range(text: str, name: str) -> tuple[float, float]:
 
 def _sobol(n: int, p0: str, e: str, seed: int):
     """The design, its description and views of ``--tissues N`` (see the option's help)."""
-    from cvtinfer.calibration.design import sobol_design
+    from cvtinfer.calibration.design import sobol_design, sobol_info
     from cvtinfer.calibration.nuisance import DEFAULT_PRIOR
     from cvtinfer.calibration.views import View
 
-    p0r, er = _range(p0, "--p0"), _range(e, "--e")
-    design = sobol_design(n, p0=p0r, e=er, prior=DEFAULT_PRIOR, seed=seed)
-    info = {"kind": "sobol", "seed": seed, "prior": DEFAULT_PRIOR.describe(), "p0": list(p0r), "e": list(er)}
-    return design, info, [View("exact")]  # the prior draws each tissue's microscope views
+    how = dict(p0=_range(p0, "--p0"), e=_range(e, "--e"), prior=DEFAULT_PRIOR, seed=seed)
+    return sobol_design(n, **how), sobol_info(**how), [View("exact")]  # the prior draws each tissue's views

@@ -19,9 +19,9 @@ Two questions decide whether an answer can be backed:
    of a neighbourhood; a tissue whose cell sizes are bimodal (two cell types, moment kurtosis
    near −2) may sit beside library tissues with so broad a spread that no z-score stands out,
    yet no library tissue at all has such a value. The envelope is the library's 0.05–99.95 %
-   range of each observable (and of :data:`ENVELOPE_ONLY`), widened by :data:`ENVELOPE_MARGIN` of its span (and by a further
-   ``2 (f − 1)`` margins for an image with ``1/f²`` of the library's cell count); about 0.3 % of
-   library rows fall outside it.
+   range of each checked observable and of :data:`ENVELOPE_ONLY`, widened by
+   :data:`ENVELOPE_MARGIN` of its span (and by a further ``2 (f − 1)`` margins for an image with
+   ``1/f²`` of the library's cell count); about 0.3 % of library rows fall outside it.
 
 :class:`Adequacy` is rebuilt from the library table at load (milliseconds); its two calibrated
 thresholds live in the model card.
@@ -123,11 +123,12 @@ class Adequacy:
         names = [o for o in PPC_OBSERVABLES if o in table]
         n_ref = float(np.nanmedian(pd.to_numeric(table["n_cells"], errors="coerce"))) if "n_cells" in table else math.nan
         groups = table["seed"].to_numpy() if "seed" in table else np.arange(len(table))
+        env_names = names + [o for o in ENVELOPE_ONLY if o in table and o not in names]
+        checked = table_matrix(table, env_names)  # the PPC's columns first
         return cls(features=feats, targets=targets, k=int(min(k, len(table) - 1)), standardizer=std,
                    whitener=whitener, W=W, groups=groups, theta=theta, theta_span=np.where(span > 0, span, 1.0),
-                   ppc_names=names, ppc_values=(vals := table_matrix(table, names)), n_cells_ref=n_ref,
-                   envelope_names=(env := names + [o for o in ENVELOPE_ONLY if o in table and o not in names]),
-                   envelope=_envelope(table_matrix(table, env)), calibration=dict(calibration or {}),
+                   ppc_names=names, ppc_values=checked[:, :len(names)], n_cells_ref=n_ref,
+                   envelope_names=env_names, envelope=_envelope(checked), calibration=dict(calibration or {}),
                    _tree=cKDTree(W))
 
     # -- the joint distance -----------------------------------------------------------------
