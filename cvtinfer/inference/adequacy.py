@@ -65,7 +65,8 @@ DISTANCE_LEVEL = 0.99
 PPC_LEVEL = 0.98
 #: Observables only the envelope checks (beside :data:`PPC_OBSERVABLES`): the tissue-wide order of
 #: the cells' two-fold shape function catches an anisotropic stretch the isotropic libraries
-#: never make (60 % of held-out solids with e_aniso >= 0.15, none of the isotropic ones).
+#: never make (with it the static library flags 64 % of held-out solids with e_aniso >= 0.15
+#: instead of 30 %, isotropic ones unchanged: benchmarks/aniso/bench_tensor.py, iso_flags.csv).
 ENVELOPE_ONLY = ("gamma2_order",)
 #: Library quantiles that bound the envelope of every checked observable (lower; upper = 1 − it).
 ENVELOPE_QUANTILE = 0.0005
