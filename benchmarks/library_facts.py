@@ -6,6 +6,7 @@
   the medians of var(p), area CV and Δ_CVT over the paper's world (uniform cells);
 * the shear modulus: for how many tissues it was measured, by p0_eff band, and how many tissues
   fluid by p0_eff (>= 3.81) are rigid (G > sim.rigidity.FLUID_G);
+* the share of the library's own rows outside its adequacy envelope, per model;
 * the held-out heterogeneous fluid p0_eff error by p0_eff band and input
   (``benchmarks/results/realtissue/answers_static.csv``, from ``bench_real_tissue.py static``).
 """
@@ -65,6 +66,20 @@ def heldout_fluid_error(answers: pd.DataFrame) -> pd.DataFrame:
     return h.assign(err=err, band=_band(h["p0_eff"])).groupby(["input", "band"])["err"].agg(["count", "mean"])
 
 
+def envelope_share() -> str:
+    """How many of each model's own training rows fall outside its envelope."""
+    from cvtinfer.inference.library import Library
+
+    out = []
+    for kind in ("raw", "labels"):
+        lib = Library.load("static").for_input(kind)
+        ad = lib.adequacy()
+        rows = lib.training_table.to_dict("records")
+        share = np.mean([bool(ad.outside_envelope(r)) for r in rows])
+        out.append(f"{kind} model: {share:.2%} of its {len(rows)} rows outside the envelope")
+    return "; ".join(out)
+
+
 def main() -> None:
     lib = pd.read_csv(ROOT / "models" / "static.csv")
     parts = ["# Figures about the shipped static library", "",
@@ -74,6 +89,7 @@ def main() -> None:
              _markdown(raw_against_labels(lib)), ""]
     table, line = shear_modulus_coverage(lib)
     parts += ["## Shear modulus measured, by p0_eff band", "", _markdown(table), "", line, ""]
+    parts += ["## The adequacy envelope on the library's own rows", "", envelope_share(), ""]
     answers = ROOT / "benchmarks" / "results" / "realtissue" / "answers_static.csv"
     if answers.exists():
         parts += ["## Held-out heterogeneous fluids: |p0_eff error| by band", "",

@@ -21,7 +21,8 @@ Two questions decide whether an answer can be backed:
    yet no library tissue at all has such a value. The envelope is the library's 0.05–99.95 %
    range of each checked observable and of :data:`ENVELOPE_ONLY`, widened by
    :data:`ENVELOPE_MARGIN` of its span (and by a further ``2 (f − 1)`` margins for an image with
-   ``1/f²`` of the library's cell count); about 0.3 % of library rows fall outside it.
+   ``1/f²`` of the library's cell count); 0.14–0.25 % of the shipped static library's own rows
+   fall outside it (``benchmarks/library_facts.py``).
 
 :class:`Adequacy` is rebuilt from the library table at load (milliseconds); its two calibrated
 thresholds live in the model card.
