@@ -24,8 +24,6 @@ __all__ = ["infer", "stretch_from_area", "IDENTIFIED_WIDTH", "MIN_CELLS"]
 IDENTIFIED_WIDTH = 0.4
 #: Fewest interior cells an image needs for a confident answer.
 MIN_CELLS = 30
-#: Optional targets a library may carry and an answer reports (with the defaults e, p0, p0_eff).
-EXTRA_TARGETS = ("sigma_area", "sigma_p0", "shear_modulus")
 
 
 def infer(lib, observables: Mapping[str, Any], *, reference_area: float | None = None,

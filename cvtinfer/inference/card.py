@@ -65,8 +65,9 @@ __all__ = ["card_path", "file_sha256", "write_card", "read_card", "validate_card
 #: Columns every library table has, all numeric; the first three (the targets) finite in every row.
 TABLE_COLUMNS = ("e", "p0", "p0_eff", "seed")
 _TARGETS = ("e", "p0", "p0_eff")
-#: Fewest rows an optional target (not e, p0, p0_eff) must have a value in (finalize infers it from 80 %).
-_MIN_MEASURED = 0.8
+#: Fewest rows an optional target (not e, p0, p0_eff) must have a value in to be inferred; the
+#: rows without one (a shear modulus whose relaxation failed) leave only that target's fit.
+MIN_FINITE = 0.8
 _METHODS = ("knn", "gbr", "trees")  # == cvtinfer.inference.model.METHODS (tested)
 MAX_K = 1000
 
@@ -318,7 +319,7 @@ def validate_table(table, card: Mapping[str, Any] | None = None, *, path: str | 
         values = pd.to_numeric(table[col], errors="coerce").to_numpy(float)
         # the default targets are known for every tissue; an optional one may be unmeasured for a
         # few (a shear modulus whose relaxation failed: NaN, and its reason in rigidity_error)
-        ok = np.isfinite(values).all() if col in _TARGETS else np.isfinite(values).mean() >= _MIN_MEASURED
+        ok = np.isfinite(values).all() if col in _TARGETS else np.isfinite(values).mean() >= MIN_FINITE
         if not ok:
             raise LibraryError(f"column {col!r} (a target, model card field inference.targets[{i}]) is not a "
                                f"finite number in {int((~np.isfinite(values)).sum())} of {len(values)} rows",

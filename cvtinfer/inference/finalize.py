@@ -14,18 +14,14 @@ from typing import Any, Sequence
 import numpy as np
 import pandas as pd
 
+from cvtinfer.inference.card import MIN_FINITE
 from cvtinfer.inference.features import select_features
-from cvtinfer.inference.model import TARGETS
+from cvtinfer.inference.model import OPTIONAL_TARGETS, TARGETS
 
 __all__ = ["finalize", "default_targets", "INFERENCE_FORMAT"]
 
 #: Version of the card's ``inference`` block (2: targets, adequacy).
 INFERENCE_FORMAT = 2
-#: Targets a library adds when it varies them across its tissues.
-OPTIONAL_TARGETS = ("sigma_area", "sigma_p0", "shear_modulus")
-#: Fewest rows with a measured value for an optional target to be inferred; the rows without one
-#: (a shear modulus whose relaxation failed) leave only that target's fit.
-MIN_FINITE = 0.8
 
 
 def default_targets(table) -> tuple:

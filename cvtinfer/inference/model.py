@@ -31,13 +31,15 @@ import pandas as pd
 from cvtinfer.errors import LibraryError
 from cvtinfer.inference.features import Standardizer, select_features, table_matrix
 
-__all__ = ["P_RIGIDITY", "TARGETS", "METHODS", "COVERAGE", "FittedModel", "fit_model", "feature_weights",
+__all__ = ["P_RIGIDITY", "TARGETS", "OPTIONAL_TARGETS", "METHODS", "COVERAGE", "FittedModel", "fit_model", "feature_weights",
            "UNCALIBRATED"]
 
 #: Rigidity transition of the vertex model: solid when p0_eff < P_RIGIDITY.
 P_RIGIDITY = 3.81
 #: Quantities inferred by default, in this order.
 TARGETS = ("e", "p0", "p0_eff")
+#: Quantities a library adds when it varies or measured them (:func:`~cvtinfer.inference.finalize.default_targets`).
+OPTIONAL_TARGETS = ("sigma_area", "sigma_p0", "shear_modulus")
 #: Regression methods :func:`fit_model` offers.
 METHODS = ("knn", "gbr", "trees")
 #: Nominal coverage of the intervals.
