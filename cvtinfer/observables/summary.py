@@ -43,7 +43,8 @@ from typing import Any
 import numpy as np
 
 from cvtinfer.observables.quantizer import EQ_SIGMA, eq_steepness
-from cvtinfer.observables.anisotropy import ANISOTROPY_OBSERVABLES, anisotropy_statistics  # shape anisotropy (issue 13)
+from cvtinfer.observables.anisotropy import (ANISOTROPY_OBSERVABLES, anisotropy_statistics,  # shape anisotropy
+                                            nematic_axis_deg)
 from cvtinfer.observables.cvt import DeltaCVT, delta_cvt
 from cvtinfer.errors import InputError
 from cvtinfer.geometry.polygon import (polygon_inertia, polygon_is_simple, polygon_moments, polygon_perimeter,
@@ -370,12 +371,11 @@ def _size_and_elongation(cells: _Cells) -> dict:
     eps, theta = elongation(cells.inertia[u])
     q = np.mean(eps * np.cos(2 * theta)), np.mean(eps * np.sin(2 * theta))
     moors = moors_kurtosis(la)
-    axis = float(np.degrees(np.mod(0.5 * np.arctan2(q[1], q[0]), np.pi)))
     if not np.isfinite(moors):  # too few cells or no spread: the normal value, as kurt falls back to 0
         moors = MOORS_NORMAL
     return {"log_area_skew": skew, "log_area_kurt": kurt, "log_area_moors": moors,
             "elong_mean": float(eps.mean()),
-            "elong_order": float(np.hypot(*q)), "elong_axis_deg": axis if axis < 180.0 else 0.0}  # a tiny negative angle rounds up to 180
+            "elong_order": float(np.hypot(*q)), "elong_axis_deg": nematic_axis_deg(complex(q[0], q[1]))}
 
 
 def _neighbour_correlations(net: Any, cells: _Cells) -> dict:
