@@ -164,3 +164,73 @@ def test_a_turned_view_shows_its_field_of_view():
     assert part["shape_log_ratio"] == pytest.approx(2 * math.log(1.25), rel=0.05)
     with pytest.raises(ValueError, match="field"):
         render_turned(net, 0.0, field=0.0)
+
+
+@pytest.fixture(scope="module")
+def tested():
+    """A synthetic tensor library finished like the shipped one: θ calibration and anisotropy test."""
+    from cvtinfer.calibration.aniso import finalize_tensor_card
+
+    lib = Library(_synthetic(400, 0), {"name": "synthetic_tensor_test"})
+    finalize_tensor_card(lib, method="knn", k=10, targets=("e", "p0", "p0_eff", "e_aniso", "e1", "e2"))
+    return lib
+
+
+def test_the_anisotropy_threshold_is_the_conformal_quantile_of_isotropic_tissues(tested):
+    from cvtinfer.inference.validation import cross_validate
+
+    test = tested.card["tensor"]["isotropy"]["plain"]
+    inf = tested.card["inference"]
+    # independent: the out-of-fold e_aniso and its normaliser, divided by hand
+    oof = cross_validate(tested.training_table, method="knn", features=inf["features"], targets=("e_aniso",), k=10)
+    z = oof["e_aniso_pred"] / (oof["e_aniso_sigma"] + inf["calibration"]["sigma_floor"]["e_aniso"])
+    zi = np.sort(z[tested.training_table["e_aniso"] == 0].to_numpy())
+    assert test["n_isotropic"] == len(zi)
+    rank = math.ceil((len(zi) + 1) * 0.9)  # the conformal order statistic (1-based), or just above it
+    assert zi[rank - 1] <= test["threshold"] <= zi[rank]
+    assert test["cv"]["iso_reads_zero"] >= max(0.9, test["cv"]["iso_reads_zero_symmetric"])
+    assert test["cv"]["cover_e_aniso"] >= test["cv"]["cover_e_aniso_symmetric"]
+    assert {"plain", "e_known"} == set(tested.card["tensor"]["isotropy"])
+
+
+def test_isotropic_tissues_read_zero_and_anisotropic_ones_are_detected(tested):
+    """On fresh synthetic tissues: an isotropic tissue's interval reaches 0 in about 90 % (the
+    symmetric interval alone reaches it less often), and clear anisotropy is still detected."""
+    test = _synthetic(500, 11)
+    model = tested.model()
+    sym = model.predict(test)
+    iso_zero, iso_zero_sym, detected = [], [], []
+    for i, r in test.iterrows():
+        res = tested.infer(r.to_dict())
+        if not res["confident"]:
+            continue
+        ea = res["e_aniso"]
+        assert ea["low"] <= ea["value"] <= ea["high"]
+        assert res["identifiable"]["anisotropic"] == (ea["low"] > 0)
+        if r.e_aniso == 0:
+            iso_zero.append(ea["low"] <= 1e-12)
+            iso_zero_sym.append(sym.loc[i, "e_aniso_low"] <= 1e-12)
+            assert "consistent with an isotropic stretch" in res["identifiable"]["note"] or ea["low"] > 0
+        elif r.e_aniso >= 0.15:
+            detected.append(res["identifiable"]["anisotropic"])
+    assert len(iso_zero) > 60
+    assert np.mean(iso_zero) >= 0.85 and np.mean(iso_zero) >= np.mean(iso_zero_sym)
+    assert np.mean(detected) >= 0.9
+
+
+def test_label_rows_get_their_own_model_and_calibrations():
+    from cvtinfer.calibration.aniso import finalize_tensor_card
+    from cvtinfer.inference.tensor import tensor_block
+
+    raw = _synthetic(240, 3).assign(input="raw")
+    lab = raw.assign(input="labels", mean_p=raw.mean_p + 0.05)  # label images read a little differently
+    lib = Library(pd.concat([raw, lab], ignore_index=True), {"name": "synthetic_tensor_labels"})
+    ten = finalize_tensor_card(lib, method="knn", k=10, targets=("e", "p0", "p0_eff", "e_aniso", "e1", "e2"))
+    assert lib.inputs == ("raw", "labels")
+    assert {"axis", "q", "floor", "isotropy"} <= set(ten["by_input"]["labels"])
+    assert "labels" in lib.card["inference_by_input"]
+    child = lib.for_input("labels")
+    assert tensor_block(child) is ten["by_input"]["labels"] and tensor_block(lib) is ten
+    obs = lab.iloc[5].to_dict()
+    res = lib.infer(obs, input_kind="labels")
+    assert res["model_input"] == "labels" and {"theta_deg", "e1", "e2", "e_aniso"} <= set(res)

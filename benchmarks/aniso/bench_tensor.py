@@ -2,12 +2,14 @@
 
 Held-out tissues are simulated with seeds no library derives, at random ``(p0, e, e_aniso)`` (a
 quarter exactly isotropic), stretched along the box axes and imaged turned by a random angle
-θ (uniform 0-180°) as raw micrographs with microscope settings drawn from the shipped prior, then
-segmented and measured like a user's image. Two sets:
+θ (uniform 0-180°) with microscope settings (field of view included) drawn from the shipped
+prior; each rendering is segmented and measured like a user's raw image and measured again from
+its exact label image (answered by the library's labels model). Two sets:
 
 ``prior``
-    tissue nuisance drawn from the shipped prior (start, motility, preparation length, cell-size
-    and shape spread, junction-tension fluctuations), as the library's own tissues;
+    tissue nuisance drawn from the shipped prior (a third in the paper's world; else start,
+    motility, preparation length, cell-size and shape spread, junction-tension fluctuations), as
+    the library's own tissues;
 ``paper``
     the paper's preparation (honeycomb start, fixed motility, uniform cells, no fluctuations).
 
@@ -21,8 +23,8 @@ inadequate) and why. Prints the tables and writes, under ``benchmarks/results/an
 
 Run::
 
-    python benchmarks/aniso/bench_tensor.py --n 120 --build-iso          # first time: builds /tmp/iso_static.csv
-    python benchmarks/aniso/bench_tensor.py --n 120 --iso-library /tmp/iso_static.csv
+    python benchmarks/aniso/bench_tensor.py --n 120 --iso-library models/static.csv
+    python benchmarks/aniso/bench_tensor.py --n 120 --library /tmp/old/aniso_static.csv --out /tmp/before
 """
 
 from __future__ import annotations
@@ -42,6 +44,8 @@ OUT = ROOT / "benchmarks" / "results" / "aniso"
 HOLDOUT_SEED0 = 9_100_000_000   # library seeds are 62-bit hashes of their design; these are never derived
 P0, E, E_ANISO, ISO_FRACTION = (3.6, 4.8), (0.0, 0.4), (0.0, 0.25), 0.25
 SETS = ("prior", "paper")
+#: Every held-out rendering is measured twice: the micrograph segmented, and its exact label image.
+INPUTS = ("raw", "labels")
 
 
 def _draw(kind: str, i: int) -> dict:
@@ -50,15 +54,17 @@ def _draw(kind: str, i: int) -> dict:
     rng = np.random.default_rng([SETS.index(kind), i, 20261216])
     p0, e = rng.uniform(*P0), rng.uniform(*E)
     a = 0.0 if rng.random() < ISO_FRACTION else rng.uniform(*E_ANISO)
-    tissue = {k: d.at(rng.random()) for k, d in DEFAULT_PRIOR.tissue.items()} if kind == "prior" else {}
-    view = {k: d.at(rng.random()) for k, d in DEFAULT_PRIOR.view.items()}
+    # the prior's own mapping (a 'paper' world draw has no variability), its first view (field included)
+    values = DEFAULT_PRIOR.values(rng.random(DEFAULT_PRIOR.n_dims))
+    view = values.pop("views")[0]
+    tissue = values if kind == "prior" else {}
     return {"p0": float(p0), "e": float(e), "e_aniso": float(a), "rotation_deg": float(rng.uniform(0, 180)),
             "tissue": tissue, "view": view, "seed": HOLDOUT_SEED0 + 1000 * SETS.index(kind) + i,
             "render_seed": int(rng.integers(2**31))}
 
 
-def one(args) -> dict:
-    """Simulate, turn, render and measure held-out tissue ``i`` of set ``kind``."""
+def one(args) -> list[dict]:
+    """Simulate, turn, render and measure held-out tissue ``i`` of set ``kind`` (one row per input)."""
     kind, i = args
     import sim
 
@@ -81,24 +87,32 @@ def one(args) -> dict:
     try:
         net = Network.from_tissue(sim.simulate(scene))
         r = render_turned(net, d["rotation_deg"], **d["view"], seed=d["render_seed"])
-        obs = measure_image(r.image, kind="raw").observables
     except (CvtinferError, sim.SimulationError, ValueError) as exc:
-        return {**row, "error": f"{type(exc).__name__}: {exc}"[:300]}
-    # the unstretched cell area (a0 = 1) in pixels: the reference a control would give
-    return {**row, "scale_px": r.scale, "reference_area_px": r.scale ** 2 * scene.a0, **obs,
-            "cpu_s": time.process_time() - t0}
+        return [{**row, "input": kind_, "error": f"{type(exc).__name__}: {exc}"[:300]} for kind_ in INPUTS]
+    out = []
+    for kind_, image in (("raw", r.image), ("labels", r.labels)):
+        try:
+            obs = measure_image(image, kind=kind_).observables
+        except (CvtinferError, ValueError) as exc:
+            out.append({**row, "input": kind_, "error": f"{type(exc).__name__}: {exc}"[:300]})
+            continue
+        # the unstretched cell area (a0 = 1) in pixels: the reference a control would give
+        out.append({**row, "input": kind_, "scale_px": r.scale, "reference_area_px": r.scale ** 2 * scene.a0, **obs,
+                    "cpu_s": time.process_time() - t0})
+    return out
 
 
-def heldout(kind: str, n: int, workers: int) -> pd.DataFrame:
-    path = OUT / f"heldout_{kind}.csv"
+def heldout(kind: str, n: int, workers: int, out: Path) -> pd.DataFrame:
+    """The held-out observables of set ``kind`` (cached in ``out/heldout_<kind>.csv``)."""
+    path = out / f"heldout_{kind}.csv"
     if path.exists():
         old = pd.read_csv(path)
-        if len(old) >= n:
-            return old.iloc[:n]
+        if "input" in old and old["i"].nunique() >= n:
+            return old[old["i"] < n].reset_index(drop=True)
     with ProcessPoolExecutor(workers) as pool:
-        rows = list(pool.map(one, [(kind, i) for i in range(n)]))
+        rows = [r for rs in pool.map(one, [(kind, i) for i in range(n)]) for r in rs]
     df = pd.DataFrame(rows)
-    OUT.mkdir(parents=True, exist_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
     df.to_csv(path, index=False)
     return df
 
@@ -109,7 +123,7 @@ def _flat(ans: dict, prefix: str) -> dict:
         if isinstance(v, dict) and "value" in v:
             for part in ("value", "low", "high"):
                 out[f"{prefix}{k}_{part}"] = v[part]
-        elif k in ("phase", "p_solid", "in_distribution", "confident", "why_out_of_distribution"):
+        elif k in ("phase", "p_solid", "in_distribution", "confident", "why_out_of_distribution", "model_input"):
             out[f"{prefix}{k}"] = v
     out[f"{prefix}adequacy_ok"] = ans["adequacy"]["ok"]
     out[f"{prefix}verdict"] = ans["adequacy"]["verdict"]
@@ -126,11 +140,12 @@ def answers(lib, iso, df: pd.DataFrame) -> pd.DataFrame:
         if isinstance(r.get("error"), str):
             continue
         obs = r.to_dict()
-        row = {"set": r["set"], "i": r["i"]}
-        row.update(_flat(lib.infer(obs), "geo_"))
-        row.update(_flat(lib.infer(obs, reference_area=r["reference_area_px"], pixel_size=1.0), "ref_"))
+        kind = r["input"]
+        row = {"set": r["set"], "i": r["i"], "input": kind}
+        row.update(_flat(lib.infer(obs, input_kind=kind), "geo_"))
+        row.update(_flat(lib.infer(obs, reference_area=r["reference_area_px"], pixel_size=1.0, input_kind=kind), "ref_"))
         if iso is not None:
-            row.update(_flat(iso.infer(obs), "iso_"))
+            row.update(_flat(iso.infer(obs, input_kind=kind), "iso_"))
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -145,7 +160,7 @@ def _covers(lo, hi, y):
 
 def summarize(df: pd.DataFrame, ans: pd.DataFrame, prefix: str) -> pd.DataFrame:
     """The table by phase, anisotropy and θ for one way of answering (``geo_`` or ``ref_``)."""
-    d = df.merge(ans, on=["set", "i"])
+    d = df.merge(ans, on=["set", "i", "input"])
     solid = d["p0_eff"] < 3.81
     aniso = d["e_aniso"]
     bins = {"iso (e_aniso = 0)": aniso == 0, "0 < e_aniso < 0.1": (aniso > 0) & (aniso < 0.1),
@@ -177,6 +192,8 @@ def summarize(df: pd.DataFrame, ans: pd.DataFrame, prefix: str) -> pd.DataFrame:
         iso = s["e_aniso"] == 0
         if iso.any():
             r["iso_reads_zero"] = float(np.mean(s[f"{prefix}e_aniso_low"][iso] <= 1e-9 + 0.0))
+        if th.any():  # the anisotropy is detected: the e_aniso interval leaves 0
+            r["aniso_detected"] = float(np.mean(s[f"{prefix}e_aniso_low"][th] > 1e-9))
         r["confident"] = float(np.mean(s[f"{prefix}confident"].astype(bool)))
         rows.append(r)
     return pd.DataFrame(rows)
@@ -186,7 +203,7 @@ def iso_flags(df: pd.DataFrame, ans: pd.DataFrame) -> pd.DataFrame:
     """How often the isotropic library flags an image (out of distribution or model inadequate), by anisotropy."""
     if "iso_confident" not in ans:
         return pd.DataFrame()
-    d = df.merge(ans, on=["set", "i"])
+    d = df.merge(ans, on=["set", "i", "input"])
     rows = []
     for name, m in (("e_aniso = 0", d.e_aniso == 0), ("0 < e_aniso < 0.1", (d.e_aniso > 0) & (d.e_aniso < 0.1)),
                     ("0.1 <= e_aniso < 0.15", (d.e_aniso >= 0.1) & (d.e_aniso < 0.15)),
@@ -209,7 +226,7 @@ def plot(df: pd.DataFrame, ans: pd.DataFrame, path: Path) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    d = df.merge(ans, on=["set", "i"])
+    d = df.merge(ans, on=["set", "i", "input"])
     solid = d.p0_eff < 3.81
     fig = Figure(figsize=(13, 3.6), layout="constrained")
     FigureCanvasAgg(fig)
@@ -265,13 +282,18 @@ def main(argv=None) -> None:
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--library", default=str(ROOT / "models" / "aniso_static.csv"))
-    ap.add_argument("--iso-library", default="/tmp/iso_static.csv")
+    ap.add_argument("--iso-library", default=str(ROOT / "models" / "static.csv"))
     ap.add_argument("--build-iso", action="store_true", help="build the isotropic library first")
     ap.add_argument("--iso-n", type=int, default=256)
     ap.add_argument("--n", type=int, default=120)
     ap.add_argument("--sets", default=",".join(SETS))
+    ap.add_argument("--out", default=str(OUT),
+                    help="where the answers, tables and plot go (the held-out observables stay in "
+                         "benchmarks/results/aniso/: every library is read on the same images)")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     args = ap.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
     if args.build_iso:
         build_iso(Path(args.iso_library), args.iso_n, args.workers)
     lib = Library.read(args.library)
@@ -279,31 +301,39 @@ def main(argv=None) -> None:
     frames, answer_frames = [], []
     for kind in args.sets.split(","):
         t0 = time.time()
-        df = heldout(kind, args.n, args.workers)
+        df = heldout(kind, args.n, args.workers, OUT)
         ans = answers(lib, iso, df)
-        ans.to_csv(OUT / f"answers_{kind}.csv", index=False)
-        print(f"{kind}: {len(df)} tissues, {int(df['error'].notna().sum()) if 'error' in df else 0} not measurable, "
+        ans.to_csv(out / f"answers_{kind}.csv", index=False)
+        bad = int(df["error"].notna().sum()) if "error" in df else 0
+        print(f"{kind}: {df['i'].nunique()} tissues, {bad} of {len(df)} images not measurable, "
               f"{time.time() - t0:.0f} s", flush=True)
         frames.append(df)
         answer_frames.append(ans)
     df, ans = pd.concat(frames, ignore_index=True), pd.concat(answer_frames, ignore_index=True)
     tables = []
     for kind in args.sets.split(","):
-        for prefix, how in (("geo_", "geometry"), ("ref_", "reference area")):
-            t = summarize(df[df.set == kind], ans[ans.set == kind], prefix)
-            t.insert(1, "answer", how)
-            tables.append(t)
+        for inp in INPUTS:
+            for prefix, how in (("geo_", "geometry"), ("ref_", "reference area")):
+                m_df, m_ans = (df.set == kind) & (df.input == inp), (ans.set == kind) & (ans.input == inp)
+                if not m_ans.any():
+                    continue
+                t = summarize(df[m_df], ans[m_ans], prefix)
+                t.insert(1, "input", inp)
+                t.insert(2, "answer", how)
+                tables.append(t)
     table = pd.concat(tables, ignore_index=True)
-    table.to_csv(OUT / "table.csv", index=False)
-    flags = iso_flags(df, ans)
-    flags.to_csv(OUT / "iso_flags.csv", index=False)
+    table.to_csv(out / "table.csv", index=False)
+    flags = pd.concat([iso_flags(df[df.input == inp], ans[ans.input == inp]).assign(input=inp) for inp in INPUTS],
+                      ignore_index=True)
+    flags.to_csv(out / "iso_flags.csv", index=False)
     text = ["# Stretch tensor on held-out images (`benchmarks/aniso/bench_tensor.py`)", "",
             f"Library `{Path(args.library).name}` ({lib.card.get('n_tissues')} tissues); isotropic library "
-            f"`{Path(args.iso_library).name}` ({iso.card.get('n_tissues') if iso else '–'} tissues).", "",
+            f"`{Path(args.iso_library).name}` ({iso.card.get('n_tissues') if iso else '–'} tissues). Each held-out "
+            "rendering is read as the raw micrograph (`raw`) and as its exact label image (`labels`).", "",
             _md(table), "", "## The isotropic library on the same images", "", _md(flags) if len(flags) else "(none)", ""]
-    (OUT / "table.md").write_text("\n".join(text))
-    plot(df[df.set == "prior"] if "prior" in set(df.set) else df, ans[ans.set == "prior"] if "prior" in set(ans.set) else ans,
-         OUT / "accuracy.png")
+    (out / "table.md").write_text("\n".join(text))
+    first = (df.set == df.set.iloc[0]) & (df.input == "raw")
+    plot(df[first], ans[(ans.set == df.set.iloc[0]) & (ans.input == "raw")], out / "accuracy.png")
     with pd.option_context("display.width", 250, "display.max_columns", 40):
         print(table.round(3).to_string(index=False))
         print(flags.round(3).to_string(index=False))

@@ -9,7 +9,7 @@ its exact network plus two raw images rendered at random angles
 
 Run (resumable: rerun after a kill)::
 
-    python benchmarks/aniso/build_library.py                     # models/aniso_static, 512 tissues
+    python benchmarks/aniso/build_library.py                     # models/aniso_static, 1024 tissues
     python benchmarks/aniso/build_library.py --n 128 --out /tmp/aniso_dev.csv   # a quick one
 """
 
@@ -27,7 +27,10 @@ PROTOCOL = ("aniso_static scene: 256 cells; the shipped preparation (honeycomb o
             "self-propelled cells at a drawn v0 and length, 3000 of relaxation, zeta = 1), then a stretch along the box "
             "axes to 1 + e_x = (1 + e)(1 + e_aniso), 1 + e_y = (1 + e)/(1 + e_aniso) over 1000 steps, held to 5000 "
             "steps; junction-tension fluctuations (sigma 0-0.15) in every phase when drawn; dt = 0.01, KA = KP = 1, A0 = 1. "
-            "Each tissue is imaged as two raw micrographs of the tissue turned by a random angle (uniform 0-180 deg).")
+            "Preparation, variability and microscope from the shipped nuisance prior (a third of the tissues in the "
+            "paper's world, two thirds varied; field of view 20-100 % of the box). Each tissue is imaged twice, each "
+            "time turned by a random angle (uniform 0-180 deg) with a random microscope, segmented as a user's raw "
+            "image would be, and measured again from the render's exact labels.")
 LIMITATIONS = ("Anisotropy is read from cell shape, which rearrangements erase: in a fluid with junction-tension "
                "fluctuations the shapes forget the stretch and e_aniso, e1 - e2 and theta are not identified "
                "(their intervals say so). The isotropic part e is identified as in the static library (solid) and weakly "
@@ -40,7 +43,7 @@ def main(argv=None) -> None:
     from cvtinfer.calibration.aniso import build_aniso_library
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n", type=int, default=512, help="tissues (a power of two)")
+    ap.add_argument("--n", type=int, default=1024, help="tissues (a power of two)")
     ap.add_argument("--out", default=str(MODELS / "aniso_static.csv"))
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)

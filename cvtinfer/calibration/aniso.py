@@ -36,7 +36,8 @@ from cvtinfer.calibration.nuisance import DEFAULT_PRIOR, NuisancePrior
 from cvtinfer.errors import LibraryError
 
 __all__ = ["AnisoRanges", "aniso_design", "with_anisotropy", "tensor_truth", "tile_periodic", "render_turned",
-           "run_aniso_job", "build_aniso_library", "finalize_tensor_library", "wrap_half_turn"]
+           "run_aniso_job", "build_aniso_library", "finalize_tensor_library", "finalize_tensor_card",
+           "wrap_half_turn"]
 
 
 @dataclass(frozen=True)
@@ -245,8 +246,10 @@ def run_aniso_job(job: Mapping[str, Any]) -> dict:
     """Simulate and measure one tissue of a tensor design (a job of :func:`cvtinfer.calibration.build.make_jobs`).
 
     The scene takes the design point's ``e_aniso``; the exact periodic network gives a row
-    (view ``"exact"``, box frame) and every image view is rendered turned by its
-    ``rotation_deg``, segmented and measured like a user's image. Rows carry the tensor truth in
+    (view ``"exact"``, ``input = "network"``, box frame) and every image view is rendered turned
+    by its ``rotation_deg`` over its ``field`` of the box, then measured twice: the micrograph
+    segmented like a user's image (``input = "raw"``) and the rendering's exact label image
+    (``input = "labels"``). Rows carry the tensor truth in
     their own frame (``e_aniso, e1, e2, theta_deg, rotation_deg``) and ``theta_offset_deg``, the
     true axis minus the measured elongation axis, in ``[-90, 90)``.
 
@@ -273,21 +276,27 @@ def run_aniso_job(job: Mapping[str, Any]) -> dict:
         return {"key": job["key"], "rows": [], "error": f"{type(exc).__name__}: {exc}", "cpu_s": time.process_time() - t0}
     tensor = tensor_truth(scene)
     rows = []
-    measured = [("exact", {"cell_diameter_px": 0.0, "snr": math.inf}, 0.0, None)]
-    measured += [(v.name, v.settings(), turn, v) for v, turn in _views(job["views"])]
-    for i, (name, settings, turn, view) in enumerate(measured):
-        try:
-            if view is None:
-                obs = measure(net)
-            else:
-                image = render_turned(net, turn, **settings, seed=(int(job["measure_seed"]) + i) % (2**63)).image
-                obs = measure_image(image, kind="raw").observables
-        except (CvtinferError, ValueError):
-            continue
+
+    def add(name, kind, settings, turn, obs):
         theta = (tensor["theta_box_deg"] + turn) % 180.0
-        rows.append({"view": name, **settings, "rotation_deg": turn, "theta_deg": theta,
+        rows.append({"view": name, "input": kind, **settings, "rotation_deg": turn, "theta_deg": theta,
                      "theta_offset_deg": float(wrap_half_turn(theta - obs["elong_axis_deg"])),
                      **{k: _plain(v) for k, v in obs.items()}})
+
+    add("exact", "network", {"cell_diameter_px": 0.0, "snr": math.inf}, 0.0, measure(net))
+    for i, (view, turn) in enumerate(_views(job["views"]), start=1):
+        settings = view.settings()
+        try:
+            rendered = render_turned(net, turn, **settings, seed=(int(job["measure_seed"]) + i) % (2**63))
+        except (CvtinferError, ValueError):
+            continue
+        # one rendering, two rows: the micrograph segmented and its exact label image
+        # (as cvtinfer.calibration.views.measure_views does for isotropic libraries)
+        for kind, image in (("raw", rendered.image), ("labels", rendered.labels)):
+            try:
+                add(view.name, kind, settings, turn, measure_image(image, kind=kind).observables)
+            except (CvtinferError, ValueError):
+                continue
     if not any(r["view"] != "exact" for r in rows):
         return {"key": job["key"], "rows": [], "error": "no view of the tissue could be segmented",
                 "cpu_s": time.process_time() - t0}
@@ -340,26 +349,48 @@ def build_aniso_library(out, *, n: int = 256, scene: Any = "aniso_static", range
 
 
 def finalize_tensor_library(path, *, method: str = "gbr", k: int = 10, targets: Sequence[str] | None = None):
-    """Fit, calibrate and cross-validate a built tensor library and write its card and trees.
-
-    The card's ``inference.extra_features`` are the anisotropy invariants of
-    :data:`TENSOR_FEATURES` the table has; the targets are e, p0, p0_eff, the library's varied
-    nuisance targets and :data:`TENSOR_TARGETS`; the ``tensor`` block holds the θ calibration.
+    """Fit, calibrate and cross-validate a built tensor library and write its card and trees
+    (:func:`finalize_tensor_card` on the library at ``path``).
 
     Returns
     -------
     cvtinfer.inference.library.Library
     """
-    from cvtinfer.inference.finalize import default_targets
     from cvtinfer.inference.library import Library
-    from cvtinfer.inference.tensor import TENSOR_FEATURES, TENSOR_TARGETS, THETA_AXIS
 
     path = Path(path)
     lib = Library.read(path)
+    try:
+        finalize_tensor_card(lib, method=method, k=k, targets=targets)
+    except LibraryError as exc:
+        raise LibraryError(exc.message, path=path) from None
+    lib.save(path)
+    return lib
+
+
+def finalize_tensor_card(lib, *, method: str = "gbr", k: int = 10, targets: Sequence[str] | None = None) -> dict:
+    """Fit, calibrate and cross-validate a tensor library in memory; returns its card's ``tensor`` block.
+
+    The card's ``inference.extra_features`` are the anisotropy invariants of
+    :data:`~cvtinfer.inference.tensor.TENSOR_FEATURES` the table has; the targets are e, p0,
+    p0_eff, the library's varied nuisance targets and
+    :data:`~cvtinfer.inference.tensor.TENSOR_TARGETS`. The ``tensor`` block holds the θ
+    calibration and the anisotropy test (:func:`cvtinfer.inference.tensor.calibrate_isotropy`,
+    from geometry and with e known) of the raw model and, in ``by_input``, those of the model of
+    each other input class (label images).
+
+    Raises
+    ------
+    LibraryError
+        If the table lacks the tensor columns.
+    """
+    from cvtinfer.inference.finalize import default_targets
+    from cvtinfer.inference.tensor import TENSOR_FEATURES, TENSOR_TARGETS, THETA_AXIS, calibrate_theta
+
     table = lib.training_table
     missing = [t for t in (*TENSOR_TARGETS, "theta_offset_deg") if t not in table]
     if missing:
-        raise LibraryError(f"not a tensor library: lacks column(s) {', '.join(missing)}", path=path)
+        raise LibraryError(f"not a tensor library: lacks column(s) {', '.join(missing)}")
     inf = dict(lib.card.get("inference", {}))
     inf["extra_features"] = [f for f in TENSOR_FEATURES if f in table]
     lib.card["inference"] = inf
@@ -367,5 +398,28 @@ def finalize_tensor_library(path, *, method: str = "gbr", k: int = 10, targets: 
     if targets is None:
         targets = (*default_targets(table), *TENSOR_TARGETS)
     lib.finalize_card(method=method, k=k, targets=targets)
-    lib.save(path)
-    return lib
+    ten = lib.card["tensor"]  # the θ calibration of the raw model (finalize's hook)
+    ten["isotropy"] = _isotropy_tests(lib)
+    by_input = {}
+    for kind in lib.inputs:
+        if kind != lib.input_kind:
+            # the child's card shares this tensor block (Library.for_input copies the card shallowly)
+            child = lib.for_input(kind)
+            block = calibrate_theta(child.training_table, child.model(), k=int(child.card["inference"]["k"]))
+            block["isotropy"] = _isotropy_tests(child)
+            by_input[kind] = block
+    if by_input:
+        ten["by_input"] = by_input
+    return ten
+
+
+def _isotropy_tests(lib) -> dict:
+    """The anisotropy test of ``lib``'s model from geometry (``plain``) and with e known (``e_known``)."""
+    from cvtinfer.inference.tensor import calibrate_isotropy
+
+    inf = lib.card["inference"]
+    out = {}
+    for name, suffix, feats in (("plain", "", inf["features"]), ("e_known", "_e_known", [*inf["features"], "e_known"])):
+        out[name] = calibrate_isotropy(lib.training_table, method=inf["method"], features=feats, k=int(inf["k"]),
+                                       calibration=inf["calibration" + suffix], condition_on_e=bool(suffix))
+    return out

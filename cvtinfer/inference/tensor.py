@@ -17,6 +17,20 @@ the generic model (:mod:`cvtinfer.inference.model`), the scalar targets ``e1``, 
 * ``e1 >= e2`` is kept: should the point estimates cross (near isotropy, where the two are one
   number), the larger is reported as ``e1``.
 
+* **Is anisotropy detected?** ``e_aniso`` is a magnitude, so an isotropic tissue's truth, 0, is
+  the library's boundary and the point estimate there is biased upwards: a symmetric interval
+  around it misses 0 more often than 10 % of the time. The test statistic is the point estimate in
+  units of its interval normaliser, ``z = e_aniso / (σ + floor)``; its threshold ``t`` is the
+  conformal 90 % quantile of ``z`` over the library's *isotropic* tissues, out of fold
+  (:func:`calibrate_isotropy`). Where ``z <= t`` (or the calibrated interval reaches 0 anyway)
+  anisotropy is not detected and the interval's lower end is the boundary, 0, so that isotropic
+  tissues read ``e_aniso ≈ 0`` within their interval in at least 90 % (a one-sided,
+  class-conditional conformal bound); otherwise the interval is the calibrated one and the tissue
+  is reported as anisotropic, at a false alarm rate of at most 10 % among isotropic tissues.
+* A library with label-image rows fits one model per input class
+  (:meth:`~cvtinfer.inference.library.Library.for_input`); the θ and isotropy calibrations of
+  the other classes are in the block's ``by_input``.
+
 :func:`add_tensor` adds ``theta_deg`` and the identifiability of the anisotropy to an answer of
 :func:`cvtinfer.inference.answer.infer`; :func:`calibrate_theta` is what
 :func:`cvtinfer.inference.finalize.finalize` stores in the card's ``tensor`` block
@@ -33,7 +47,7 @@ import numpy as np
 from cvtinfer.errors import LibraryError
 
 __all__ = ["TENSOR_TARGETS", "TENSOR_FEATURES", "THETA_AXIS", "theta_spread", "calibrate_theta", "predict_theta",
-           "add_tensor", "is_tensor_library"]
+           "calibrate_isotropy", "isotropy_statistic", "add_tensor", "is_tensor_library", "tensor_block"]
 
 #: Targets a tensor library infers, with the defaults e, p0, p0_eff.
 TENSOR_TARGETS = ("e_aniso", "e1", "e2")
@@ -46,11 +60,21 @@ THETA_AXIS = "elong_axis_deg"
 HALF_TURN = 90.0
 #: Interval half width (degrees) below which θ counts as identified.
 THETA_IDENTIFIED = 30.0
+#: Truths at or below this count as isotropic (the design's isotropic tissues have exactly 0).
+ISOTROPIC = 1e-9
 
 
 def is_tensor_library(lib) -> bool:
     """Whether a library infers the stretch tensor (its card has a ``tensor`` block)."""
     return isinstance(lib.card.get("tensor"), Mapping)
+
+
+def tensor_block(lib) -> dict:
+    """The calibration block of ``lib``'s input class: the card's ``tensor`` block, or its
+    ``by_input`` entry for a library serving another input class (label images)."""
+    cal = lib.card["tensor"]
+    kind = getattr(lib, "input_kind", "raw")
+    return (cal.get("by_input") or {}).get(kind, cal)
 
 
 def _wrap(deg):
@@ -128,9 +152,90 @@ def calibrate_theta(table, model, *, k: int = 10, coverage: float = 0.90) -> dic
     return {"axis": THETA_AXIS, "k": int(k), "q": q, "floor": floor, "cv": cv}
 
 
+def isotropy_statistic(points: Mapping[str, np.ndarray], calibration: Mapping[str, Any]) -> np.ndarray:
+    """``z = e_aniso / (σ + floor)``: the point estimate of ``e_aniso`` in units of its interval normaliser.
+
+    Parameters
+    ----------
+    points : mapping
+        Point predictions with ``e_aniso`` and ``e_aniso_sigma``
+        (:meth:`~cvtinfer.inference.model.FittedModel.predict_points`, or the ``_pred``/``_sigma``
+        columns of :func:`~cvtinfer.inference.validation.cross_validate` renamed).
+    calibration : mapping
+        The model's interval calibration (its ``sigma_floor``).
+    """
+    floor = float(calibration.get("sigma_floor", {}).get("e_aniso", 0.0))
+    sigma = np.asarray(points["e_aniso_sigma"], dtype=np.float64)
+    return np.asarray(points["e_aniso"], dtype=np.float64) / np.maximum(sigma + floor, 1e-12)
+
+
+def calibrate_isotropy(table, *, method: str, features: Sequence[str], k: int, calibration: Mapping[str, Any],
+                       condition_on_e: bool = False, coverage: float = 0.90) -> dict:
+    """The threshold of the anisotropy test, from out-of-fold predictions of the library's isotropic tissues.
+
+    Each row's ``z`` (:func:`isotropy_statistic`) is predicted by a model that never saw its
+    tissue (:func:`~cvtinfer.inference.validation.cross_validate`, grouped by tissue, the same
+    folds as the intervals' calibration); the threshold is the conformal ``coverage`` quantile of
+    ``z`` over the isotropic rows (``e_aniso = 0``), so that a new isotropic tissue has ``z``
+    at or below it with probability at least ``coverage``.
+
+    Parameters
+    ----------
+    table : DataFrame
+        The library's training rows (one input class).
+    method, features, k, calibration, condition_on_e
+        The model's settings and interval calibration (the card's ``inference`` block).
+    coverage : float, default 0.90
+        Share of isotropic tissues the test must leave consistent with isotropy.
+
+    Returns
+    -------
+    dict
+        ``{"threshold", "coverage", "n_isotropic", "cv": {...}}``: ``cv`` holds, out of fold, the
+        share of isotropic rows whose interval reaches 0 with the symmetric interval alone
+        (``iso_reads_zero_symmetric``) and with the test (``iso_reads_zero``), the share of rows
+        with ``e_aniso >= 0.1`` detected as anisotropic (solid and fluid) and the coverage of
+        the ``e_aniso`` intervals before and after.
+    """
+    from cvtinfer.inference.model import P_RIGIDITY
+    from cvtinfer.inference.validation import cross_validate
+
+    table = table.reset_index(drop=True)
+    if "e_aniso" not in table or "e_aniso" not in calibration.get("q", {}):
+        raise LibraryError("the anisotropy test needs the target e_aniso and its interval calibration")
+    # e_aniso alone: its regressor and neighbour metric do not depend on the other targets
+    oof = cross_validate(table, method=method, features=features, targets=("e_aniso",), k=k,
+                         condition_on_e=condition_on_e, calibration=calibration)
+    z = isotropy_statistic({"e_aniso": oof["e_aniso_pred"], "e_aniso_sigma": oof["e_aniso_sigma"]}, calibration)
+    y = table["e_aniso"].to_numpy(float)
+    iso = y <= ISOTROPIC
+    zi = z[iso & np.isfinite(z)]
+    if zi.size < 10:
+        raise LibraryError(f"the anisotropy test needs isotropic tissues (e_aniso = 0) in the library; it has "
+                           f"{zi.size} such rows")
+    level = min(1.0, math.ceil((zi.size + 1) * coverage) / zi.size)
+    t = float(np.quantile(zi, level))
+    lo, hi = oof["e_aniso_low"].to_numpy(float), oof["e_aniso_high"].to_numpy(float)
+    bound = float(np.nanmin(y))
+    detected = (z > t) & (lo > bound)  # as add_tensor: the test rejects and the interval leaves the boundary
+    lo_test = np.where(detected, lo, bound)
+    solid = table["p0_eff"].to_numpy(float) < P_RIGIDITY
+    strong = y >= 0.1
+
+    def share(m):
+        return float(np.mean(detected[m])) if m.any() else None
+
+    cv = {"iso_reads_zero_symmetric": float(np.mean(lo[iso] <= ISOTROPIC)),
+          "iso_reads_zero": float(np.mean(lo_test[iso] <= ISOTROPIC)),
+          "detected_aniso_ge_0.1_solid": share(strong & solid), "detected_aniso_ge_0.1_fluid": share(strong & ~solid),
+          "cover_e_aniso_symmetric": float(np.mean((y >= lo - 1e-9) & (y <= hi + 1e-9))),
+          "cover_e_aniso": float(np.mean((y >= lo_test - 1e-9) & (y <= hi + 1e-9)))}
+    return {"threshold": t, "coverage": float(coverage), "n_isotropic": int(zi.size), "cv": cv}
+
+
 def predict_theta(lib, observables: Mapping[str, Any]) -> tuple[float, float]:
     """``(theta_deg, half_width_deg)`` of one image: the measured axis and the calibrated 90 % half width."""
-    cal = lib.card["tensor"]
+    cal = tensor_block(lib)
     axis = float(observables.get(cal.get("axis", THETA_AXIS), math.nan))
     model = lib.model()
     table = lib.training_table
@@ -160,8 +265,19 @@ def add_tensor(res: dict, lib, observables: Mapping[str, Any]) -> dict:
     ident["theta_deg"] = bool(half <= THETA_IDENTIFIED)
     ea = res.get("e_aniso")
     notes = [ident["note"]] if ident.get("note") and ident["note"] != "all quantities identified by the image's geometry" else []
+    test = tensor_block(lib).get("isotropy", {}).get("e_known" if "e_known" in observables else "plain")
     if ea is not None and res.get("confident", False):
-        aniso = ea["low"] > 0.02
+        if test is not None:
+            model = lib.model(condition_on_e="e_known" in observables)
+            z = float(isotropy_statistic(model.predict_points(dict(observables)), model.calibration)[0])
+            bound = float(model.ranges["e_aniso"][0])
+            # anisotropic where the test rejects isotropy and the interval leaves the boundary;
+            # otherwise the interval reaches the boundary
+            aniso = bool(z > float(test["threshold"]) and ea["low"] > bound)
+            if not aniso:
+                ea["low"] = min(bound, ea["low"])
+        else:  # a card from before the test was calibrated
+            aniso = ea["low"] > 0.02
         ident["anisotropic"] = bool(aniso)
         if not aniso:
             notes.append(f"e_aniso = {ea['value']:.3f} [{ea['low']:.3f}, {ea['high']:.3f}]: consistent with an "
