@@ -189,6 +189,16 @@ def test_the_anisotropy_threshold_is_the_conformal_quantile_of_isotropic_tissues
     rank = math.ceil((len(zi) + 1) * 0.9)  # the conformal order statistic (1-based), or just above it
     assert zi[rank - 1] <= test["threshold"] <= zi[rank]
     assert test["cv"]["iso_reads_zero"] >= max(0.9, test["cv"]["iso_reads_zero_symmetric"])
+    # one threshold per predicted phase, each the conformal quantile of its own isotropic rows
+    solid = (oof["p_solid"] >= 0.5).to_numpy()
+    iso = (tested.training_table["e_aniso"] == 0).to_numpy()
+    for name, m in (("solid", solid), ("fluid", ~solid)):
+        zp = np.sort(z[iso & m].to_numpy())
+        if len(zp) >= 20:
+            r = math.ceil((len(zp) + 1) * 0.9)
+            assert zp[r - 1] <= test["threshold_by_phase"][name] <= zp[min(r, len(zp) - 1)]
+        else:
+            assert test["threshold_by_phase"][name] == test["threshold"]
     assert test["cv"]["cover_e_aniso"] >= test["cv"]["cover_e_aniso_symmetric"]
     assert {"plain", "e_known"} == set(tested.card["tensor"]["isotropy"])
 

@@ -11,7 +11,11 @@ its exact label image (answered by the library's labels model). Two sets:
     motility, preparation length, cell-size and shape spread, junction-tension fluctuations), as
     the library's own tissues;
 ``paper``
-    the paper's preparation (honeycomb start, fixed motility, uniform cells, no fluctuations).
+    the paper's preparation (honeycomb start, fixed motility, uniform cells, no fluctuations);
+``iso``
+    as ``prior`` but every tissue isotropic (``e_aniso = 0``): enough of them to measure whether
+    isotropic tissues read ``e_aniso ≈ 0`` within their interval in 90 % (a quarter of 120 is
+    too few: ±6 %).
 
 The tensor library (``--library``) answers each image from its geometry alone and, as the
 control, with the stretch pinned by the reference area (the unstretched cell area of the
@@ -19,7 +23,8 @@ simulation, in pixels). The isotropic library (``--iso-library``, e.g. one built
 ``--build-iso``) answers the same images: the share it flags (out of distribution or model
 inadequate) and why. Prints the tables and writes, under ``benchmarks/results/aniso/``,
 ``heldout_<set>.csv`` (observables and truth), ``answers_<set>.csv``, ``table.csv``/``table.md``
-(by phase, anisotropy and θ), ``iso_flags.csv`` and ``accuracy.png``.
+(by phase, anisotropy and θ), ``isotropic.csv`` (every set's isotropic tissues together),
+``iso_flags.csv`` and ``accuracy.png``.
 
 Run::
 
@@ -43,7 +48,7 @@ ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "benchmarks" / "results" / "aniso"
 HOLDOUT_SEED0 = 9_100_000_000   # library seeds are 62-bit hashes of their design; these are never derived
 P0, E, E_ANISO, ISO_FRACTION = (3.6, 4.8), (0.0, 0.4), (0.0, 0.25), 0.25
-SETS = ("prior", "paper")
+SETS = ("prior", "paper", "iso")
 #: Every held-out rendering is measured twice: the micrograph segmented, and its exact label image.
 INPUTS = ("raw", "labels")
 
@@ -53,11 +58,11 @@ def _draw(kind: str, i: int) -> dict:
 
     rng = np.random.default_rng([SETS.index(kind), i, 20261216])
     p0, e = rng.uniform(*P0), rng.uniform(*E)
-    a = 0.0 if rng.random() < ISO_FRACTION else rng.uniform(*E_ANISO)
+    a = 0.0 if rng.random() < ISO_FRACTION or kind == "iso" else rng.uniform(*E_ANISO)
     # the prior's own mapping (a 'paper' world draw has no variability), its first view (field included)
     values = DEFAULT_PRIOR.values(rng.random(DEFAULT_PRIOR.n_dims))
     view = values.pop("views")[0]
-    tissue = values if kind == "prior" else {}
+    tissue = values if kind in ("prior", "iso") else {}
     return {"p0": float(p0), "e": float(e), "e_aniso": float(a), "rotation_deg": float(rng.uniform(0, 180)),
             "tissue": tissue, "view": view, "seed": HOLDOUT_SEED0 + 1000 * SETS.index(kind) + i,
             "render_seed": int(rng.integers(2**31))}
@@ -199,6 +204,26 @@ def summarize(df: pd.DataFrame, ans: pd.DataFrame, prefix: str) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def isotropic_pooled(df: pd.DataFrame, ans: pd.DataFrame) -> pd.DataFrame:
+    """Every set's isotropic tissues together, by input, answer and phase: how often the
+    ``e_aniso`` interval reaches 0 (``iso_reads_zero``; the rest are false alarms of anisotropy)."""
+    d = df.merge(ans, on=["set", "i", "input"])
+    d = d[d["e_aniso"] == 0]
+    rows = []
+    for inp in INPUTS:
+        for prefix, how in (("geo_", "geometry"), ("ref_", "reference area")):
+            for ph, m in (("all", np.ones(len(d), bool)), ("solid", (d.p0_eff < 3.81).to_numpy()),
+                          ("fluid", (d.p0_eff >= 3.81).to_numpy())):
+                s = d[m & (d.input == inp).to_numpy()]
+                if not len(s):
+                    continue
+                rows.append({"input": inp, "answer": how, "phase": ph, "n": len(s),
+                             "iso_reads_zero": float(np.mean(s[f"{prefix}e_aniso_low"] <= 1e-9)),
+                             "mae_e_aniso": float(np.mean(np.abs(s[f"{prefix}e_aniso_value"]))),
+                             "confident": float(np.mean(s[f"{prefix}confident"].astype(bool)))})
+    return pd.DataFrame(rows)
+
+
 def iso_flags(df: pd.DataFrame, ans: pd.DataFrame) -> pd.DataFrame:
     """How often the isotropic library flags an image (out of distribution or model inadequate), by anisotropy."""
     if "iso_confident" not in ans:
@@ -323,6 +348,8 @@ def main(argv=None) -> None:
                 tables.append(t)
     table = pd.concat(tables, ignore_index=True)
     table.to_csv(out / "table.csv", index=False)
+    pooled = isotropic_pooled(df, ans)
+    pooled.to_csv(out / "isotropic.csv", index=False)
     flags = pd.concat([iso_flags(df[df.input == inp], ans[ans.input == inp]).assign(input=inp) for inp in INPUTS],
                       ignore_index=True)
     flags.to_csv(out / "iso_flags.csv", index=False)
@@ -330,12 +357,16 @@ def main(argv=None) -> None:
             f"Library `{Path(args.library).name}` ({lib.card.get('n_tissues')} tissues); isotropic library "
             f"`{Path(args.iso_library).name}` ({iso.card.get('n_tissues') if iso else '–'} tissues). Each held-out "
             "rendering is read as the raw micrograph (`raw`) and as its exact label image (`labels`).", "",
-            _md(table), "", "## The isotropic library on the same images", "", _md(flags) if len(flags) else "(none)", ""]
+            _md(table), "", "## Isotropic tissues of every set together", "",
+            "`iso_reads_zero`: the `e_aniso` interval reaches 0 (target ≥ 90 %); `mae_e_aniso` is the mean "
+            "point estimate, the bias of a magnitude at its boundary.", "", _md(pooled), "",
+            "## The isotropic library on the same images", "", _md(flags) if len(flags) else "(none)", ""]
     (out / "table.md").write_text("\n".join(text))
     first = (df.set == df.set.iloc[0]) & (df.input == "raw")
     plot(df[first], ans[(ans.set == df.set.iloc[0]) & (ans.input == "raw")], out / "accuracy.png")
     with pd.option_context("display.width", 250, "display.max_columns", 40):
         print(table.round(3).to_string(index=False))
+        print(pooled.round(3).to_string(index=False))
         print(flags.round(3).to_string(index=False))
 
 

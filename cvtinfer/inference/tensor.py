@@ -21,8 +21,8 @@ the generic model (:mod:`cvtinfer.inference.model`), the scalar targets ``e1``, 
   the library's boundary and the point estimate there is biased upwards: a symmetric interval
   around it misses 0 more often than 10 % of the time. The test statistic is the point estimate in
   units of its interval normaliser, ``z = e_aniso / (σ + floor)``; its threshold ``t`` is the
-  conformal 90 % quantile of ``z`` over the library's *isotropic* tissues, out of fold
-  (:func:`calibrate_isotropy`). Where ``z <= t`` (or the calibrated interval reaches 0 anyway)
+  conformal 90 % quantile of ``z`` over the library's *isotropic* tissues, out of fold, for the
+  answer's predicted phase (:func:`calibrate_isotropy`). Where ``z <= t`` (or the calibrated interval reaches 0 anyway)
   anisotropy is not detected and the interval's lower end is the boundary, 0, so that isotropic
   tissues read ``e_aniso ≈ 0`` within their interval in at least 90 % (a one-sided,
   class-conditional conformal bound); otherwise the interval is the calibrated one and the tissue
@@ -62,6 +62,8 @@ HALF_TURN = 90.0
 THETA_IDENTIFIED = 30.0
 #: Truths at or below this count as isotropic (the design's isotropic tissues have exactly 0).
 ISOTROPIC = 1e-9
+#: Fewest isotropic rows of one predicted phase for a threshold of its own (else the common one).
+MIN_PHASE_ISOTROPIC = 20
 
 
 def is_tensor_library(lib) -> bool:
@@ -177,7 +179,9 @@ def calibrate_isotropy(table, *, method: str, features: Sequence[str], k: int, c
     tissue (:func:`~cvtinfer.inference.validation.cross_validate`, grouped by tissue, the same
     folds as the intervals' calibration); the threshold is the conformal ``coverage`` quantile of
     ``z`` over the isotropic rows (``e_aniso = 0``), so that a new isotropic tissue has ``z``
-    at or below it with probability at least ``coverage``.
+    at or below it with probability at least ``coverage``. The threshold is calibrated separately
+    for the rows the model calls solid and those it calls fluid (Mondrian conformal prediction
+    by the predicted phase, which every answer has): isotropic fluids read larger ``z``.
 
     Parameters
     ----------
@@ -191,11 +195,14 @@ def calibrate_isotropy(table, *, method: str, features: Sequence[str], k: int, c
     Returns
     -------
     dict
-        ``{"threshold", "coverage", "n_isotropic", "cv": {...}}``: ``cv`` holds, out of fold, the
-        share of isotropic rows whose interval reaches 0 with the symmetric interval alone
-        (``iso_reads_zero_symmetric``) and with the test (``iso_reads_zero``), the share of rows
-        with ``e_aniso >= 0.1`` detected as anisotropic (solid and fluid) and the coverage of
-        the ``e_aniso`` intervals before and after.
+        ``{"threshold", "threshold_by_phase", "coverage", "n_isotropic", "n_isotropic_solid",
+        "cv"}``: the common threshold, and one per predicted phase (``"solid"``, ``"fluid"``;
+        the common one where a phase has fewer than :data:`MIN_PHASE_ISOTROPIC` isotropic rows);
+        ``cv`` holds, out of fold, the share of isotropic rows whose interval reaches 0 with the
+        symmetric interval alone (``iso_reads_zero_symmetric``) and with the test
+        (``iso_reads_zero``, also by true phase), the share of rows with ``e_aniso >= 0.1``
+        detected as anisotropic (solid and fluid) and the coverage of the ``e_aniso`` intervals
+        before and after.
     """
     from cvtinfer.inference.model import P_RIGIDITY
     from cvtinfer.inference.validation import cross_validate
@@ -209,28 +216,41 @@ def calibrate_isotropy(table, *, method: str, features: Sequence[str], k: int, c
     z = isotropy_statistic({"e_aniso": oof["e_aniso_pred"], "e_aniso_sigma": oof["e_aniso_sigma"]}, calibration)
     y = table["e_aniso"].to_numpy(float)
     iso = y <= ISOTROPIC
-    zi = z[iso & np.isfinite(z)]
-    if zi.size < 10:
+    ok = iso & np.isfinite(z)
+    if ok.sum() < 10:
         raise LibraryError(f"the anisotropy test needs isotropic tissues (e_aniso = 0) in the library; it has "
-                           f"{zi.size} such rows")
-    level = min(1.0, math.ceil((zi.size + 1) * coverage) / zi.size)
-    t = float(np.quantile(zi, level))
+                           f"{int(ok.sum())} such rows")
+    t = _conformal_quantile(z[ok], coverage)
+    # Mondrian by the predicted phase (known at prediction time): a fluid's isotropic tissues read a
+    # larger z than a solid's, and one threshold for both would leave the fluids short of coverage
+    pred_solid = oof["p_solid"].to_numpy(float) >= 0.5
+    by_phase = {name: (_conformal_quantile(z[ok & m], coverage) if (ok & m).sum() >= MIN_PHASE_ISOTROPIC else t)
+                for name, m in (("solid", pred_solid), ("fluid", ~pred_solid))}
+    t_row = np.where(pred_solid, by_phase["solid"], by_phase["fluid"])
     lo, hi = oof["e_aniso_low"].to_numpy(float), oof["e_aniso_high"].to_numpy(float)
     bound = float(np.nanmin(y))
-    detected = (z > t) & (lo > bound)  # as add_tensor: the test rejects and the interval leaves the boundary
+    detected = (z > t_row) & (lo > bound)  # as add_tensor: the test rejects and the interval leaves the boundary
     lo_test = np.where(detected, lo, bound)
     solid = table["p0_eff"].to_numpy(float) < P_RIGIDITY
     strong = y >= 0.1
 
-    def share(m):
-        return float(np.mean(detected[m])) if m.any() else None
+    def share(hit, m):
+        return float(np.mean(hit[m])) if m.any() else None
 
-    cv = {"iso_reads_zero_symmetric": float(np.mean(lo[iso] <= ISOTROPIC)),
-          "iso_reads_zero": float(np.mean(lo_test[iso] <= ISOTROPIC)),
-          "detected_aniso_ge_0.1_solid": share(strong & solid), "detected_aniso_ge_0.1_fluid": share(strong & ~solid),
+    zero, zero_sym = lo_test <= ISOTROPIC, lo <= ISOTROPIC
+    cv = {"iso_reads_zero_symmetric": share(zero_sym, iso), "iso_reads_zero": share(zero, iso),
+          "iso_reads_zero_solid": share(zero, iso & solid), "iso_reads_zero_fluid": share(zero, iso & ~solid),
+          "detected_aniso_ge_0.1_solid": share(detected, strong & solid),
+          "detected_aniso_ge_0.1_fluid": share(detected, strong & ~solid),
           "cover_e_aniso_symmetric": float(np.mean((y >= lo - 1e-9) & (y <= hi + 1e-9))),
           "cover_e_aniso": float(np.mean((y >= lo_test - 1e-9) & (y <= hi + 1e-9)))}
-    return {"threshold": t, "coverage": float(coverage), "n_isotropic": int(zi.size), "cv": cv}
+    return {"threshold": t, "threshold_by_phase": by_phase, "coverage": float(coverage),
+            "n_isotropic": int(ok.sum()), "n_isotropic_solid": int((ok & pred_solid).sum()), "cv": cv}
+
+
+def _conformal_quantile(scores: np.ndarray, coverage: float) -> float:
+    n = len(scores)
+    return float(np.quantile(scores, min(1.0, math.ceil((n + 1) * coverage) / n)))
 
 
 def predict_theta(lib, observables: Mapping[str, Any]) -> tuple[float, float]:
@@ -273,7 +293,8 @@ def add_tensor(res: dict, lib, observables: Mapping[str, Any]) -> dict:
             bound = float(model.ranges["e_aniso"][0])
             # anisotropic where the test rejects isotropy and the interval leaves the boundary;
             # otherwise the interval reaches the boundary
-            aniso = bool(z > float(test["threshold"]) and ea["low"] > bound)
+            t = (test.get("threshold_by_phase") or {}).get(res.get("phase"), test["threshold"])
+            aniso = bool(z > float(t) and ea["low"] > bound)
             if not aniso:
                 ea["low"] = min(bound, ea["low"])
         else:  # a card from before the test was calibrated
