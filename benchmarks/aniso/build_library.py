@@ -1,11 +1,15 @@
 """Build the stretch-tensor library ``models/aniso_static.*`` (CSV, card JSON + Markdown, trees).
 
 A Sobol design over p0 3.6-4.8, e 0-0.4, e_aniso 0-0.25 (a fifth of the tissues exactly
-isotropic) and the shipped nuisance prior (preparation, cell-size and shape spread, junction-tension
-fluctuations, microscope), each tissue simulated with the ``aniso_static`` scene and measured as
-its exact network plus two raw images rendered at random angles
+isotropic) and the shipped nuisance prior (a third in the paper's world; preparation, cell-size and
+shape spread, junction-tension fluctuations, microscope, field of view), each tissue simulated with
+the ``aniso_static`` scene and measured as its exact network plus two images rendered at random
+angles, each read as the raw micrograph and as its exact label image
 (:mod:`cvtinfer.calibration.aniso`); then fitted, conformally calibrated and cross-validated
-(grouped by tissue) with the tensor targets (:mod:`cvtinfer.inference.tensor`).
+(grouped by tissue) with the tensor targets, one model per input class, with the θ intervals and
+the anisotropy test of each (:mod:`cvtinfer.inference.tensor`). 1024 tissues: 11.5 CPU-minutes of
+simulation and measurement (11.6 min wall with 2 workers on a shared 2-core machine), then about
+3 min to fit and calibrate.
 
 Run (resumable: rerun after a kill)::
 
@@ -82,11 +86,16 @@ def _merge_end_to_end(card: dict) -> None:
     if not E2E.exists():
         return
     t = pd.read_csv(E2E)
-    keep = t[t["part"].isin(["all", "iso (e_aniso = 0)", "e_aniso >= 0.1"])]
-    card["end_to_end"] = {
-        "source": "benchmarks/aniso/bench_tensor.py (benchmarks/results/aniso/table.md)",
-        "rows": [{k: (None if isinstance(v, float) and v != v else v) for k, v in r.items()}
-                 for r in keep.to_dict("records")]}
+    keep = t[t["part"].isin(["all", "e_aniso >= 0.1"]) & (t["set"] != "iso")]
+
+    def plain(frame):
+        return [{k: (None if isinstance(v, float) and v != v else v) for k, v in r.items()} for r in frame.to_dict("records")]
+
+    card["end_to_end"] = {"source": "benchmarks/aniso/bench_tensor.py (benchmarks/results/aniso/table.md)",
+                          "rows": plain(keep)}
+    iso = E2E.with_name("isotropic.csv")
+    if iso.exists():  # every held-out set's isotropic tissues together
+        card["end_to_end"]["isotropic"] = plain(pd.read_csv(iso))
 
 
 def _fmt(v, nd=3):
@@ -100,8 +109,10 @@ def write_markdown(card: dict, path: Path) -> None:
     ten = card["tensor"]
     lines = [f"# Model card: `{card['name']}` (stretch tensor)", "",
              f"Scene `{card.get('scene')}`, protocol hash `{card['protocol_hash']}`, {card['n_tissues']} tissues, "
-             f"{card['n_rows']} rows; built with `{card.get('build_command', '')}` in {card['cpu_s'] / 60:.1f} CPU-minutes; "
-             f"CSV SHA-256 `{card['csv_sha256']}`.",
+             f"{card['n_rows']} rows (exact networks, raw micrographs and their label images); built with "
+             f"`{card.get('build_command', '')}` in {card['cpu_s'] / 60:.1f} CPU-minutes of simulation and measurement"
+             + (f" ({card['wall_s_last_run'] / 60:.1f} min wall)" if card.get("wall_s_last_run") else "")
+             + f"; CSV SHA-256 `{card['csv_sha256']}`.",
              "", "## Protocol", "", card.get("protocol", ""), "",
              f"Design: {json.dumps(card['grid'].get('ranges', {}))}; nuisance prior of the shipped libraries.", "",
              "## Inference", "",
@@ -110,27 +121,49 @@ def write_markdown(card: dict, path: Path) -> None:
              f"theta: the measured `{ten['axis']}`, interval from the k = {ten['k']} nearest tissues' axis errors "
              f"(q = {ten['q']:.2f}).", "",
              "## Cross-validated accuracy (grouped by tissue, image views)", "",
-             "| part | n | " + " | ".join(f"MAE {t}" for t in inf["targets"]) + " | " +
+             "| input, part | n | " + " | ".join(f"MAE {t}" for t in inf["targets"]) + " | " +
              " | ".join(f"cover {t}" for t in inf["targets"]) + " |",
              "|---|---|" + "---|" * (2 * len(inf["targets"]))]
-    for part in ("all", "solid", "fluid"):
-        r = cv.get(part, {})
-        lines.append(f"| {part} | {int(r.get('n') or 0)} | " + " | ".join(_fmt(r.get(f'mae_{t}')) for t in inf["targets"])
-                     + " | " + " | ".join(_fmt(r.get(f'cover_{t}'), 2) for t in inf["targets"]) + " |")
-    tc = ten["cv"]
-    lines += ["", f"theta: MAE {tc['mae_theta_deg']:.1f}° (all), {_fmt(tc['mae_theta_deg_solid_aniso'], 1)}° on "
-              f"{tc['n_solid_aniso']} solid rows with e_aniso >= 0.1; 90 % intervals cover {tc['cover_theta']:.2f} "
-              f"({_fmt(tc['cover_theta_solid_aniso'], 2)} there).", "",
-              "End-to-end figures on held-out tissues: `benchmarks/results/aniso/table.md` (`benchmarks/aniso/bench_tensor.py`).",
+    blocks = [("raw", inf)] + [(kind, b) for kind, b in (card.get("inference_by_input") or {}).items()]
+    for kind, block in blocks:
+        for part in ("all", "solid", "fluid"):
+            r = block["cv"].get(part, {})
+            lines.append(f"| {kind}, {part} | {int(r.get('n') or 0)} | "
+                         + " | ".join(_fmt(r.get(f'mae_{t}')) for t in inf["targets"])
+                         + " | " + " | ".join(_fmt(r.get(f'cover_{t}'), 2) for t in inf["targets"]) + " |")
+    lines += [""]
+    for kind, t in [("raw", ten)] + list((ten.get("by_input") or {}).items()):
+        tc = t["cv"]
+        lines.append(f"theta ({kind}): MAE {tc['mae_theta_deg']:.1f}° (all), {_fmt(tc['mae_theta_deg_solid_aniso'], 1)}° on "
+                     f"{tc['n_solid_aniso']} solid rows with e_aniso >= 0.1; 90 % intervals cover {tc['cover_theta']:.2f} "
+                     f"({_fmt(tc['cover_theta_solid_aniso'], 2)} there).")
+        iso = (t.get("isotropy") or {}).get("plain")
+        if iso:
+            c = iso["cv"]
+            lines.append(f"Anisotropy test ({kind}): z = e_aniso / (σ + floor) above {iso['threshold_by_phase']['solid']:.2f} "
+                         f"(predicted solid) or {iso['threshold_by_phase']['fluid']:.2f} (fluid), calibrated on "
+                         f"{iso['n_isotropic']} isotropic rows; out of fold isotropic rows read e_aniso ≈ 0 in "
+                         f"{c['iso_reads_zero']:.2f} (symmetric interval alone {c['iso_reads_zero_symmetric']:.2f}), "
+                         f"e_aniso >= 0.1 detected in {_fmt(c['detected_aniso_ge_0.1_solid'], 2)} of solids and "
+                         f"{_fmt(c['detected_aniso_ge_0.1_fluid'], 2)} of fluids.")
+        lines.append("")
+    lines += ["End-to-end figures on held-out tissues: `benchmarks/results/aniso/table.md` (`benchmarks/aniso/bench_tensor.py`).",
               ""]
     e2e = card.get("end_to_end", {}).get("rows", [])
     if e2e:
-        lines += ["| set | answer | phase | part | n | MAE e1 | MAE e2 | MAE e_aniso | θ error (°) | cover e1 / e2 / θ |",
-                  "|---|---|---|---|---|---|---|---|---|---|"]
+        lines += ["| set | input | answer | phase | part | n | MAE e1 | MAE e2 | MAE e_aniso | θ error (°) | cover e1 / e2 / θ |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in e2e:
-            lines.append(f"| {r['set']} | {r['answer']} | {r['phase']} | {r['part']} | {r['n']} | {_fmt(r.get('mae_e1'))} | "
+            lines.append(f"| {r['set']} | {r.get('input', 'raw')} | {r['answer']} | {r['phase']} | {r['part']} | {r['n']} | {_fmt(r.get('mae_e1'))} | "
                          f"{_fmt(r.get('mae_e2'))} | {_fmt(r.get('mae_e_aniso'))} | {_fmt(r.get('mae_theta_deg'), 1)} | "
                          f"{_fmt(r.get('cover_e1'), 2)} / {_fmt(r.get('cover_e2'), 2)} / {_fmt(r.get('cover_theta'), 2)} |")
+        lines.append("")
+    pooled = card.get("end_to_end", {}).get("isotropic", [])
+    if pooled:
+        lines += ["Held-out isotropic tissues (every set): the e_aniso interval reaches 0 in", "",
+                  "| input | answer | phase | n | reads e_aniso ≈ 0 | mean e_aniso read |", "|---|---|---|---|---|---|"]
+        lines += [f"| {r['input']} | {r['answer']} | {r['phase']} | {r['n']} | {r['iso_reads_zero']:.2f} | "
+                  f"{r['mae_e_aniso']:.3f} |" for r in pooled]
         lines.append("")
     lines += ["## Limitations", "", card.get("limitations", ""), ""]
     path.write_text("\n".join(lines))

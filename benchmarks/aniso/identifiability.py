@@ -6,7 +6,7 @@ fraction of the imposed anisotropy it *kept*. Read from a tensor library's exact
 (``view == "exact"``, no imaging), binned by phase (``p0_eff`` against 3.81) and by the
 junction-tension fluctuations of the tissue (``tension_sigma``, the activity that drives
 rearrangements). Also the cross-validated error of ``e_aniso`` per bin, from the library's
-image views (grouped by tissue).
+raw image views (grouped by tissue).
 
 Run: ``python benchmarks/aniso/identifiability.py [--library models/aniso_static.csv]``; writes
 ``benchmarks/results/aniso/identifiability.csv`` / ``.md`` and ``identifiability.png``.
@@ -40,7 +40,10 @@ def cv_errors(table: pd.DataFrame, lib_card: dict) -> pd.DataFrame:
     from cvtinfer.inference.validation import cross_validate
 
     inf = lib_card["inference"]
-    img = table[table["view"] != "exact"].reset_index(drop=True)
+    img = table[table["view"] != "exact"]
+    if "input" in img:  # the raw micrographs, as the card's own model (label images have theirs)
+        img = img[img["input"] == "raw"]
+    img = img.reset_index(drop=True)
     cv = cross_validate(img, method=inf["method"], features=inf["features"], targets=("e_aniso",), k=inf["k"])
     img = img.assign(e_aniso_pred=cv["e_aniso_pred"].to_numpy())
     return img
