@@ -336,10 +336,13 @@ def main(argv=None) -> None:
         answer_frames.append(ans)
     df, ans = pd.concat(frames, ignore_index=True), pd.concat(answer_frames, ignore_index=True)
     tables = []
-    for kind in args.sets.split(","):
+    sets = args.sets.split(",")
+    mixed = [k for k in ("prior", "paper") if k in sets]  # the sets with anisotropic tissues, together
+    for kind in sets + (["+".join(mixed)] if len(mixed) > 1 else []):
         for inp in INPUTS:
             for prefix, how in (("geo_", "geometry"), ("ref_", "reference area")):
-                m_df, m_ans = (df.set == kind) & (df.input == inp), (ans.set == kind) & (ans.input == inp)
+                members = kind.split("+")
+                m_df, m_ans = df.set.isin(members) & (df.input == inp), ans.set.isin(members) & (ans.input == inp)
                 if not m_ans.any():
                     continue
                 t = summarize(df[m_df], ans[m_ans], prefix)
