@@ -244,3 +244,33 @@ def test_label_rows_get_their_own_model_and_calibrations():
     obs = lab.iloc[5].to_dict()
     res = lib.infer(obs, input_kind="labels")
     assert res["model_input"] == "labels" and {"theta_deg", "e1", "e2", "e_aniso"} <= set(res)
+
+
+def test_a_tensor_job_measures_each_rendering_raw_and_as_labels():
+    """One tissue of a tensor design: the exact network, then per view a raw and a labels row from
+    one rendering over the view's field, every row with the truth in its own (turned) frame."""
+    from cvtinfer.calibration.aniso import run_aniso_job
+    from cvtinfer.calibration.jobs import load_scene, make_jobs
+    from cvtinfer.calibration.nuisance import NuisancePrior, Uniform
+
+    template = load_scene("aniso_static", n_cells=64, prep_motility_steps=200, prep_relax_steps=200, steps=400,
+                          ramp_steps=200)
+    prior = NuisancePrior(view={"cell_diameter_px": Uniform(22.0, 24.0), "snr": Uniform(20.0, 25.0),
+                                "junction_width_px": Uniform(1.0, 1.5), "field": Uniform(0.5, 0.6)}, n_views=2)
+    pts = [p for p in aniso_design(8, ranges=AnisoRanges(p0=(3.7, 3.75), e=(0.1, 0.2), e_aniso=(0.1, 0.2),
+                                                              isotropic_fraction=0.0), prior=prior, seed=4)][:1]
+    res = run_aniso_job(make_jobs(template, pts)[0])
+    rows = pd.DataFrame(res["rows"])
+    assert "error" not in res
+    assert list(rows["input"]) == ["network", "raw", "labels", "raw", "labels"]
+    assert list(rows["view"]) == ["exact", "img0", "img0", "img1", "img1"]
+    for view, g in rows[rows.view != "exact"].groupby("view"):
+        turn = pts[0].nuisance["views"][int(view[-1])]["rotation_deg"]
+        assert (g["rotation_deg"] == turn).all() and g["field"].between(0.5, 0.6).all()
+        # both rows of one rendering carry the same truth, and a field of half the box shows about half the cells
+        assert g["theta_deg"].nunique() == 1
+        assert abs(wrap_half_turn(g["theta_deg"].iloc[0] - turn)) < 1e-9  # stretched along x, turned by the view
+        assert (g["n_cells"] < 0.8 * 64).all()
+    lab = rows[rows.input == "labels"]
+    assert (np.abs(wrap_half_turn(lab["theta_deg"] - lab["elong_axis_deg"])) < 15).all()
+    assert np.allclose(rows["theta_offset_deg"], wrap_half_turn(rows["theta_deg"] - rows["elong_axis_deg"]))
