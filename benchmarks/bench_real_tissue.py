@@ -5,8 +5,11 @@ For each library given (a shipped name or a CSV) and each held-out set of
 would be, and the table printed and written to ``benchmarks/results/realtissue/``:
 
 * in-model sets (``homogeneous``, ``heterogeneous``): MAE of e in the solid and of p0_eff in the
-  fluid, phase accuracy, 90 % interval coverage per stratum (phase x start x variability x blur),
-  and the fraction the adequacy test flags (should be <= 5 %);
+  fluid (solid/fluid by the true p0_eff), phase accuracy, 90 % interval coverage per stratum
+  (phase x start x variability x blur), and the fraction the adequacy test flags (should be
+  <= 5 %). The phase is scored against the library's own definition (``phase_acc``; rigid by the
+  true shear modulus where the library measured G: ``heldout_tissues.py --rigidity`` adds it) and
+  against both definitions side by side (``phase_acc_p0_eff``, ``phase_acc_rigid``);
 * out-of-model sets (``mixed_types``, ``anisotropic``, ``noise``): the fraction flagged (the
   answer is not confident; should be >= 90 %).
 
@@ -25,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from cvtinfer.inference.model import P_RIGIDITY
+from cvtinfer.inference.model import G_SOLID, P_RIGIDITY
 
 OUT = Path(__file__).resolve().parent / "results" / "realtissue"
 IN_MODEL = ("homogeneous", "heterogeneous")
@@ -45,16 +48,18 @@ def answers(lib, held: pd.DataFrame) -> pd.DataFrame:
         held = held.assign(input="raw")
     for r in held.to_dict("records"):
         if isinstance(r.get("error"), str):
-            rows.append({**{k: r.get(k) for k in ("set", "i", "input", "p0", "e", "p0_eff")}, "measured": False,
-                         "confident": False})
+            rows.append({**{k: r.get(k) for k in ("set", "i", "input", "p0", "e", "p0_eff", "shear_modulus")},
+                         "measured": False, "confident": False})
             continue
         a = lib.infer(r, input_kind=r["input"])
         plausible = bool(r.get("plausible", True))  # as analyze does: an implausible segmentation is not backed
-        out = {k: r.get(k) for k in ("set", "i", "input", "p0", "e", "p0_eff", "sigma_area", "sigma_p0", "start",
-                                       "prep", "render_blur_px", "render_cell_diameter_px", "render_field")}
+        out = {k: r.get(k) for k in ("set", "i", "input", "p0", "e", "p0_eff", "shear_modulus", "sigma_area",
+                                       "sigma_p0", "start", "prep", "render_blur_px", "render_cell_diameter_px",
+                                       "render_field")}
         out.update(measured=True, confident=a["confident"] and plausible, plausible=plausible,
                    in_distribution=a["in_distribution"],
-                   adequate=a["adequacy"]["ok"], verdict=a["adequacy"]["verdict"], p_solid=a["p_solid"])
+                   adequate=a["adequacy"]["ok"], verdict=a["adequacy"]["verdict"], p_solid=a["p_solid"],
+                   phase_by="p0_eff" if a.get("phase_definition", "p0_eff").startswith("p0_eff") else "rigidity")
         for t in ("e", "p0", "p0_eff", "sigma_area", "sigma_p0"):
             if t in a:
                 band = a[t].get("model_interval", [a[t]["low"], a[t]["high"]])
@@ -81,10 +86,16 @@ def summary(ans: pd.DataFrame) -> pd.DataFrame:
                "flagged": float((~df["confident"].astype(bool)).mean())}
         if s in IN_MODEL and len(m):
             solid = m["p0_eff"] < P_RIGIDITY
+            said_solid = m["p_solid"] >= 0.5
+            g = m["shear_modulus"] if "shear_modulus" in m else pd.Series(np.nan, index=m.index)
+            acc_p = float((said_solid == solid).mean())
+            acc_g = float((said_solid == (g >= G_SOLID))[g.notna()].mean()) if g.notna().any() else math.nan
+            by = m["phase_by"].iloc[0]
             rec.update(
                 mae_e_solid=float((m.loc[solid, "e_pred"] - m.loc[solid, "e"]).abs().mean()),
                 mae_p0eff_fluid=float((m.loc[~solid, "p0_eff_pred"] - m.loc[~solid, "p0_eff"]).abs().mean()),
-                phase_acc=float(((m["p_solid"] >= 0.5) == solid).mean()),
+                phase_by=by, phase_acc=acc_g if by == "rigidity" else acc_p, phase_acc_p0_eff=acc_p,
+                phase_acc_rigid=acc_g,
                 cover_e=_cover(m, "e"), cover_p0=_cover(m, "p0"), cover_p0_eff=_cover(m, "p0_eff"),
                 model_cover_e=_cover(m, "e", True), model_cover_p0_eff=_cover(m, "p0_eff", True),
             )

@@ -4,6 +4,7 @@ Run (both cores; an idle 2-core machine takes about 21 min for static, 38 for cy
 
     python benchmarks/build_libraries.py            # static, cyclic and quench
     python benchmarks/build_libraries.py static     # one of them
+    python benchmarks/build_libraries.py --refit    # refit the models on the rows already built
 
 Every library is a scrambled Sobol design over ``p0``, ``e`` and the nuisance prior
 :data:`cvtinfer.calibration.nuisance.DEFAULT_PRIOR` (preparation, cell-size and tension
@@ -76,7 +77,8 @@ SPECS = {
 }
 
 
-def build(name: str, workers: int | None = None, card_only: bool = False, models: Path = MODELS) -> dict:
+def build(name: str, workers: int | None = None, card_only: bool = False, models: Path = MODELS,
+          refit: bool = False) -> dict:
     from cvtinfer.calibration.build import calibrate
     from cvtinfer.calibration.design import sobol_design, sobol_info
     from cvtinfer.calibration.nuisance import DEFAULT_PRIOR
@@ -85,8 +87,12 @@ def build(name: str, workers: int | None = None, card_only: bool = False, models
 
     spec = SPECS[name]
     out = Path(models) / f"{name}.csv"
-    if card_only:
+    if card_only or refit:
         lib = Library.read(out)
+        if refit:  # fit, calibrate and cross-validate the models again on the rows already built
+            t1 = time.perf_counter()
+            lib.finalize_card(method=spec["method"], k=spec["k"])
+            lib.card["fit_s"] = time.perf_counter() - t1
     else:
         how = dict(p0=spec["p0"], e=spec["e"], prior=DEFAULT_PRIOR, seed=spec["seed"])
         pts, info = sobol_design(spec["n"], **how), sobol_info(**how)
@@ -138,6 +144,8 @@ def write_markdown(card: dict, path: Path) -> None:
         f"- **Model**: `{card.get('inference', {}).get('method')}` quantile trees (k = {card.get('inference', {}).get('k')}); "
         "90 % conformal intervals; one model for raw images, one for label images, skeletons and networks; the "
         "adequacy test (joint distance, predictive check, envelope) decides whether an answer is backed.",
+        f"- **Phase**: *solid* means {card.get('inference', {}).get('phase_definition', 'p0_eff < 3.81')} "
+        "(`p_solid` is its probability; `docs/rigidity.md`).",
         f"- **Version**: cvtinfer {card.get('version')}; CSV SHA-256 `{card.get('csv_sha256')}`.",
         "",
         "## Nuisance prior",
@@ -182,10 +190,12 @@ def main(argv=None):
     ap.add_argument("names", nargs="*", default=list(SPECS))
     ap.add_argument("--workers", type=int, default=None, help="worker processes (default: every core)")
     ap.add_argument("--card-only", action="store_true", help="merge results into the cards of existing libraries")
+    ap.add_argument("--refit", action="store_true",
+                    help="fit, calibrate and cross-validate existing libraries again, without simulating")
     ap.add_argument("--models", type=Path, default=MODELS, help="folder to build in (default: models/)")
     a = ap.parse_args(argv)
     for name in a.names:
-        card = build(name, a.workers, a.card_only, a.models)
+        card = build(name, a.workers, a.card_only, a.models, refit=a.refit)
         cv = card["inference"]["cv"]["all"]
         print(f"{name}: {card['n_tissues']} tissues, {card['cpu_s'] / 60:.1f} CPU-min; CV MAE e {cv['mae_e']:.3f}, "
               f"p0_eff {cv['mae_p0_eff']:.3f}, phase {cv['phase_acc']:.3f}")

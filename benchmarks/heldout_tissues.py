@@ -21,6 +21,11 @@ observables with the truth (``benchmarks/results/realtissue/heldout_<set>.csv``,
     out of the model: images that are not tissue (pure noise, smooth noise, random blobs).
 
 Run: ``python benchmarks/heldout_tissues.py [--sets homogeneous,heterogeneous,...] [--n 120]``
+
+``--rigidity`` adds the true rigidity to the cached homogeneous and heterogeneous sets: each
+tissue is simulated again (same seed, same scene) and its shear modulus measured as a library's
+is (:func:`sim.rigidity.library_columns`), in column ``shear_modulus`` (NaN where the relaxation
+failed, with ``rigidity_error``). It is the truth of the phase by rigidity.
 """
 
 from __future__ import annotations
@@ -159,6 +164,31 @@ def one(args) -> list[dict]:
     return rows
 
 
+def rigidity_truth(args) -> dict:
+    """The shear modulus of held-out tissue ``i`` of set ``kind`` (simulated again from its seed)."""
+    kind, i = args
+    from sim.rigidity import library_columns
+
+    rng = np.random.default_rng([SETS.index(kind), i, 20261215])
+    scene, _ = _scene(kind, i, rng)  # the same draws as one(): _scene consumes the rng first
+    cols = library_columns(sim.simulate(scene), scene)
+    return {"set": kind, "i": i, "shear_modulus": cols["shear_modulus"], "rigidity_error": cols["rigidity_error"]}
+
+
+def add_rigidity(kind: str, workers: int) -> pd.DataFrame:
+    """Add ``shear_modulus`` (and ``rigidity_error``) to the cached set ``kind``, in place."""
+    path = OUT / f"heldout_{kind}.csv"
+    df = pd.read_csv(path)
+    df = df.drop(columns=[c for c in ("shear_modulus", "rigidity_error") if c in df])
+    with ProcessPoolExecutor(workers) as pool:
+        g = pd.DataFrame(list(pool.map(rigidity_truth, [(kind, int(i)) for i in sorted(df["i"].unique())])))
+    df = df.merge(g, on=["set", "i"], how="left")
+    tmp = path.with_suffix(".csv.tmp")
+    df.to_csv(tmp, index=False)
+    os.replace(tmp, path)
+    return df
+
+
 def _stretched(net, sx: float, sy: float):
     """The periodic network stretched by ``sx`` along x and ``sy`` along y (vertices and box)."""
     from cvtinfer.geometry.network import Network
@@ -186,7 +216,17 @@ def main(argv=None):
     ap.add_argument("--sets", default=",".join(SETS))
     ap.add_argument("--n", type=int, default=120)
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    ap.add_argument("--rigidity", action="store_true",
+                    help="add the true shear modulus to the cached homogeneous and heterogeneous sets")
     args = ap.parse_args(argv)
+    if args.rigidity:
+        for kind in ("homogeneous", "heterogeneous"):
+            t0 = time.time()
+            df = add_rigidity(kind, args.workers)
+            g = df.groupby("i")["shear_modulus"].first()
+            print(f"{kind:14s} G measured for {int(g.notna().sum())} of {len(g)} tissues in {time.time() - t0:.0f} s",
+                  flush=True)
+        return
     for kind in args.sets.split(","):
         t0 = time.time()
         df = make(kind, args.n if kind != "noise" else min(args.n, 60), args.workers)

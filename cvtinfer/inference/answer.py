@@ -16,7 +16,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from cvtinfer.errors import InputError
-from cvtinfer.inference.model import P_RIGIDITY
+from cvtinfer.inference.model import G_SOLID, P_RIGIDITY, PHASE_DEFINITIONS
 
 __all__ = ["infer", "stretch_from_area", "IDENTIFIED_WIDTH", "MIN_CELLS"]
 
@@ -34,7 +34,9 @@ def infer(lib, observables: Mapping[str, Any], *, reference_area: float | None =
     -------
     dict
         ``scene, library``, every target (``e, p0, p0_eff`` and any the library adds, each
-        ``{"value", "low", "high"}``, 90 % interval), ``phase``, ``p_solid``, ``in_distribution``,
+        ``{"value", "low", "high"}``, 90 % interval), ``phase``, ``p_solid``,
+        ``phase_definition`` (what solid means: rigid by the shear modulus where the library
+        measured it, else ``p0_eff < 3.81``), ``in_distribution``,
         ``why_out_of_distribution``, ``adequacy`` (:meth:`Adequacy.assess`), ``confident``,
         ``identifiable`` (per quantity, with a note) and ``e_source``.
     """
@@ -54,6 +56,7 @@ def infer(lib, observables: Mapping[str, Any], *, reference_area: float | None =
         res["e"] = {"value": e_pinned[0], "low": e_pinned[1], "high": e_pinned[2]}
     res["phase"] = str(pred["phase"])
     res["p_solid"] = float(pred["p_solid"])
+    res["phase_definition"] = PHASE_DEFINITIONS[model.phase_by]
 
     in_range, why = model.domain(obs)
     reasons = [why] if why else []
@@ -143,16 +146,27 @@ def _identifiable(res: dict, model, *, pinned: bool) -> dict:
     out["phase"] = bool(res["confident"] and (res["p_solid"] <= 0.1 or res["p_solid"] >= 0.9))
     if res["confident"] and not out["phase"]:
         notes.append(f"phase: p_solid = {res['p_solid']:.2f}, near the transition")
-    # The classifier and the p0_eff regression are fitted separately; where they disagree
-    # about which side of 3.81 the tissue lies, or p0_eff's interval straddles it, the phase
-    # is not settled by the image, whatever p_solid says.
-    pe = res["p0_eff"]
-    straddles = pe["low"] < P_RIGIDITY < pe["high"]
-    disagrees = (pe["value"] < P_RIGIDITY) != (res["phase"] == "solid")
-    if out["phase"] and (straddles or disagrees):
-        out["phase"] = False
-        why = "disagrees with" if disagrees else "straddles"
-        notes.append(f"phase: p0_eff = {pe['value']:.3f} [{pe['low']:.3f}, {pe['high']:.3f}] {why} "
-                     f"the transition at {P_RIGIDITY}")
+    # The classifier and the regression of the quantity that defines the phase are fitted
+    # separately; where they disagree about the side of the transition, the phase is not settled
+    # by the image, whatever p_solid says. By p0_eff: its point on the other side, or its interval
+    # straddling 3.81. By G (whose point regression of a fluid is a small number, not 0): its
+    # whole interval on the other side of G_SOLID.
+    if model.phase_by == "shear_modulus" and "shear_modulus" in res:
+        g = res["shear_modulus"]
+        solid = res["phase"] == "solid"
+        disagrees = g["high"] < G_SOLID if solid else g["low"] >= G_SOLID
+        if out["phase"] and disagrees:
+            out["phase"] = False
+            notes.append(f"phase: the shear modulus [{g['low']:.3g}, {g['high']:.3g}] says "
+                         f"{'fluid' if solid else 'rigid'} (rigid at G >= {G_SOLID:g}), the classifier {res['phase']}")
+    else:
+        pe = res["p0_eff"]
+        straddles = pe["low"] < P_RIGIDITY < pe["high"]
+        disagrees = (pe["value"] < P_RIGIDITY) != (res["phase"] == "solid")
+        if out["phase"] and (straddles or disagrees):
+            out["phase"] = False
+            why = "disagrees with" if disagrees else "straddles"
+            notes.append(f"phase: p0_eff = {pe['value']:.3f} [{pe['low']:.3f}, {pe['high']:.3f}] {why} "
+                         f"the transition at {P_RIGIDITY}")
     out["note"] = "; ".join(notes) if notes else "all quantities identified by the image's geometry"
     return out

@@ -16,7 +16,7 @@ import pandas as pd
 
 from cvtinfer.inference.card import MIN_FINITE
 from cvtinfer.inference.features import select_features
-from cvtinfer.inference.model import OPTIONAL_TARGETS, TARGETS
+from cvtinfer.inference.model import OPTIONAL_TARGETS, PHASE_DEFINITIONS, TARGETS
 
 __all__ = ["finalize", "default_targets", "INFERENCE_FORMAT"]
 
@@ -47,6 +47,10 @@ def finalize(lib, *, method: str | None = None, k: int | None = None, targets: S
     inf["k"] = int(k or inf.get("k", 10))
     table = lib.training_table
     inf["targets"] = list(targets or default_targets(table))
+    # a library that measured G says what solid means by G itself: with a spread of p0 between
+    # cells, tissues with p0_eff above 3.81 stay rigid (docs/rigidity.md)
+    inf["phase_by"] = "shear_modulus" if "shear_modulus" in inf["targets"] else "p0_eff"
+    inf["phase_definition"] = PHASE_DEFINITIONS[inf["phase_by"]]
     feats = select_features(table.columns, table=table)
     # hook: a library may add observables the default selection leaves out (tensor libraries,
     # cvtinfer/inference/tensor.py: rotation-invariant anisotropy observables)
@@ -65,8 +69,8 @@ def finalize(lib, *, method: str | None = None, k: int | None = None, targets: S
     lib._models.clear()
     inf["weights"] = {t: list(map(float, w)) for t, w in lib.model().weights.items()}
     inf["weights_e_known"] = {t: list(map(float, w)) for t, w in lib.model(condition_on_e=True).weights.items()}
-    cv = cross_validate(table, features=feats, calibration=inf["calibration"], **common)
-    summary = summarize_errors(cv, targets=inf["targets"])
+    cv = cross_validate(table, features=feats, calibration=inf["calibration"], phase_by=inf["phase_by"], **common)
+    summary = summarize_errors(cv, targets=inf["targets"], phase_by=inf["phase_by"])
     inf["cv"] = {idx: {c: _finite(v) for c, v in row.items()} for idx, row in summary.to_dict("index").items()}
     inf["cv_protocol"] = "GroupKFold by seed (all views of a tissue in one fold), image views only"
     model = lib.model()

@@ -337,8 +337,13 @@ class Library:
 
     def _fit_settings(self, condition_on_e: bool) -> dict:
         inf = self.card.get("inference", {})
-        return dict(method=inf.get("method", "knn"), k=int(inf.get("k", 10)), targets=self.targets,
-                    features=_features(inf, condition_on_e), condition_on_e=condition_on_e)
+        settings = dict(method=inf.get("method", "knn"), k=int(inf.get("k", 10)), targets=self.targets,
+                        features=_features(inf, condition_on_e), condition_on_e=condition_on_e)
+        # only a non-default phase definition enters the settings (and so the trees' fingerprint):
+        # tree files of libraries that define the phase by p0_eff stay valid
+        if inf.get("phase_by", "p0_eff") != "p0_eff":
+            settings["phase_by"] = inf["phase_by"]
+        return settings
 
     def adequacy(self):
         """The :class:`~cvtinfer.inference.adequacy.Adequacy` test of this library (built once)."""

@@ -14,7 +14,10 @@ The pieces, in the order the data flows:
    metric, is calibrated on out-of-fold predictions (:mod:`cvtinfer.inference.validation`) and its
    90 % quantile scales every interval. Where the observables do not determine a quantity the
    neighbours disagree, ``σ`` is large and the interval says so.
-4. **Phase**: ``p_solid`` is a classifier's probability that ``p0_eff < 3.81``.
+4. **Phase**: ``p_solid`` is a classifier's probability that the tissue is solid, by the library's
+   *phase definition* (:data:`PHASE_DEFINITIONS`): rigid (shear modulus ``G >= 1e-4 K_A A0``) where
+   the library measured G, else ``p0_eff < 3.81``. With a spread of p0 between cells the two differ:
+   tissues with p0_eff above 3.81 stay rigid (``docs/rigidity.md``).
 5. **Domain**: :meth:`FittedModel.domain` flags observables outside the library's ranges; the joint
    test of whether the library can reproduce an image at all is :mod:`cvtinfer.inference.adequacy`.
 """
@@ -31,11 +34,20 @@ import pandas as pd
 from cvtinfer.errors import LibraryError
 from cvtinfer.inference.features import Standardizer, select_features, table_matrix
 
-__all__ = ["P_RIGIDITY", "TARGETS", "OPTIONAL_TARGETS", "METHODS", "COVERAGE", "FittedModel", "fit_model", "feature_weights",
-           "UNCALIBRATED"]
+__all__ = ["P_RIGIDITY", "G_SOLID", "PHASE_DEFINITIONS", "solid_labels", "TARGETS", "OPTIONAL_TARGETS", "METHODS",
+           "COVERAGE", "FittedModel", "fit_model", "feature_weights", "UNCALIBRATED"]
 
 #: Rigidity transition of the vertex model: solid when p0_eff < P_RIGIDITY.
 P_RIGIDITY = 3.81
+#: Shear modulus (units of K_A A0) at and above which a tissue counts as rigid (solid). Measured
+#: moduli of fluid tissues are numerical zeros (1e-9 to 1e-5); 1e-4 and 1e-5 split the shipped
+#: static library's tissues the same way but for one.
+G_SOLID = 1e-4
+#: What "solid" means, by a library's ``phase_by`` setting.
+PHASE_DEFINITIONS = {
+    "p0_eff": f"p0_eff < {P_RIGIDITY}",
+    "shear_modulus": f"rigid: shear modulus G >= {G_SOLID:g} K_A A0",
+}
 #: Quantities inferred by default, in this order.
 TARGETS = ("e", "p0", "p0_eff")
 #: Quantities a library adds when it varies or measured them (:func:`~cvtinfer.inference.finalize.default_targets`).
@@ -93,6 +105,28 @@ def _weighted_spread(values: np.ndarray, idx: np.ndarray, dist: np.ndarray) -> t
     return mean, np.sqrt(var)
 
 
+def solid_labels(table: pd.DataFrame, phase_by: str = "p0_eff") -> np.ndarray:
+    """1.0 where a library tissue is solid by definition ``phase_by``, 0.0 where fluid, NaN where unknown.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        Library rows with ``p0_eff`` (and ``shear_modulus`` for ``phase_by="shear_modulus"``; a
+        tissue whose relaxation failed has none and is NaN here).
+    phase_by : {"p0_eff", "shear_modulus"}
+        The phase definition (:data:`PHASE_DEFINITIONS`).
+    """
+    if phase_by == "p0_eff":
+        return (table["p0_eff"].to_numpy(float) < P_RIGIDITY).astype(float)
+    if phase_by == "shear_modulus":
+        if "shear_modulus" not in table:
+            raise LibraryError("phase by shear modulus needs a library with a 'shear_modulus' column "
+                               "(build it with calibrate --rigidity)")
+        g = pd.to_numeric(table["shear_modulus"], errors="coerce").to_numpy(float)
+        return np.where(np.isfinite(g), (g >= G_SOLID).astype(float), np.nan)
+    raise LibraryError(f"unknown phase definition {phase_by!r}; expected one of {', '.join(PHASE_DEFINITIONS)}")
+
+
 def _make_regressor(method: str, seed: int):
     if method == "gbr":
         from sklearn.ensemble import HistGradientBoostingRegressor
@@ -138,7 +172,7 @@ class FittedModel:
         The library's standardised features.
     Y : dict of target -> (N,) ndarray
     solid : (N,) ndarray of float
-        1 where the library tissue is solid (``p0_eff < P_RIGIDITY``).
+        1 where the library tissue is solid by ``phase_by``, 0 where fluid, NaN where unknown.
     ranges : dict
         ``{target: (min, max)}`` over the library; intervals are clipped to them.
     calibration : dict
@@ -153,6 +187,8 @@ class FittedModel:
         Point regressors (empty for ``method="knn"``).
     classifier : TreeEnsemble or None
         P(solid) (None for ``method="knn"`` or a library on one side of the transition).
+    phase_by : str
+        The phase definition (a key of :data:`PHASE_DEFINITIONS`).
     """
 
     features: list[str]
@@ -169,6 +205,7 @@ class FittedModel:
     weights: dict[str, np.ndarray] = field(default_factory=dict)
     regressors: dict[str, Any] = field(default_factory=dict)
     classifier: Any = None
+    phase_by: str = "p0_eff"
     _index: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)  # k-d trees, built lazily
 
     def _nn(self, key: str, Z: np.ndarray):
@@ -210,8 +247,7 @@ class FittedModel:
             out[f"{t}_sigma"] = sd
         if self.method == "knn" or self.classifier is None:
             dist, idx = self._nn("p0_eff" if "p0_eff" in self.weights else "plain", Z)
-            w = 1.0 / (dist + 1e-3)
-            out["p_solid"] = (w * self.solid[idx]).sum(axis=1) / w.sum(axis=1)
+            out["p_solid"], _ = _weighted_spread(self.solid, idx, dist)
         else:
             out["p_solid"] = self.classifier.predict(Z)
         return out
@@ -273,6 +309,7 @@ def fit_model(
     seed: int = 0,
     weights: Mapping[str, Sequence[float]] | None | bool = None,
     trees: Mapping[str, Any] | None = None,
+    phase_by: str = "p0_eff",
 ) -> FittedModel:
     """Fit the inference model on a library table.
 
@@ -305,6 +342,9 @@ def fit_model(
     trees : mapping of name -> TreeEnsemble, optional
         Already fitted regressors (one per target) and classifier (``"solid"``), e.g. read back
         from a library's stored model file: nothing is fitted then.
+    phase_by : {"p0_eff", "shear_modulus"}
+        What ``p_solid`` is the probability of (:data:`PHASE_DEFINITIONS`); tissues whose phase
+        is unknown by that definition do not enter the classifier.
 
     Returns
     -------
@@ -348,7 +388,7 @@ def fit_model(
     bad = [t for t, y in Y.items() if not (np.isfinite(y).all() if t in TARGETS else np.isfinite(y).sum() >= 2 * k)]
     if bad:
         raise LibraryError(f"library targets must be finite; {', '.join(bad)} is not")
-    solid = table["p0_eff"].to_numpy(float) < P_RIGIDITY
+    solid = solid_labels(table, phase_by)
     if weights is None:
         weights = feature_weights(Z, Y, seed=seed)
     weights = {t: np.asarray(w, dtype=float) for t, w in (weights or {}).items() if t in targets}
@@ -367,10 +407,10 @@ def fit_model(
         calibration = UNCALIBRATED
     return FittedModel(
         features=features, targets=targets, method=method, k=int(k), standardizer=std, Z=Z, Y=Y,
-        solid=solid.astype(float), ranges={t: (float(np.nanmin(Y[t])), float(np.nanmax(Y[t]))) for t in targets},
+        solid=solid, ranges={t: (float(np.nanmin(Y[t])), float(np.nanmax(Y[t]))) for t in targets},
         calibration=dict(calibration),
         feature_ranges={f: (float(np.nanmin(X[:, j])), float(np.nanmax(X[:, j]))) for j, f in enumerate(features)},
-        weights=weights, regressors=regressors, classifier=classifier,
+        weights=weights, regressors=regressors, classifier=classifier, phase_by=phase_by,
     )
 
 
@@ -388,8 +428,9 @@ def _fit_trees(Z: np.ndarray, Y: Mapping[str, np.ndarray], solid: np.ndarray, *,
         regressors = {t: export_estimator(_make_regressor(method, seed).fit(Z[np.isfinite(y)], y[np.isfinite(y)]))
                       for t, y in Y.items()}
         classifier = None
-        if 0 < solid.sum() < len(solid):
-            classifier = export_estimator(_make_classifier(method, seed).fit(Z, solid))
+        known = np.isfinite(solid)
+        if 0 < solid[known].sum() < known.sum():
+            classifier = export_estimator(_make_classifier(method, seed).fit(Z[known], solid[known] > 0.5))
     return regressors, classifier
 
 

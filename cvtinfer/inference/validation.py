@@ -15,7 +15,7 @@ import pandas as pd
 
 from cvtinfer.errors import LibraryError
 from cvtinfer.inference.features import Standardizer, select_features, table_matrix
-from cvtinfer.inference.model import COVERAGE, P_RIGIDITY, TARGETS, fit_model, neighbours
+from cvtinfer.inference.model import COVERAGE, P_RIGIDITY, TARGETS, fit_model, neighbours, solid_labels
 
 __all__ = ["cross_validate", "calibrate_intervals", "summarize_errors", "fold_groups"]
 
@@ -36,8 +36,12 @@ def cross_validate(
     n_folds: int = 4,
     seed: int = 0,
     calibration: Mapping[str, Any] | None = None,
+    phase_by: str = "p0_eff",
 ) -> pd.DataFrame:
     """Out-of-fold predictions, grouped by seed (every view of a tissue stays in one fold).
+
+    ``phase_by`` is the phase definition of ``p_solid`` (:data:`~cvtinfer.inference.model.PHASE_DEFINITIONS`);
+    the other arguments are those of :func:`~cvtinfer.inference.model.fit_model`.
 
     Returns
     -------
@@ -55,12 +59,13 @@ def cross_validate(
     if n_groups < 2:
         raise LibraryError("cross-validation grouped by seed needs at least two seeds")
     folds = GroupKFold(n_splits=min(n_folds, n_groups))
-    out = table[list(dict.fromkeys(c for c in ("p0", "e", "p0_eff", "seed", "view", *targets) if c in table))].copy()
+    keep = ("p0", "e", "p0_eff", "shear_modulus", "seed", "view", *targets)
+    out = table[list(dict.fromkeys(c for c in keep if c in table))].copy()
     dummy = {"q": {t: 1.0 for t in targets}, "sigma_floor": {t: 0.0 for t in targets}}
     cols: dict[str, np.ndarray] = {}
     for train, test in folds.split(table, groups=groups):
         m = fit_model(table.iloc[train], method=method, features=features, targets=targets, k=k,
-                      calibration=calibration or dummy, condition_on_e=condition_on_e, seed=seed)
+                      calibration=calibration or dummy, condition_on_e=condition_on_e, seed=seed, phase_by=phase_by)
         test_rows = table.iloc[test]
         if condition_on_e:
             test_rows = test_rows.assign(e_known=test_rows["e"].to_numpy(float))
@@ -92,8 +97,11 @@ def calibrate_intervals(
     k: int = 10,
     condition_on_e: bool = False,
     seed: int = 0,
+    phase_by: str = "p0_eff",
 ) -> dict[str, Any]:
     """Conformal calibration of the 90 % intervals from grouped out-of-fold predictions.
+
+    The arguments are those of :func:`cross_validate`.
 
     Returns
     -------
@@ -102,7 +110,7 @@ def calibrate_intervals(
     """
     targets = tuple(targets)
     oof = cross_validate(table, method=method, features=features, targets=targets, k=k,
-                         condition_on_e=condition_on_e, seed=seed)
+                         condition_on_e=condition_on_e, seed=seed, phase_by=phase_by)
     q, floor = {}, {}
     for t in targets:
         resid = np.abs(oof[t] - oof[f"{t}_pred"]).to_numpy()
@@ -128,7 +136,7 @@ def calibrate_intervals(
 
 
 def summarize_errors(pred: pd.DataFrame, *, truth: pd.DataFrame | None = None,
-                     targets: Sequence[str] = TARGETS) -> pd.DataFrame:
+                     targets: Sequence[str] = TARGETS, phase_by: str = "p0_eff") -> pd.DataFrame:
     """MAE, phase accuracy and interval coverage, overall and for solid/fluid separately.
 
     Parameters
@@ -138,17 +146,21 @@ def summarize_errors(pred: pd.DataFrame, *, truth: pd.DataFrame | None = None,
         and ``p_solid``; truth columns ``e``, ``p0``, ``p0_eff`` unless ``truth`` is given.
     truth : pandas.DataFrame, optional
         Truth columns, row-aligned with ``pred``.
+    phase_by : str
+        The phase definition ``p_solid`` predicts; ``phase_acc`` is scored against it (over the
+        tissues whose phase is known by it). The ``solid``/``fluid`` rows split by ``p0_eff``.
 
     Returns
     -------
     pandas.DataFrame
-        Index ``all``, ``solid``, ``fluid`` (true phase); columns ``n``, ``mae_<t>``,
+        Index ``all``, ``solid``, ``fluid`` (true phase by ``p0_eff``); columns ``n``, ``mae_<t>``,
         ``cover_<t>``, ``phase_acc``.
     """
     targets = tuple(targets)
     truth = pred if truth is None else truth.reset_index(drop=True)
     pred = pred.reset_index(drop=True)
     true_solid = truth["p0_eff"].to_numpy(float) < P_RIGIDITY
+    phase_truth = solid_labels(truth, phase_by)
     rows = {}
     for name, mask in (("all", np.ones_like(true_solid)), ("solid", true_solid), ("fluid", ~true_solid)):
         r: dict[str, float] = {"n": int(mask.sum())}
@@ -163,7 +175,8 @@ def summarize_errors(pred: pd.DataFrame, *, truth: pd.DataFrame | None = None,
                 hi = pred[f"{t}_high"].to_numpy(float)[known] + 1e-9
                 r[f"cover_{t}"] = float(((y >= lo) & (y <= hi)).mean()) if known.any() else math.nan
                 r[f"width_{t}"] = float((hi - lo).mean()) if known.any() else math.nan
-        ps = pred["p_solid"].to_numpy(float)[mask]
-        r["phase_acc"] = float(((ps >= 0.5) == true_solid[mask]).mean()) if mask.any() else math.nan
+        known = mask & np.isfinite(phase_truth)
+        ps = pred["p_solid"].to_numpy(float)[known]
+        r["phase_acc"] = float(((ps >= 0.5) == (phase_truth[known] > 0.5)).mean()) if known.any() else math.nan
         rows[name] = r
     return pd.DataFrame.from_dict(rows, orient="index")
