@@ -188,8 +188,8 @@ def summarize(res: Any) -> dict:
 def _trim_inference(inf: Mapping[str, Any]) -> dict:
     from cvtinfer.inference.model import OPTIONAL_TARGETS
 
-    keep = ("scene", "library", "e", "p0", "p0_eff", *OPTIONAL_TARGETS, "phase", "p_solid", "in_distribution",
-            "why_out_of_distribution", "identifiable", "adequacy", "confident", "e_source")
+    keep = ("scene", "library", "e", "p0", "p0_eff", *OPTIONAL_TARGETS, "phase", "p_solid", "phase_definition",
+            "in_distribution", "why_out_of_distribution", "identifiable", "adequacy", "confident", "e_source")
     return {k: inf[k] for k in keep if k in inf}
 
 

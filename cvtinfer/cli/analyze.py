@@ -431,7 +431,8 @@ def _print_single(con, res, written, summary) -> None:
             q = inf.get(key)
             if isinstance(q, dict):
                 ti.add_row(key, _fmt(q.get("value")), f"[{_fmt(q.get('low'))}, {_fmt(q.get('high'))}]", yes(key))
-        ti.add_row("phase", str(inf.get("phase", "–")), f"P(solid) = {_fmt(inf.get('p_solid'), 2)}", yes("phase"))
+        by = " (rigid: G ≥ 1e-4)" if str(inf.get("phase_definition", "")).startswith("rigid") else ""
+        ti.add_row("phase", str(inf.get("phase", "–")) + by, f"P(solid) = {_fmt(inf.get('p_solid'), 2)}", yes("phase"))
         ind = inf.get("in_distribution")
         if ind is not None:
             ti.add_row("in distribution", "yes" if ind else "NO", str(inf.get("why_out_of_distribution") or ""), "")
