@@ -87,8 +87,9 @@ def analyse(lib, name: str, source, kw: dict) -> dict:
            "plausible": res.quality.get("plausible") if isinstance(res.quality, dict) else None,
            "model_input": a.get("model_input", "raw"), "confident": a.get("confident"),
            "in_distribution": a["in_distribution"], "adequacy": a.get("adequacy", {}).get("verdict"),
-           "phase": a["phase"], "p_solid": a["p_solid"]}
-    for t in ("e", "p0", "p0_eff", "sigma_area"):
+           "phase": a["phase"], "p_solid": a["p_solid"], "phase_definition": a.get("phase_definition", "p0_eff < 3.81"),
+           "phase_identified": a.get("identifiable", {}).get("phase")}
+    for t in ("e", "p0", "p0_eff", "sigma_area", "shear_modulus"):
         if t in a:
             band = a[t].get("model_interval", [a[t]["low"], a[t]["high"]])
             row.update({t: a[t]["value"], f"{t}_low": a[t]["low"], f"{t}_high": a[t]["high"],
@@ -124,22 +125,27 @@ def _interval(row, t, model=False) -> str:
 
 def markdown(results: dict[str, pd.DataFrame]) -> str:
     lines = ["# Real images: what each library answers", "",
-             "`python benchmarks/real_data_inference.py " + " ".join(results) + "` (numbers only; the data are "
+             "`python benchmarks/real_data_inference.py " + " ".join(map(_shown, results)) + "` (numbers only; the data are "
              "not shipped). *backed* = the answer is confident (adequate model, plausible segmentation); an "
              "answer that is not backed reports the library's whole range, and the model's own interval is "
              "given in brackets after it.", ""]
     for name, df in results.items():
-        lines += [f"## library `{name}`", "",
-                  "| input | kind → model | cells | ⟨p⟩ | var(p) | area CV | e | p0_eff | phase | backed | adequacy |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+        defs = sorted(set(df["phase_definition"].dropna())) if "phase_definition" in df else []
+        lines += [f"## library `{_shown(name)}`", "",
+                  f"*phase*: solid means {', '.join(defs) or 'p0_eff < 3.81'}; P(solid) in brackets, `*` where the "
+                  "phase is identified. *G*: the inferred shear modulus (K_A A0), where the library has it.", "",
+                  "| input | kind → model | cells | ⟨p⟩ | var(p) | area CV | e | p0_eff | G | phase | backed | adequacy |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for _, r in df.iterrows():
             if isinstance(r.get("error"), str):
-                lines.append(f"| {r['input']} | error: {r['error']} |" + " |" * 9)
+                lines.append(f"| {r['input']} | error: {r['error']} |" + " |" * 10)
                 continue
             e = _interval(r, "e") if r["confident"] else f"not backed ({_interval(r, 'e', True)})"
             pe = _interval(r, "p0_eff") if r["confident"] else f"not backed ({_interval(r, 'p0_eff', True)})"
+            g = _interval(r, "shear_modulus", not r["confident"])
+            star = "*" if r.get("phase_identified") is True else ""
             lines.append(f"| {r['input']} | {r['kind']} → {r['model_input']} | {int(r['n_cells'])} | {r['mean_p']:.3f} "
-                         f"| {r['var_p']:.4f} | {r['area_cv']:.3f} | {e} | {pe} | {r['phase']} ({r['p_solid']:.2f}) "
+                         f"| {r['var_p']:.4f} | {r['area_cv']:.3f} | {e} | {pe} | {g} | {r['phase']}{star} ({r['p_solid']:.2f}) "
                          f"| {'yes' if r['confident'] else 'no'} | {r['adequacy']} |")
         ov = overlaps(df)
         if ov:
@@ -148,7 +154,15 @@ def markdown(results: dict[str, pd.DataFrame]) -> str:
                 lines.append(f"* {o['field']} vs {o['against']}: e {'overlap' if o['e_model_overlap'] else 'DISJOINT'}, "
                              f"p0_eff {'overlap' if o['p0_eff_model_overlap'] else 'DISJOINT'}")
         lines.append("")
+    if any(_shown(n) == "static_0_1.csv" for n in results):
+        lines.append("(`static_0_1.csv` is cvtinfer 0.1's shipped static library: `git show e1a6a9d^:models/static.csv`, "
+                     "and its `.json` card beside it.)")
     return "\n".join(lines)
+
+
+def _shown(name: str) -> str:
+    """A library as the report names it: a shipped name, or a CSV's file name (no local folders)."""
+    return Path(name).name if name.endswith(".csv") else name
 
 
 def main(argv=None) -> None:
