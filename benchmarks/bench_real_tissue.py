@@ -9,7 +9,8 @@ would be, and the table printed and written to ``benchmarks/results/realtissue/`
   (phase x start x variability x blur), and the fraction the adequacy test flags (should be
   <= 5 %). The phase is scored against the library's own definition (``phase_acc``; rigid by the
   true shear modulus where the library measured G: ``heldout_tissues.py --rigidity`` adds it) and
-  against both definitions side by side (``phase_acc_p0_eff``, ``phase_acc_rigid``);
+  against both definitions side by side (``phase_acc_p0_eff``, ``phase_acc_rigid``), and the MAEs
+  also with solid/fluid by the true rigidity (``mae_e_rigid``, ``mae_p0eff_floppy``);
 * out-of-model sets (``mixed_types``, ``anisotropic``, ``noise``): the fraction flagged (the
   answer is not confident; should be >= 90 %).
 
@@ -96,6 +97,9 @@ def summary(ans: pd.DataFrame) -> pd.DataFrame:
                 mae_p0eff_fluid=float((m.loc[~solid, "p0_eff_pred"] - m.loc[~solid, "p0_eff"]).abs().mean()),
                 phase_by=by, phase_acc=acc_g if by == "rigidity" else acc_p, phase_acc_p0_eff=acc_p,
                 phase_acc_rigid=acc_g,
+                # the same errors with solid/fluid by the true rigidity (tissues with a measured G)
+                mae_e_rigid=float((m.loc[g >= G_SOLID, "e_pred"] - m.loc[g >= G_SOLID, "e"]).abs().mean()),
+                mae_p0eff_floppy=float((m.loc[g < G_SOLID, "p0_eff_pred"] - m.loc[g < G_SOLID, "p0_eff"]).abs().mean()),
                 cover_e=_cover(m, "e"), cover_p0=_cover(m, "p0"), cover_p0_eff=_cover(m, "p0_eff"),
                 model_cover_e=_cover(m, "e", True), model_cover_p0_eff=_cover(m, "p0_eff", True),
             )
