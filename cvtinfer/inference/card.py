@@ -32,6 +32,7 @@ field                      value
 ``inference.features``     non-empty list of distinct strings, each a numeric column of the table
 ``inference.views``        list of strings, each a value of the table's ``view`` column
 ``inference.calibration``  ``{"q": {target: number > 0}, "sigma_floor": {target: number >= 0},
+                           "q_group": {target: {group: number > 0}} (optional),
                            "distance_q99": number >= 0 or null}`` (also ``calibration_e_known``)
 ``inference.weights``      ``{target: [number >= 0, ...]}``, one per feature (``weights_e_known``:
                            one more, for ``e_known``)
@@ -177,6 +178,7 @@ def _object(fields: Mapping[str, Check] | None = None, *, values: Check | None =
 
 _CALIBRATION = _object({
     "q": _object(values=_number(0.0, positive=True)),
+    "q_group": _object(values=_object(values=_number(0.0, positive=True))),
     "sigma_floor": _object(values=_number(0.0)),
     "distance_q99": _number(0.0, nullable=True),
 })
@@ -264,7 +266,7 @@ def _check_references(inf: Mapping[str, Any], where: str) -> None:
                 raise _Bad(f"{where}.{key}.{target}", f"{n_feat + extra} weights (one per feature)",
                            f"{len(w)} weights")
     for key in ("calibration", "calibration_e_known"):
-        for part in ("q", "sigma_floor"):
+        for part in ("q", "sigma_floor", "q_group"):
             for target in inf.get(key, {}).get(part, {}):
                 if target not in targets:
                     raise _Bad(f"{where}.{key}.{part}.{target}", f"a target among {', '.join(targets)}", target)

@@ -60,9 +60,9 @@ def finalize(lib, *, method: str | None = None, k: int | None = None, targets: S
             feats.append(f)
     inf["features"] = feats
     common = dict(method=inf["method"], k=inf["k"], targets=inf["targets"])
-    inf["calibration"] = calibrate_intervals(table, features=feats, **common)
+    inf["calibration"] = calibrate_intervals(table, features=feats, phase_by=inf["phase_by"], **common)
     inf["calibration_e_known"] = calibrate_intervals(table, features=[*feats, "e_known"], condition_on_e=True,
-                                                     **common)
+                                                     phase_by=inf["phase_by"], **common)
     for key in ("weights", "weights_e_known", "adequacy"):
         inf.pop(key, None)
     lib.card["inference"] = inf

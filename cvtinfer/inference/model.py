@@ -13,7 +13,9 @@ The pieces, in the order the data flows:
    spread of the target over the ``k`` nearest library tissues in an importance-weighted feature
    metric, is calibrated on out-of-fold predictions (:mod:`cvtinfer.inference.validation`) and its
    90 % quantile scales every interval. Where the observables do not determine a quantity the
-   neighbours disagree, ``σ`` is large and the interval says so.
+   neighbours disagree, ``σ`` is large and the interval says so. The quantile is taken per
+   *interval group* (:func:`interval_groups`: predicted phase × predicted cell-size spread; Mondrian
+   conformal), so that coverage holds within each group, not only on average over the prior.
 4. **Phase**: ``p_solid`` is a classifier's probability that the tissue is solid, by the library's
    *phase definition* (:data:`PHASE_DEFINITIONS`): rigid (shear modulus ``G >= 1e-4 K_A A0``) where
    the library measured G, else ``p0_eff < 3.81``. With a spread of p0 between cells the two differ:
@@ -34,7 +36,8 @@ import pandas as pd
 from cvtinfer.errors import LibraryError
 from cvtinfer.inference.features import Standardizer, select_features, table_matrix
 
-__all__ = ["P_RIGIDITY", "G_SOLID", "PHASE_DEFINITIONS", "solid_labels", "TARGETS", "OPTIONAL_TARGETS", "METHODS",
+__all__ = ["P_RIGIDITY", "G_SOLID", "PHASE_DEFINITIONS", "solid_labels", "interval_groups", "SPREAD_SPLIT",
+           "MIN_GROUP", "TARGETS", "OPTIONAL_TARGETS", "METHODS",
            "COVERAGE", "FittedModel", "fit_model", "feature_weights", "UNCALIBRATED"]
 
 #: Rigidity transition of the vertex model: solid when p0_eff < P_RIGIDITY.
@@ -48,6 +51,10 @@ PHASE_DEFINITIONS = {
     "p0_eff": f"p0_eff < {P_RIGIDITY}",
     "shear_modulus": f"rigid: shear modulus G >= {G_SOLID:g} K_A A0",
 }
+#: Predicted cell-size spread (``sigma_area``) above which an answer is in the "spread" interval group.
+SPREAD_SPLIT = 0.15
+#: Fewest out-of-fold rows an interval group needs for its own conformal quantile (else the global one).
+MIN_GROUP = 200
 #: Quantities inferred by default, in this order.
 TARGETS = ("e", "p0", "p0_eff")
 #: Quantities a library adds when it varies or measured them (:func:`~cvtinfer.inference.finalize.default_targets`).
@@ -127,6 +134,21 @@ def solid_labels(table: pd.DataFrame, phase_by: str = "p0_eff") -> np.ndarray:
     raise LibraryError(f"unknown phase definition {phase_by!r}; expected one of {', '.join(PHASE_DEFINITIONS)}")
 
 
+def interval_groups(p_solid: np.ndarray, sigma_area: np.ndarray | None = None) -> np.ndarray:
+    """The interval group of each answer: ``"solid"``/``"fluid"`` by ``p_solid >= 0.5``, with
+    ``"/spread"`` or ``"/uniform"`` by the predicted ``sigma_area`` against :data:`SPREAD_SPLIT`
+    when the library infers it.
+
+    Groups are functions of the observables only (through the model's own predictions), so an
+    image's group is known at inference; each gets its own conformal quantile.
+    """
+    phase = np.where(np.asarray(p_solid, float) >= 0.5, "solid", "fluid").astype(object)
+    if sigma_area is None:
+        return phase
+    spread = np.where(np.asarray(sigma_area, float) > SPREAD_SPLIT, "/spread", "/uniform")
+    return phase + spread
+
+
 def _make_regressor(method: str, seed: int):
     if method == "gbr":
         from sklearn.ensemble import HistGradientBoostingRegressor
@@ -176,8 +198,9 @@ class FittedModel:
     ranges : dict
         ``{target: (min, max)}`` over the library; intervals are clipped to them.
     calibration : dict
-        ``{"q": {target: float}, "sigma_floor": {target: float}, "distance_q99": float}``: the
-        conformal quantiles, the normaliser floors and the 99th percentile of the library's
+        ``{"q": {target: float}, "q_group": {target: {group: float}}, "sigma_floor": {target: float},
+        "distance_q99": float}``: the conformal quantiles (overall and per :func:`interval_groups`
+        group), the normaliser floors and the 99th percentile of the library's
         leave-one-out nearest-neighbour distance (JSON-serialisable; stored in model cards).
     feature_ranges : dict
         ``{feature: (min, max)}`` over the library.
@@ -264,10 +287,15 @@ class FittedModel:
         pts = self.predict_points(rows)
         df = pd.DataFrame({"nn_distance": pts["nn_distance"], "p_solid": pts["p_solid"]})
         q = self.calibration.get("q", {})
+        q_group = self.calibration.get("q_group", {})
         floor = self.calibration.get("sigma_floor", {})
+        groups = interval_groups(pts["p_solid"], pts.get("sigma_area")) if q_group else None
         for t in self.targets:
             lo_r, hi_r = self.ranges[t]
-            half = q.get(t, 1.645) * (pts[f"{t}_sigma"] + floor.get(t, 0.0))
+            qt = q.get(t, 1.645)
+            if groups is not None and q_group.get(t):
+                qt = np.array([q_group[t].get(g, qt) for g in groups], dtype=float)
+            half = qt * (pts[f"{t}_sigma"] + floor.get(t, 0.0))
             df[t] = np.clip(pts[t], lo_r, hi_r)
             df[f"{t}_low"] = np.clip(pts[t] - half, lo_r, hi_r)
             df[f"{t}_high"] = np.clip(pts[t] + half, lo_r, hi_r)

@@ -15,7 +15,8 @@ import pandas as pd
 
 from cvtinfer.errors import LibraryError
 from cvtinfer.inference.features import Standardizer, select_features, table_matrix
-from cvtinfer.inference.model import COVERAGE, P_RIGIDITY, TARGETS, fit_model, neighbours, solid_labels
+from cvtinfer.inference.model import (COVERAGE, MIN_GROUP, P_RIGIDITY, TARGETS, fit_model, interval_groups,
+                                      neighbours, solid_labels)
 
 __all__ = ["cross_validate", "calibrate_intervals", "summarize_errors", "fold_groups"]
 
@@ -106,12 +107,17 @@ def calibrate_intervals(
     Returns
     -------
     dict
-        ``{"q": {t: ...}, "sigma_floor": {t: ...}, "distance_q99": ...}`` (JSON-serialisable).
+        ``{"q": {t: ...}, "q_group": {t: {group: ...}}, "sigma_floor": {t: ...}, "distance_q99": ...}``
+        (JSON-serialisable); ``q_group`` holds the quantile of each interval group
+        (:func:`~cvtinfer.inference.model.interval_groups`) with at least
+        :data:`~cvtinfer.inference.model.MIN_GROUP` rows, for targets where there are two or more.
     """
     targets = tuple(targets)
     oof = cross_validate(table, method=method, features=features, targets=targets, k=k,
                          condition_on_e=condition_on_e, seed=seed, phase_by=phase_by)
-    q, floor = {}, {}
+    q, q_group, floor = {}, {}, {}
+    groups = interval_groups(oof["p_solid"].to_numpy(float),
+                             oof["sigma_area_pred"].to_numpy(float) if "sigma_area" in targets else None)
     for t in targets:
         resid = np.abs(oof[t] - oof[f"{t}_pred"]).to_numpy()
         sigma = oof[f"{t}_sigma"].to_numpy()
@@ -123,8 +129,13 @@ def calibrate_intervals(
         n = int(np.isfinite(score).sum())
         if n == 0:  # pragma: no cover - a target with no measured value among the folds
             raise LibraryError(f"target {t} has no out-of-fold prediction to calibrate its intervals on")
-        level = min(1.0, math.ceil((n + 1) * COVERAGE) / n)
-        q[t] = float(np.quantile(score[np.isfinite(score)], level))
+        q[t] = _conformal_quantile(score)
+        # Mondrian conformal: one quantile per interval group with enough rows, so that the
+        # coverage holds in each group (solid/fluid x uniform/spread cells), not only on average
+        per = {g: _conformal_quantile(score[groups == g]) for g in np.unique(groups)
+               if np.isfinite(score[groups == g]).sum() >= MIN_GROUP}
+        if len(per) > 1:
+            q_group[t] = per
     # nearest-neighbour distances inside the library, leaving each tissue's own seed out
     if features is None:
         features = select_features(table.columns, table=table)
@@ -132,7 +143,14 @@ def calibrate_intervals(
     X = table_matrix(table.reset_index(drop=True), feats)
     Z = Standardizer.fit(X).transform(X)
     dist, _ = neighbours(Z, Z, 1, exclude_self=True)
-    return {"q": q, "sigma_floor": floor, "distance_q99": float(np.quantile(dist[:, 0], 0.99))}
+    return {"q": q, "q_group": q_group, "sigma_floor": floor, "distance_q99": float(np.quantile(dist[:, 0], 0.99))}
+
+
+def _conformal_quantile(score: np.ndarray) -> float:
+    """The split-conformal quantile of the finite scores at level :data:`COVERAGE`."""
+    s = score[np.isfinite(score)]
+    level = min(1.0, math.ceil((len(s) + 1) * COVERAGE) / len(s))
+    return float(np.quantile(s, level))
 
 
 def summarize_errors(pred: pd.DataFrame, *, truth: pd.DataFrame | None = None,
