@@ -421,5 +421,6 @@ def _isotropy_tests(lib) -> dict:
     out = {}
     for name, suffix, feats in (("plain", "", inf["features"]), ("e_known", "_e_known", [*inf["features"], "e_known"])):
         out[name] = calibrate_isotropy(lib.training_table, method=inf["method"], features=feats, k=int(inf["k"]),
-                                       calibration=inf["calibration" + suffix], condition_on_e=bool(suffix))
+                                       calibration=inf["calibration" + suffix], condition_on_e=bool(suffix),
+                                       phase_by=inf.get("phase_by", "p0_eff"))
     return out

@@ -172,7 +172,7 @@ def isotropy_statistic(points: Mapping[str, np.ndarray], calibration: Mapping[st
 
 
 def calibrate_isotropy(table, *, method: str, features: Sequence[str], k: int, calibration: Mapping[str, Any],
-                       condition_on_e: bool = False, coverage: float = 0.90) -> dict:
+                       condition_on_e: bool = False, coverage: float = 0.90, phase_by: str = "p0_eff") -> dict:
     """The threshold of the anisotropy test, from out-of-fold predictions of the library's isotropic tissues.
 
     Each row's ``z`` (:func:`isotropy_statistic`) is predicted by a model that never saw its
@@ -187,7 +187,7 @@ def calibrate_isotropy(table, *, method: str, features: Sequence[str], k: int, c
     ----------
     table : DataFrame
         The library's training rows (one input class).
-    method, features, k, calibration, condition_on_e
+    method, features, k, calibration, condition_on_e, phase_by
         The model's settings and interval calibration (the card's ``inference`` block).
     coverage : float, default 0.90
         Share of isotropic tissues the test must leave consistent with isotropy.
@@ -210,9 +210,11 @@ def calibrate_isotropy(table, *, method: str, features: Sequence[str], k: int, c
     table = table.reset_index(drop=True)
     if "e_aniso" not in table or "e_aniso" not in calibration.get("q", {}):
         raise LibraryError("the anisotropy test needs the target e_aniso and its interval calibration")
-    # e_aniso alone: its regressor and neighbour metric do not depend on the other targets
-    oof = cross_validate(table, method=method, features=features, targets=("e_aniso",), k=k,
-                         condition_on_e=condition_on_e, calibration=calibration)
+    # e_aniso alone (its regressor and neighbour metric do not depend on the other targets), with
+    # sigma_area where the intervals' groups are read from it (cvtinfer.inference.model.interval_groups)
+    targets = ("e_aniso", "sigma_area") if "sigma_area" in calibration.get("q", {}) else ("e_aniso",)
+    oof = cross_validate(table, method=method, features=features, targets=targets, k=k,
+                         condition_on_e=condition_on_e, calibration=calibration, phase_by=phase_by)
     z = isotropy_statistic({"e_aniso": oof["e_aniso_pred"], "e_aniso_sigma": oof["e_aniso_sigma"]}, calibration)
     y = table["e_aniso"].to_numpy(float)
     iso = y <= ISOTROPIC
