@@ -17,7 +17,10 @@ TRACKED = Path(__file__).resolve().parents[1] / "models" / "aniso_static.csv"
 def _source():
     """The shipped name where this checkout's models are the installed ones, else the tracked file
     (a development worktree whose editable install points at another checkout's models/)."""
-    return "aniso_static" if "aniso_static" in Library.available() else str(TRACKED)
+    from importlib.resources import files
+
+    mine = Path(str(files("cvtinfer.models"))).resolve() == TRACKED.parent.resolve()
+    return "aniso_static" if mine and "aniso_static" in Library.available() else str(TRACKED)
 
 
 def test_the_shipped_tensor_library_loads_with_a_consistent_card():
@@ -56,13 +59,13 @@ def turned_solid(tmp_path_factory):
     r = render_turned(net, 30.0, cell_diameter_px=26, snr=12, seed=5)
     path = tmp_path_factory.mktemp("aniso") / "turned.tif"
     tifffile.imwrite(path, r.image)
-    return path, r.image, r.scale
+    return path, r.image, r.scale, r.labels
 
 
 def test_analyze_reads_the_stretch_tensor_of_a_turned_solid(turned_solid):
     from cvtinfer.pipeline import analyze
 
-    _, image, scale = turned_solid
+    _, image, scale, _ = turned_solid
     src = _source()
     res = analyze(image, kind="raw", **({"scene": src} if src == "aniso_static" else {"library": src}))
     inf = res.inference
@@ -95,3 +98,23 @@ def test_the_cli_writes_the_tensor_into_the_json(turned_solid, tmp_path):
     assert r.exit_code == 0, r.output
     inf = json.loads((tmp_path / "turned.json").read_text())["inference"]
     assert {"e1", "e2", "theta_deg"} <= set(inf) and inf["library"] == "aniso_static"
+
+
+def test_a_label_image_is_answered_by_the_tensor_librarys_labels_model(turned_solid):
+    """The shipped tensor library has label-image rows: a label image gets the model fitted on them,
+    the θ and anisotropy calibrations of that model, and reads the same stretch."""
+    from cvtinfer.inference.tensor import tensor_block
+    from cvtinfer.pipeline import analyze
+
+    labels = turned_solid[3]
+    lib = Library.read(TRACKED)
+    assert lib.inputs == ("raw", "labels")
+    child = lib.for_input("labels")
+    assert tensor_block(child) is lib.card["tensor"]["by_input"]["labels"]
+    assert {"plain", "e_known"} <= set(tensor_block(child)["isotropy"])
+    src = _source()
+    inf = analyze(labels, kind="labels", **({"scene": src} if src == "aniso_static" else {"library": src})).inference
+    assert inf["model_input"] == "labels" and inf["confident"]
+    assert abs((inf["theta_deg"]["value"] - 30.0 + 90) % 180 - 90) < 10
+    assert abs(inf["e_aniso"]["value"] - 0.2) < 0.05 and inf["identifiable"]["anisotropic"] is True
+    assert inf["e_aniso"]["low"] > 0

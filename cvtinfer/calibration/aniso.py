@@ -15,10 +15,10 @@ Pieces, each used through the public calibration API:
   tissues exactly isotropic), the nuisance prior and one turn per view; ``e_aniso`` and the turns
   travel in the design points' nuisance values;
 * :func:`run_aniso_job` -- the job of one tissue (the scene at its ``e_aniso``, simulated, each
-  view turned, rendered, segmented and measured like a user's image), for
-  :func:`cvtinfer.calibration.build.calibrate`;
-* :func:`build_aniso_library` -- calibrate, then finalise the card with the tensor targets
-  (:mod:`cvtinfer.inference.tensor`).
+  view turned, rendered over its field of view, then segmented like a user's raw image and
+  measured again from its exact label image), for :func:`cvtinfer.calibration.build.calibrate`;
+* :func:`build_aniso_library` -- calibrate, then finalise the card with the tensor targets, one
+  model per input class (:func:`finalize_tensor_card`, :mod:`cvtinfer.inference.tensor`).
 """
 
 from __future__ import annotations
