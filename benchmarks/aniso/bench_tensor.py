@@ -273,6 +273,7 @@ def plot(df: pd.DataFrame, ans: pd.DataFrame, path: Path) -> None:
     ax[3].set_xlabel("true e_aniso")
     ax[3].set_ylabel("|θ error| (deg)")
     ax[3].set_yscale("symlog", linthresh=1)
+    ax[3].set_ylim(bottom=0)
     ax[3].legend(fontsize=7, frameon=False)
     fig.suptitle("stretch tensor, held-out rendered images turned at random (geometry only)", fontsize=9)
     fig.savefig(path, dpi=110)
