@@ -274,3 +274,27 @@ def test_a_tensor_job_measures_each_rendering_raw_and_as_labels():
     lab = rows[rows.input == "labels"]
     assert (np.abs(wrap_half_turn(lab["theta_deg"] - lab["elong_axis_deg"])) < 15).all()
     assert np.allclose(rows["theta_offset_deg"], wrap_half_turn(rows["theta_deg"] - rows["elong_axis_deg"]))
+
+
+def test_theta_intervals_take_one_quantile_for_sharp_and_one_for_diffuse_axes():
+    """Mondrian θ calibration: each axis group (neighbours' RMS offset below or above
+    SHARP_AXIS_DEG) covers 90 % of its own rows, and an answer's half width uses its group's q."""
+    from cvtinfer.inference.tensor import SHARP_AXIS_DEG, calibrate_theta, theta_spread
+
+    table = _synthetic(1200, 21)
+    big = Library(table, {"name": "synthetic_theta_groups", "tensor": {"axis": "elong_axis_deg"},
+                          "inference": {"extra_features": ["shape_log_ratio"]}})
+    big.finalize_card(method="knn", k=10, targets=("e", "p0", "p0_eff", "e_aniso", "e1", "e2"))
+    cal = calibrate_theta(big.training_table, big.model(), k=10)
+    assert set(cal["q_group"]) == {"sharp", "diffuse"} and cal["q_group"]["sharp"] != cal["q_group"]["diffuse"]
+    off = wrap_half_turn(big.training_table["theta_offset_deg"].to_numpy(float))
+    seeds = big.training_table["seed"].to_numpy()
+    sigma = theta_spread(big.model(), big.training_table, off, 10, groups=seeds, row_groups=seeds)
+    for name, m in (("sharp", sigma < SHARP_AXIS_DEG), ("diffuse", sigma >= SHARP_AXIS_DEG)):
+        half = np.minimum(cal["q_group"][name] * (sigma[m] + cal["floor"]), HALF_TURN)
+        assert 0.89 <= np.mean(np.abs(off[m]) <= half + 1e-9) <= 0.93
+    big.card["tensor"] = cal
+    row = _synthetic(40, 22).query("e_aniso > 0.2").iloc[0].to_dict()
+    s = float(theta_spread(big.model(), row, off, 10)[0])
+    assert s < SHARP_AXIS_DEG
+    assert predict_theta(big, row)[1] == pytest.approx(min(cal["q_group"]["sharp"] * (s + cal["floor"]), HALF_TURN))

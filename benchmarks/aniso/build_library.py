@@ -119,7 +119,8 @@ def write_markdown(card: dict, path: Path) -> None:
              f"Method `{inf['method']}` (k = {inf['k']}), targets {', '.join(inf['targets'])}; "
              f"{len(inf['features'])} rotation-invariant features, among them {', '.join(inf.get('extra_features', []))}. "
              f"theta: the measured `{ten['axis']}`, interval from the k = {ten['k']} nearest tissues' axis errors "
-             f"(q = {ten['q']:.2f}).", "",
+             f"(q = {ten['q']:.2f}" + ("; " + ", ".join(f"{g} axes {v:.2f}" for g, v in ten["q_group"].items())
+                                        if ten.get("q_group") else "") + ").", "",
              "## Cross-validated accuracy (grouped by tissue, image views)", "",
              "| input, part | n | " + " | ".join(f"MAE {t}" for t in inf["targets"]) + " | " +
              " | ".join(f"cover {t}" for t in inf["targets"]) + " |",

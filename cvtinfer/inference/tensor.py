@@ -11,7 +11,8 @@ the generic model (:mod:`cvtinfer.inference.model`), the scalar targets ``e1``, 
   symmetric); its 90 % half width is ``q (σ(x) + floor)``, ``σ(x)`` the root-mean-square offset
   between true and measured axis over the ``k`` library tissues nearest in the metric of
   ``e_aniso``, ``q`` and the floor calibrated on held-out library tissues (each tissue's own views
-  left out) exactly as the scalar intervals are. Where the neighbours' offsets are spread over
+  left out) exactly as the scalar intervals are, with one ``q`` for sharp axes
+  (``σ < SHARP_AXIS_DEG``) and one for diffuse ones (Mondrian: each group covers 90 %). Where the neighbours' offsets are spread over
   all angles (an isotropic tissue, a fluid that forgot its stretch) the interval is the whole
   half turn and θ is reported as not identified.
 * ``e1 >= e2`` is kept: should the point estimates cross (near isotropy, where the two are one
@@ -64,6 +65,11 @@ THETA_IDENTIFIED = 30.0
 ISOTROPIC = 1e-9
 #: Fewest isotropic rows of one predicted phase for a threshold of its own (else the common one).
 MIN_PHASE_ISOTROPIC = 20
+#: RMS axis offset of the neighbours (degrees) below which an axis is "sharp": the θ intervals
+#: take one conformal quantile for sharp and one for diffuse axes.
+SHARP_AXIS_DEG = 10.0
+#: Fewest rows of a θ group for a quantile of its own (else one quantile for all).
+MIN_THETA_GROUP = 200
 
 
 def is_tensor_library(lib) -> bool:
@@ -128,9 +134,11 @@ def calibrate_theta(table, model, *, k: int = 10, coverage: float = 0.90) -> dic
     Returns
     -------
     dict
-        ``{"axis", "k", "q", "floor", "cv": {...}}`` for the card's ``tensor`` block; ``cv`` holds
-        the out-of-fold MAE of θ and the coverage of its intervals, overall and on solid tissues
-        with ``e_aniso >= 0.1``.
+        ``{"axis", "k", "q", "q_group", "sharp_deg", "floor", "cv": {...}}`` for the card's
+        ``tensor`` block: ``q`` for all rows, ``q_group`` per axis group (``"sharp"``,
+        ``"diffuse"``; empty when a group has fewer than :data:`MIN_THETA_GROUP` rows); ``cv``
+        holds the out-of-fold MAE of θ and the coverage of its intervals, overall and on solid
+        tissues with ``e_aniso >= 0.1``.
     """
     if "theta_offset_deg" not in table:
         raise LibraryError("a tensor library needs the column theta_offset_deg (true minus measured axis)")
@@ -140,10 +148,16 @@ def calibrate_theta(table, model, *, k: int = 10, coverage: float = 0.90) -> dic
     sigma = theta_spread(model, table, off, k, groups=groups, row_groups=groups)
     floor = max(0.1 * float(np.median(sigma)), 0.5)
     score = np.abs(off) / (sigma + floor)
-    n = len(score)
-    level = min(1.0, math.ceil((n + 1) * coverage) / n)
-    q = float(np.quantile(score, level))
-    half = np.minimum(q * (sigma + floor), HALF_TURN)
+    q = _conformal_quantile(score, coverage)
+    # Mondrian by the neighbours' own spread: where it is small (an axis the shapes keep) the
+    # scores are smaller than where it is large, and one quantile would over-cover the first
+    group = _theta_group(sigma)
+    q_group = {g: _conformal_quantile(score[group == g], coverage) for g in ("sharp", "diffuse")
+               if (group == g).sum() >= MIN_THETA_GROUP}
+    if len(q_group) < 2:
+        q_group = {}
+    qrow = np.array([q_group.get(g, q) for g in group], dtype=np.float64)
+    half = np.minimum(qrow * (sigma + floor), HALF_TURN)
     cover = np.abs(off) <= half + 1e-9
     solid = (table["p0_eff"].to_numpy(float) < 3.81) & (table["e_aniso"].to_numpy(float) >= 0.1)
     cv = {"mae_theta_deg": float(np.mean(np.abs(off))), "cover_theta": float(cover.mean()),
@@ -151,7 +165,12 @@ def calibrate_theta(table, model, *, k: int = 10, coverage: float = 0.90) -> dic
           "mae_theta_deg_solid_aniso": float(np.mean(np.abs(off[solid]))) if solid.any() else None,
           "cover_theta_solid_aniso": float(cover[solid].mean()) if solid.any() else None,
           "n_solid_aniso": int(solid.sum())}
-    return {"axis": THETA_AXIS, "k": int(k), "q": q, "floor": floor, "cv": cv}
+    return {"axis": THETA_AXIS, "k": int(k), "q": q, "q_group": q_group, "sharp_deg": SHARP_AXIS_DEG,
+            "floor": floor, "cv": cv}
+
+
+def _theta_group(sigma) -> np.ndarray:
+    return np.where(np.asarray(sigma, dtype=np.float64) < SHARP_AXIS_DEG, "sharp", "diffuse")
 
 
 def isotropy_statistic(points: Mapping[str, np.ndarray], calibration: Mapping[str, Any]) -> np.ndarray:
@@ -263,7 +282,8 @@ def predict_theta(lib, observables: Mapping[str, Any]) -> tuple[float, float]:
     table = lib.training_table
     off = _wrap(table["theta_offset_deg"].to_numpy(float))
     sigma = float(theta_spread(model, dict(observables), off, int(cal.get("k", 10)))[0])
-    half = min(float(cal["q"]) * (sigma + float(cal["floor"])), HALF_TURN)
+    q = (cal.get("q_group") or {}).get(str(_theta_group(sigma)), cal["q"])
+    half = min(float(q) * (sigma + float(cal["floor"])), HALF_TURN)
     return axis % 180.0, half
 
 
