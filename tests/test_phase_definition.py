@@ -98,3 +98,13 @@ def test_a_library_without_G_keeps_the_p0_eff_phase_and_its_tree_fingerprint(tmp
     assert "phase_by" not in lib._fit_settings(False)  # so stored tree files of such libraries stay valid
     ans = lib.infer({"mean_p": 3.7, "var_p": 0.012, "n_cells": 200})
     assert ans["phase_definition"] == "p0_eff < 3.81"
+
+
+def test_a_shear_modulus_interval_never_reaches_below_zero():
+    t = _table(n=300, seed=4)
+    t.loc[t["shear_modulus"] < 1e-4, "shear_modulus"] = -1.5e-6  # a fluid's measured numerical zero
+    m = fit_model(t, method="knn", features=["mean_p", "eq", "var_p"], targets=("e", "p0", "p0_eff", "shear_modulus"))
+    assert m.ranges["shear_modulus"][0] == 0.0 and m.ranges["p0_eff"][0] == pytest.approx(t["p0_eff"].min())
+    pred = m.predict(t.head(50)).dropna(subset=["shear_modulus_low"])  # NaN: no neighbour measured G
+    assert len(pred) >= 45
+    assert (pred["shear_modulus_low"] >= 0).all() and (pred["shear_modulus"] >= 0).all()

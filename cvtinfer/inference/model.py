@@ -59,6 +59,8 @@ MIN_GROUP = 200
 TARGETS = ("e", "p0", "p0_eff")
 #: Quantities a library adds when it varies or measured them (:func:`~cvtinfer.inference.finalize.default_targets`).
 OPTIONAL_TARGETS = ("sigma_area", "sigma_p0", "shear_modulus")
+#: Targets that are non-negative by definition: their intervals never reach below 0.
+NONNEGATIVE_TARGETS = ("sigma_area", "sigma_p0", "shear_modulus")
 #: Regression methods :func:`fit_model` offers.
 METHODS = ("knn", "gbr", "trees")
 #: Nominal coverage of the intervals.
@@ -435,11 +437,20 @@ def fit_model(
         calibration = UNCALIBRATED
     return FittedModel(
         features=features, targets=targets, method=method, k=int(k), standardizer=std, Z=Z, Y=Y,
-        solid=solid, ranges={t: (float(np.nanmin(Y[t])), float(np.nanmax(Y[t]))) for t in targets},
+        solid=solid, ranges={t: _target_range(t, Y[t]) for t in targets},
         calibration=dict(calibration),
         feature_ranges={f: (float(np.nanmin(X[:, j])), float(np.nanmax(X[:, j]))) for j, f in enumerate(features)},
         weights=weights, regressors=regressors, classifier=classifier, phase_by=phase_by,
     )
+
+
+def _target_range(target: str, y: np.ndarray) -> tuple[float, float]:
+    """The library's range of a target; a quantity that cannot be negative (a spread, a modulus)
+    starts at 0 even where measured values of fluids are numerical zeros like -1e-6."""
+    lo, hi = float(np.nanmin(y)), float(np.nanmax(y))
+    if target in NONNEGATIVE_TARGETS:
+        lo = max(lo, 0.0)
+    return lo, max(hi, lo)
 
 
 def _fit_trees(Z: np.ndarray, Y: Mapping[str, np.ndarray], solid: np.ndarray, *, method: str, seed: int):
