@@ -197,6 +197,37 @@ def test_fill_junctions_keeps_far_background():
     assert src is not None and src.shape == (40, 40, 2)
 
 
+def test_wide_gaps_inside_the_tissue_are_junctions_not_background(tissue):
+    """Thick junctions meet in gaps wider than the junction radius (and cells of a few pixels
+    vanish): such islands enclosed by cells are filled, only real background makes border cells."""
+    _, labels, _ = tissue
+    gap = labels.copy()
+    b = np.zeros(labels.shape, bool)
+    b[:, 1:] |= labels[:, 1:] != labels[:, :-1]
+    b[1:, :] |= labels[1:, :] != labels[:-1, :]
+    gap[b] = 0  # 1-px junctions: the median gap distance gives a junction radius of 2 px
+    ref = network_from_labels(gap)
+    # where three cells meet, widen the gap to a 5 x 5 island (up to 3.5 px from any cell)
+    rows, cols = np.nonzero(b[2:-2, 2:-2])
+    rng = np.random.default_rng(0)
+    islands = np.zeros_like(b)
+    for i in rng.choice(rows.size, 40, replace=False):
+        r, c = rows[i] + 2, cols[i] + 2
+        if len(np.unique(labels[r - 2:r + 3, c - 2:c + 3])) >= 3:
+            islands[r - 2:r + 3, c - 2:c + 3] = True
+    assert islands.any()
+    holes = gap.copy()
+    holes[islands] = 0
+    net = network_from_labels(holes)
+    assert net.border.sum() <= ref.border.sum() + 2
+    # a hole the size of a few cells is background: its neighbours are border cells
+    big = holes.copy()
+    yy, xx = np.mgrid[0:big.shape[0], 0:big.shape[1]]
+    cy, cx = big.shape[0] // 2, big.shape[1] // 2
+    big[(yy - cy) ** 2 + (xx - cx) ** 2 < 20 ** 2] = 0
+    assert network_from_labels(big).border.sum() > net.border.sum() + 3
+
+
 def test_short_edges_are_collapsed_and_counted():
     # four cells meeting at a slightly off 4-fold point: two 3-fold vertices 1 px apart
     lab = np.zeros((60, 60), dtype=int)

@@ -43,6 +43,8 @@ Examples
 
 from __future__ import annotations
 
+import math
+
 import os
 from typing import Any, NamedTuple
 
@@ -224,10 +226,38 @@ def fill_junctions(labels: np.ndarray, *, junction_radius: float | None = None
         radius = float(junction_radius)
     far = zero & ((d2 < 0) | (d2 > radius * radius))
     if far.any():
+        far = _background(far, d2 < 0, radius)
+    if far.any():
         filled[far] = 0
         src[far, 0] = np.nonzero(far)[0]
         src[far, 1] = np.nonzero(far)[1]
     return filled, src, radius
+
+
+def _background(far: np.ndarray, beyond_reach: np.ndarray, radius: float) -> np.ndarray:
+    """The 0 pixels beyond the junction radius that are background, not a wide junction gap.
+
+    A gap wider than the radius inside the tissue (where three thick junctions meet, or where a
+    cell of a few pixels vanished in the rasterisation) is a small island enclosed by cells;
+    background touches the image edge, reaches beyond the gap filler's range, or is larger
+    than a disc of twice the junction radius. Calling an island background would make every
+    cell around it a border cell (on polydisperse label images, most cells).
+    """
+    from scipy import ndimage as ndi
+
+    comp, n = ndi.label(far, structure=np.ones((3, 3), bool))
+    if n == 0:
+        return far
+    size = np.bincount(comp.ravel(), minlength=n + 1)
+    big = size > math.pi * (2.0 * radius) ** 2
+    edge = np.zeros(n + 1, bool)
+    for side in (comp[0], comp[-1], comp[:, 0], comp[:, -1]):
+        edge[side] = True
+    out_of_reach = np.zeros(n + 1, bool)
+    out_of_reach[comp[beyond_reach & far]] = True
+    keep = big | edge | out_of_reach
+    keep[0] = False
+    return keep[comp]
 
 
 def label_vertices(filled: np.ndarray, *, merge: bool = True) -> tuple[np.ndarray, np.ndarray, int]:
