@@ -66,7 +66,10 @@ def main(argv=None):
              f"`python benchmarks/cyclic_library_compare.py {' '.join(repr(x) if ' ' in x else x for x in a.libraries)}`: "
              f"{len(hold)} held-out raw images of real cyclic-scene tissues ({len(sets[0])} of the shipped card's "
              f"evaluation, {len(hold) - len(sets[0])} more at p0 3.7-4.3). Targets (issue 12): solid MAE(e) <= 0.05, "
-             "fluid MAE(p0_eff) <= 0.02, phase >= 98 %, 90 % intervals covering 85-95 %.", "",
+             "fluid MAE(p0_eff) <= 0.02, phase >= 98 %, 90 % intervals covering 85-95 %. *phase* is scored "
+             "against the label p0_eff < 3.81 (these tissues' shear modulus is not measured); a library that "
+             "defines its phase by rigidity (the shipped ones) calls tissues solid that are rigid just above "
+             "3.81, where homogeneous tissues still are (docs/rigidity.md).", "",
              "| library | part | n | MAE e | bias e | MAE p0_eff | bias p0_eff | phase | cover e | cover p0_eff | "
              "tissues | CPU-min | wall s |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
