@@ -240,6 +240,7 @@ def test_label_rows_get_their_own_model_and_calibrations():
     assert {"axis", "q", "floor", "isotropy"} <= set(ten["by_input"]["labels"])
     assert "labels" in lib.card["inference_by_input"]
     child = lib.for_input("labels")
+    assert "shape_log_ratio" in child.card["inference"]["features"]  # the labels model reads the invariants too
     assert tensor_block(child) is ten["by_input"]["labels"] and tensor_block(lib) is ten
     obs = lab.iloc[5].to_dict()
     res = lib.infer(obs, input_kind="labels")

@@ -394,6 +394,14 @@ def finalize_tensor_card(lib, *, method: str = "gbr", k: int = 10, targets: Sequ
     inf = dict(lib.card.get("inference", {}))
     inf["extra_features"] = [f for f in TENSOR_FEATURES if f in table]
     lib.card["inference"] = inf
+    # the model of every other input class (label images) gets the same anisotropy invariants:
+    # Library.for_input starts a class's settings from its inference_by_input block
+    by_input_inf = dict(lib.card.get("inference_by_input") or {})
+    for kind in lib.inputs:
+        if kind != lib.input_kind:
+            by_input_inf[kind] = {**by_input_inf.get(kind, {}), "extra_features": list(inf["extra_features"])}
+    if by_input_inf:
+        lib.card["inference_by_input"] = by_input_inf
     lib.card["tensor"] = {"axis": THETA_AXIS}  # marks the library; calibrated by finalize
     if targets is None:
         targets = (*default_targets(table), *TENSOR_TARGETS)
