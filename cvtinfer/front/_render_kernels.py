@@ -130,7 +130,57 @@ def fill_polygons(labels, xy, offsets, values):  # pragma: no cover - numba
     Even-odd (crossing number) rule on pixel centres; polygons are assumed not to overlap,
     so a pixel centre exactly on a shared edge goes to one of the two (it is a junction
     pixel anyway once junctions at least 1 px wide are drawn).
+
+    Scanline form of the rule: on every row the crossings ``xc`` of the polygon's edges are
+    computed once (the same expression as a per-pixel test) and sorted; a pixel centre ``x``
+    is inside when an odd number of them satisfy ``x < xc``. The pixels filled are exactly
+    those of the per-pixel test (:func:`fill_polygons_reference`), in O(edges + pixels) per
+    row instead of O(edges x pixels).
     """
+    h, w = labels.shape
+    cross = np.empty(max(xy.shape[0], 1))
+    for k in range(offsets.size - 1):
+        s, t = offsets[k], offsets[k + 1]
+        xmin, xmax = xy[s, 0], xy[s, 0]
+        ymin, ymax = xy[s, 1], xy[s, 1]
+        for i in range(s, t):
+            xmin = min(xmin, xy[i, 0])
+            xmax = max(xmax, xy[i, 0])
+            ymin = min(ymin, xy[i, 1])
+            ymax = max(ymax, xy[i, 1])
+        c0 = max(0, int(math.ceil(xmin)))
+        c1 = min(w - 1, int(math.floor(xmax)))
+        r0 = max(0, int(math.ceil(ymin)))
+        r1 = min(h - 1, int(math.floor(ymax)))
+        if c1 < c0:
+            continue
+        for r in range(r0, r1 + 1):
+            y = float(r)
+            n = 0
+            j = t - 1
+            for i in range(s, t):
+                yi, yj = xy[i, 1], xy[j, 1]
+                if (yi > y) != (yj > y):
+                    cross[n] = xy[i, 0] + (y - yi) * (xy[j, 0] - xy[i, 0]) / (yj - yi)
+                    n += 1
+                j = i
+            if n == 0:
+                continue
+            xs = np.sort(cross[:n])
+            # above: crossings with x < xc, i.e. those not <= x; walk the columns left to right
+            p = 0
+            for c in range(c0, c1 + 1):
+                x = float(c)
+                while p < n and xs[p] <= x:
+                    p += 1
+                if (n - p) % 2 == 1:
+                    labels[r, c] = values[k]
+    return labels
+
+
+@njit(cache=True)
+def fill_polygons_reference(labels, xy, offsets, values):  # pragma: no cover - numba
+    """:func:`fill_polygons` by the per-pixel crossing test (the definition; for tests)."""
     h, w = labels.shape
     for k in range(offsets.size - 1):
         s, t = offsets[k], offsets[k + 1]

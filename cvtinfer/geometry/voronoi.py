@@ -391,23 +391,34 @@ def perturbed_polar(vor: CentroidVoronoi, delta: np.ndarray) -> np.ndarray:
     """Polar moments of the Voronoi regions of ``vor.points + delta`` (NaN where unbounded).
 
     Periodic: the same tiling is moved with its generators and re-certified, which saves
-    re-tiling; if the certificate fails the diagram is rebuilt from scratch.
+    re-tiling; if the certificate fails the diagram is rebuilt from scratch. The orientation,
+    circumcentres and moments run in compiled kernels (:mod:`cvtinfer.geometry._voronoi_kernels`)
+    that give bit for bit what :meth:`CentroidVoronoi.region_moments` gives.
     """
+    from cvtinfer.geometry import _voronoi_kernels as K
+
     n = vor.n_points
     if not vor.space.periodic:
-        return voronoi_of_centroids(vor.points + delta).region_moments()[2]
-    tiled = vor.tiled + delta[vor.tiled_id]
+        pts = np.ascontiguousarray(vor.points + delta, dtype=np.float64)
+        if not np.all(np.isfinite(pts)):
+            raise InputError("network: generators must be finite")
+        tri = triangulate(pts, "network")
+        simp, cc = K.ccw_circumcentres(pts, np.ascontiguousarray(tri.simplices, dtype=np.int64))
+        bad = np.ones(n, bool)
+        bad[simp.ravel()] = False
+        bad[tri.convex_hull.ravel()] = True
+        return K.region_polar(pts, simp, cc, n, bad)
+    tiled = np.ascontiguousarray(vor.tiled + delta[vor.tiled_id])
     tri = triangulate(tiled, "eq_steepness")
     simp = np.ascontiguousarray(tri.simplices, dtype=np.int64)
-    simp = _ccw(tiled, simp[(simp < n).any(axis=1)])
-    cc = _circumcentres(tiled[simp])
+    simp, cc = K.ccw_circumcentres(tiled, np.ascontiguousarray(simp[(simp < n).any(axis=1)]))
     rad = np.hypot(*(cc - tiled[simp[:, 0]]).T)
     m = vor._margin - np.abs(delta).max()  # images of points moved by delta are all present within m
     if not (np.all(np.isfinite(cc)) and np.all(cc - rad[:, None] >= -m) and np.all(cc + rad[:, None] <= np.array([vor.space.lx, vor.space.ly]) + m)):
         return voronoi_of_centroids(vor.points + delta, box=vor.space).region_moments()[2]
     missing = np.ones(n, bool)
     missing[simp[simp < n]] = False
-    return region_moments(tiled, simp, cc, n, missing)[2]
+    return K.region_polar(tiled, simp, cc, n, missing)
 
 
 def voronoi_tessellation(points: Any, *, box: Any = None) -> Any:
