@@ -39,12 +39,53 @@ def junction_field(shape_hw, segments, brightness, line_width, sigma, reach):  #
     signal : (H, W) float64
         ``max_e brightness_e * g_e(d_e) / g_e(0)`` where ``g_e`` is the box profile of width
         ``line_width`` blurred by a Gaussian of s.d. ``sigma_e``.
+
+    Notes
+    -----
+    The same values as :func:`junction_field_reference`, bit for bit, with fewer ``erf``
+    evaluations (a pixel is within reach of ~9 pieces of a curved junction, and only the
+    largest value counts): a first pass finds every pixel's nearest segment and starts the
+    maximum from its exact value; a second pass evaluates another segment at a pixel only when
+    a rigorous upper bound of its value (:func:`_value_bound`) exceeds the maximum so far.
+    Values skipped are at most the maximum, so the maximum is the same.
     """
     h, w = shape_hw[0], shape_hw[1]
     dist = np.full((h, w), np.inf)
     signal = np.zeros((h, w))
+    nearest = np.full((h, w), -1, np.int64)
     half = 0.5 * line_width
-    for e in range(segments.shape[0]):
+    n_seg = segments.shape[0]
+    for e in range(n_seg):  # pass 1: distances and the nearest segment
+        x0, y0, x1, y1 = segments[e, 0], segments[e, 1], segments[e, 2], segments[e, 3]
+        dx, dy = x1 - x0, y1 - y0
+        ll = dx * dx + dy * dy
+        c0 = max(0, int(math.floor(min(x0, x1) - reach)))
+        c1 = min(w - 1, int(math.ceil(max(x0, x1) + reach)))
+        r0 = max(0, int(math.floor(min(y0, y1) - reach)))
+        r1 = min(h - 1, int(math.ceil(max(y0, y1) + reach)))
+        for r in range(r0, r1 + 1):
+            ca, cb = _row_span(r, x0, y0, x1, y1, reach, c0, c1)
+            for c in range(ca, cb + 1):
+                d = _segment_distance(c - x0, r - y0, dx, dy, ll)
+                if d > reach:
+                    continue
+                if d < dist[r, c]:
+                    dist[r, c] = d
+                    nearest[r, c] = e
+    g0s = np.empty(n_seg)
+    for e in range(n_seg):
+        g0s[e] = math.erf(half / (math.sqrt(2.0) * sigma[e]))
+    for r in range(h):  # the nearest segment's value starts the maximum
+        for c in range(w):
+            e = nearest[r, c]
+            if e >= 0:
+                s2 = math.sqrt(2.0) * sigma[e]
+                d = dist[r, c]
+                v = brightness[e] * (0.5 * (math.erf((half - d) / s2) + math.erf((half + d) / s2)) / g0s[e])
+                if v > signal[r, c]:
+                    signal[r, c] = v
+    log_signal = np.log(signal)  # -inf where 0: nothing is skipped there
+    for e in range(n_seg):  # pass 2: every other segment whose bound exceeds the maximum so far
         x0, y0, x1, y1 = segments[e, 0], segments[e, 1], segments[e, 2], segments[e, 3]
         s2 = math.sqrt(2.0) * sigma[e]
         g0 = math.erf(half / s2)
@@ -55,24 +96,79 @@ def junction_field(shape_hw, segments, brightness, line_width, sigma, reach):  #
         r0 = max(0, int(math.floor(min(y0, y1) - reach)))
         r1 = min(h - 1, int(math.ceil(max(y0, y1) + reach)))
         b = brightness[e]
+        if not (b > 0.0 and g0 > 0.0):
+            log_peak = math.inf  # never skip
+        else:
+            log_peak = math.log(b) - math.log(g0)
+        log_tail = log_peak + math.log(2.0 * half / s2) - _LOG_SQRT_PI + _LOG_MARGIN
+        log_floor = log_peak + _LOG_ROUNDING_FLOOR
         for r in range(r0, r1 + 1):
-            for c in range(c0, c1 + 1):
-                px, py = c - x0, r - y0
-                t = 0.0
-                if ll > 0.0:
-                    t = (px * dx + py * dy) / ll
-                    t = min(1.0, max(0.0, t))
-                qx, qy = px - t * dx, py - t * dy
-                d = math.sqrt(qx * qx + qy * qy)
+            ca, cb = _row_span(r, x0, y0, x1, y1, reach, c0, c1)
+            for c in range(ca, cb + 1):
+                if nearest[r, c] == e:
+                    continue
+                d = _segment_distance(c - x0, r - y0, dx, dy, ll)
                 if d > reach:
                     continue
-                if d < dist[r, c]:
-                    dist[r, c] = d
+                a = (d - half) / s2
+                if a > 0.0 and log_tail - a * a <= log_signal[r, c] and log_floor <= log_signal[r, c]:
+                    continue  # this segment's value is at most the maximum so far (see _skip_rule)
                 g = 0.5 * (math.erf((half - d) / s2) + math.erf((half + d) / s2)) / g0
                 v = b * g
                 if v > signal[r, c]:
                     signal[r, c] = v
+                    log_signal[r, c] = math.log(v)
     return dist, signal
+
+
+@njit(cache=True, inline="always")
+def _segment_distance(px, py, dx, dy, ll):  # pragma: no cover - numba
+    """Distance from ``(px, py)`` (relative to the segment's start) to the segment ``(dx, dy)``, ``ll = |d|²``."""
+    t = 0.0
+    if ll > 0.0:
+        t = (px * dx + py * dy) / ll
+        t = min(1.0, max(0.0, t))
+    qx, qy = px - t * dx, py - t * dy
+    return math.sqrt(qx * qx + qy * qy)
+
+
+@njit(cache=True, inline="always")
+def _row_span(r, x0, y0, x1, y1, reach, c0, c1):  # pragma: no cover - numba
+    """Columns of row ``r`` (within ``c0..c1``) that may lie within ``reach`` of a segment.
+
+    A pixel within ``reach`` has a nearest point ``q`` on the segment with
+    ``|x - q_x| <= sqrt(reach² - g²)``, ``g`` the row's distance from the segment's y-range, and
+    ``q_x`` within the segment's x-range: a superset of the pixels in reach (widened by a pixel
+    against rounding), about a third fewer than the bounding box for short pieces.
+    """
+    g = max(0.0, min(y0, y1) - r, r - max(y0, y1))
+    half_width = math.sqrt(max(0.0, reach * reach - g * g))
+    ca = max(c0, int(math.floor(min(x0, x1) - half_width)) - 1)
+    cb = min(c1, int(math.ceil(max(x0, x1) + half_width)) + 1)
+    return ca, cb
+
+
+#: ln sqrt(pi)
+_LOG_SQRT_PI = 0.5723649429247001
+#: Added to the log of the tail bound: covers (1 + 1e-9) / (1 - 1e-6) and the rounding of the logs.
+_LOG_MARGIN = 1e-5
+#: ln 1e-8: where the maximum so far is below 1e-8 of a segment's peak, erf's absolute rounding
+#: (1e-14 allowed) could matter, and nothing is skipped.
+_LOG_ROUNDING_FLOOR = -18.420680743952367
+
+
+def _skip_rule():  # pragma: no cover - documentation only
+    """Why :func:`junction_field` may skip a (pixel, segment) pair: its value is at most the maximum.
+
+    The value is ``v = b g(d) / g(0)`` with ``g(d) = (erf((h - d)/s2) + erf((h + d)/s2)) / 2``.
+    Beyond the line, ``A = (d - h)/s2 > 0`` and ``g(d) = (1/sqrt(pi)) ∫_A^{A + W} exp(-x²) dx``
+    with ``W = 2h/s2``, at most ``W exp(-A²) / sqrt(pi)`` (the integrand decreases). The computed
+    ``g`` adds at most ~1e-15 absolute to the exact one (erf is accurate to an ulp). So with
+    ``S`` the maximum so far, ``v <= S`` is certain when both ``b W exp(-A²) / (sqrt(pi) g(0))
+    <= (1 - 1e-6) S`` (the tail, with room for rounding: ``_LOG_MARGIN`` in logs) and
+    ``b 1e-14 / g(0) <= 1e-6 S`` (the rounding: ``_LOG_ROUNDING_FLOOR``). In logs this is two
+    comparisons per pair and no transcendental function; ``ln S`` is kept per pixel.
+    """
 
 
 @njit(cache=True)
@@ -211,3 +307,41 @@ def fill_polygons_reference(labels, xy, offsets, values):  # pragma: no cover - 
                 if inside:
                     labels[r, c] = values[k]
     return labels
+
+
+@njit(cache=True)
+def junction_field_reference(shape_hw, segments, brightness, line_width, sigma, reach):  # pragma: no cover - numba
+    """:func:`junction_field` evaluating every (pixel, segment) pair in reach (the definition; for tests)."""
+    h, w = shape_hw[0], shape_hw[1]
+    dist = np.full((h, w), np.inf)
+    signal = np.zeros((h, w))
+    half = 0.5 * line_width
+    for e in range(segments.shape[0]):
+        x0, y0, x1, y1 = segments[e, 0], segments[e, 1], segments[e, 2], segments[e, 3]
+        s2 = math.sqrt(2.0) * sigma[e]
+        g0 = math.erf(half / s2)
+        dx, dy = x1 - x0, y1 - y0
+        ll = dx * dx + dy * dy
+        c0 = max(0, int(math.floor(min(x0, x1) - reach)))
+        c1 = min(w - 1, int(math.ceil(max(x0, x1) + reach)))
+        r0 = max(0, int(math.floor(min(y0, y1) - reach)))
+        r1 = min(h - 1, int(math.ceil(max(y0, y1) + reach)))
+        b = brightness[e]
+        for r in range(r0, r1 + 1):
+            for c in range(c0, c1 + 1):
+                px, py = c - x0, r - y0
+                t = 0.0
+                if ll > 0.0:
+                    t = (px * dx + py * dy) / ll
+                    t = min(1.0, max(0.0, t))
+                qx, qy = px - t * dx, py - t * dy
+                d = math.sqrt(qx * qx + qy * qy)
+                if d > reach:
+                    continue
+                if d < dist[r, c]:
+                    dist[r, c] = d
+                g = 0.5 * (math.erf((half - d) / s2) + math.erf((half + d) / s2)) / g0
+                v = b * g
+                if v > signal[r, c]:
+                    signal[r, c] = v
+    return dist, signal
