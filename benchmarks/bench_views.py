@@ -1,0 +1,339 @@
+"""Cost of measuring a library tissue's views, before and after, side by side, and whether the rows changed.
+
+A tissue of the shipped ``static`` library (``benchmarks/build_libraries.py``: a Sobol design
+over p0, e and the nuisance prior) is simulated, its shear modulus measured, then measured as
+the exact network and rendered twice with a random microscope, each render segmented as a raw
+image and measured from its exact labels (:func:`cvtinfer.calibration.views.measure_views`).
+This script takes ``--tissues`` tissues spread over that design and, in one run:
+
+* **views**: the CPU time of ``measure_views`` per tissue (the networks simulated once, here),
+  for the package at ``--baseline`` (a git commit, extracted with ``git archive``) and for the
+  working tree, in ``--rounds`` alternating rounds, each side in a fresh process (the first
+  tissue measured twice, numba's compilation and cache loading left out);
+* **job**: the CPU time of the whole library job (:func:`cvtinfer.calibration.jobs.run_job`:
+  simulation, rigidity, views) for both, the same way; ``sim`` is the working tree's for both,
+  so that the difference is the measurement's;
+* **rows**: every observable of every row of both, compared: the largest absolute difference
+  per observable, beside the spread between two render seeds of the same tissue (the same
+  microscope drawn, ``measure_seed`` + 1: the seed noise a change could hide in).
+
+``--regen`` instead regenerates cvtinfer 0.1's paper-world static library (its card:
+``cvtinfer calibrate --scene static --p0 3.7:5.8:0.1 --e 0:0.5:0.05 --seeds 2``; 484 tissues,
+no nuisance, the exact network and three fixed microscopes) with ``--workers`` processes and
+records the wall time, the CPU time its card adds up, and the load average; with
+``--baseline`` the baseline package regenerates it too, one after the other.
+
+Writes ``benchmarks/results/speed/views.json`` (or ``regen.json``) and ``views.md`` (both parts).
+
+Run::
+
+    python benchmarks/bench_views.py --baseline d2f6f58 --tissues 24 --rounds 2
+    python benchmarks/bench_views.py --regen --workers 2 [--baseline d2f6f58]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import pickle
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "benchmarks" / "results" / "speed"
+#: The grid of cvtinfer 0.1's shipped static library (its card's cli_equivalent).
+GRID_0_1 = ["--scene", "static", "--p0", "3.7:5.8:0.1", "--e", "0:0.5:0.05", "--seeds", "2"]
+#: Shift of measure_seed for the second render of a tissue (the seed-noise reference).
+OTHER_SEED = 1_000_003
+#: Columns of a row that are settings or bookkeeping, not observables.
+_NOT_OBSERVED = {"view", "input"}
+
+
+# ---------------------------------------------------------------------------- the tissues
+def library_jobs(n: int) -> list[dict]:
+    """``n`` jobs spread evenly over the shipped static library's design (rigidity on, as shipped)."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from build_libraries import SPECS
+
+    from cvtinfer.calibration.design import sobol_design
+    from cvtinfer.calibration.jobs import load_scene, make_jobs
+    from cvtinfer.calibration.nuisance import DEFAULT_PRIOR
+    from cvtinfer.calibration.views import View
+
+    spec = SPECS["static"]
+    pts = sobol_design(spec["n"], p0=spec["p0"], e=spec["e"], prior=DEFAULT_PRIOR, seed=spec["seed"])
+    pick = np.unique(np.linspace(0, len(pts) - 1, n).round().astype(int))
+    return make_jobs(load_scene(spec["scene"]), [pts[i] for i in pick], views=[View("exact")], rigidity=True)
+
+
+def simulate_networks(jobs: list[dict]) -> list[dict]:
+    """The simulated network of every job, as plain arrays (any cvtinfer version rebuilds it)."""
+    import sim
+
+    out = []
+    for j in jobs:
+        t = sim.simulate(sim.Scene.from_dict(j["scene"]))
+        out.append({"vertices": np.asarray(t.vertices), "cell_vertices": np.asarray(t.cell_vertices),
+                    "cell_offsets": np.asarray(t.cell_offsets), "box": np.asarray(t.box)})
+    return out
+
+
+# ---------------------------------------------------------------------------- one side, in a child
+def child(what: str, data_path: str, out_path: str) -> None:
+    """Time ``what`` ("views" or "job") on every tissue of ``data_path`` with the cvtinfer on sys.path."""
+    try:
+        from cvtinfer.calibration.executors import limit_threads
+
+        limit_threads()
+    except ImportError:  # pragma: no cover - an old baseline
+        pass
+    from cvtinfer.calibration.jobs import run_job
+    from cvtinfer.calibration.views import View, measure_views
+    from cvtinfer.geometry.network import Network
+
+    data = pickle.loads(Path(data_path).read_bytes())
+    jobs, nets = data["jobs"], data["nets"]
+
+    def views_of(j):
+        return [View(**{**v, "extra": tuple(map(tuple, v.get("extra", ())))}) for v in j["views"]]
+
+    res = {"cpu_s": [], "rows": [], "rows_other_seed": []}
+    if what == "views":
+        def one(k, seed_shift=0):
+            net = Network(nets[k]["vertices"], nets[k]["cell_vertices"], nets[k]["cell_offsets"], box=nets[k]["box"])
+            t0 = time.process_time()
+            rows = measure_views(net, views_of(jobs[k]), jobs[k]["measure_seed"] + seed_shift)
+            return time.process_time() - t0, rows
+
+        one(0)  # compile / load numba's cache
+        for k in range(len(jobs)):
+            dt, rows = one(k)
+            res["cpu_s"].append(dt)
+            res["rows"].append(rows)
+        if data.get("other_seed"):
+            res["rows_other_seed"] = [one(k, OTHER_SEED)[1] for k in range(len(jobs))]
+    else:
+        run_job(jobs[0])
+        for j in jobs:
+            r = run_job(j)
+            res["cpu_s"].append(r["cpu_s"])
+    Path(out_path).write_bytes(pickle.dumps(res))
+
+
+def baseline_tree(ref: str) -> tuple[Path, str]:
+    """``cvtinfer`` at git commit ``ref``, extracted once into a folder kept between runs
+    (so that numba's cache of the copy is reused); ``sim`` stays the working tree's."""
+    sha = subprocess.run(["git", "rev-parse", "--short", ref], cwd=ROOT, capture_output=True, text=True,
+                         check=True).stdout.strip()
+    dest = Path(tempfile.gettempdir()) / f"cvtinfer_bench_views_{sha}"
+    if not (dest / "cvtinfer").is_dir():
+        dest.mkdir(parents=True, exist_ok=True)
+        archive = subprocess.run(["git", "archive", sha, "cvtinfer"], cwd=ROOT, capture_output=True,
+                                 check=True)
+        subprocess.run(["tar", "-x", "-C", str(dest)], input=archive.stdout, check=True)
+    return dest, sha
+
+
+def run_side(package: Path, what: str, data_path: Path, other_seed: bool = False) -> dict:
+    """One side in a fresh process, its package first on the path (the working tree's sim after it)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "out.pkl"
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(package), str(ROOT)]))
+        code = ("import sys; sys.path.insert(0, sys.argv[1]); sys.path.insert(1, sys.argv[2]); "
+                "import bench_views as b; b.child(sys.argv[3], sys.argv[4], sys.argv[5])")
+        subprocess.run([sys.executable, "-c", code, str(package), str(ROOT / "benchmarks"), what, str(data_path),
+                        str(out)], env=env, check=True)
+        return pickle.loads(out.read_bytes())
+
+
+# ---------------------------------------------------------------------------- comparing rows
+def compare_rows(ours: list[list[dict]], base: list[list[dict]], other: list[list[dict]]) -> dict:
+    """Per observable: largest |ours - baseline| over all rows, and the median |seed - seed+1| spread."""
+    def keyed(rows_per_tissue):
+        out = {}
+        for t, rows in enumerate(rows_per_tissue):
+            for r in rows:
+                out[(t, r["view"], r["input"])] = r
+        return out
+
+    a, b, c = keyed(ours), keyed(base), keyed(other)
+    common = sorted(set(a) & set(b))
+    keys = [k for k in a[common[0]] if k not in _NOT_OBSERVED and isinstance(a[common[0]][k], (int, float))
+            and not isinstance(a[common[0]][k], bool)]
+    table = {}
+    for k in keys:
+        diff = [abs(a[r][k] - b[r][k]) for r in common if k in b[r]]
+        spread = [abs(a[r][k] - c[r][k]) for r in sorted(set(a) & set(c)) if k in c[r]]
+        table[k] = {"max_abs_diff": float(max(diff)) if diff else math.nan,
+                    "seed_spread_median": float(np.median(spread)) if spread else math.nan}
+    return {"n_rows_ours": len(a), "n_rows_baseline": len(b), "n_rows_common": len(common),
+            "rows_only_in_one": sorted(map(list, set(a) ^ set(b))), "observables": table,
+            "n_identical": sum(v["max_abs_diff"] == 0 for v in table.values()), "n_observables": len(table)}
+
+
+def load_average() -> float:
+    try:
+        return float(os.getloadavg()[0])
+    except OSError:  # pragma: no cover
+        return math.nan
+
+
+# ---------------------------------------------------------------------------- the two parts
+def bench(ref: str, n_tissues: int, rounds: int) -> dict:
+    base_pkg, sha = baseline_tree(ref)
+    jobs = library_jobs(n_tissues)
+    print(f"{len(jobs)} tissues of the static library's design; simulating them once", flush=True)
+    nets = simulate_networks(jobs)
+    loads = [load_average()]
+    with tempfile.TemporaryDirectory() as tmp:
+        data = Path(tmp) / "data.pkl"
+        data.write_bytes(pickle.dumps({"jobs": jobs, "nets": nets, "other_seed": False}))
+        seeded = Path(tmp) / "seeded.pkl"
+        seeded.write_bytes(pickle.dumps({"jobs": jobs, "nets": nets, "other_seed": True}))
+        times = {("views", "ours"): [], ("views", "baseline"): [], ("job", "ours"): [], ("job", "baseline"): []}
+        rows = {}
+        for rnd in range(rounds):
+            order = (("baseline", base_pkg), ("ours", ROOT)) if rnd % 2 == 0 else (("ours", ROOT), ("baseline", base_pkg))
+            for what in ("views", "job"):
+                for side, pkg in order:
+                    t0 = time.perf_counter()
+                    res = run_side(pkg, what, seeded if (what == "views" and side == "ours" and rnd == 0) else data)
+                    times[(what, side)].append(res["cpu_s"])
+                    if what == "views" and rnd == 0:
+                        rows[side] = res["rows"]
+                        if side == "ours":
+                            rows["other"] = res["rows_other_seed"]
+                    loads.append(load_average())
+                    print(f"round {rnd + 1} {what:5s} {side:8s}: {np.median(res['cpu_s']):.3f} s CPU per tissue "
+                          f"(median; {time.perf_counter() - t0:.0f} s wall, load {loads[-1]:.1f})", flush=True)
+    summary = {}
+    for what in ("views", "job"):
+        o = np.asarray(times[(what, "ours")])  # (rounds, tissues)
+        b = np.asarray(times[(what, "baseline")])
+        summary[what] = {"ours_mean_s": float(o.mean()), "baseline_mean_s": float(b.mean()),
+                         "ratio_of_means": float(o.mean() / b.mean()),
+                         "ratio_median_per_tissue": float(np.median(o.mean(0) / b.mean(0))),
+                         "ratio_per_round": [float(x) for x in o.mean(1) / b.mean(1)]}
+    return {"baseline": sha, "baseline_ref": ref, "n_tissues": len(jobs), "rounds": rounds,
+            "load_average": {"min": min(loads), "max": max(loads), "samples": loads},
+            "cpu_s": summary, "rows": compare_rows(rows["ours"], rows["baseline"], rows["other"]),
+            "timing": "CPU (process_time) per tissue; the baseline's cvtinfer from git archive, sim from the working tree"}
+
+
+def regen(workers: int, ref: str | None) -> dict:
+    """Regenerate cvtinfer 0.1's static grid library with each package; wall time, CPU time, load."""
+    sides = [("ours", ROOT)]
+    sha = None
+    if ref:
+        pkg, sha = baseline_tree(ref)
+        sides.append(("baseline", pkg))
+    out = {"grid": " ".join(GRID_0_1), "workers": workers, "baseline": sha}
+    for side, pkg in sides:
+        with tempfile.TemporaryDirectory() as tmp:
+            lib = Path(tmp) / "static_grid.csv"
+            env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(pkg), str(ROOT)]))
+            # compile / load numba's cache first, as a build that follows another would find it
+            subprocess.run([sys.executable, "-m", "cvtinfer", "calibrate", *GRID_0_1[:2], "--p0", "4.0", "--e", "0.1",
+                            "--seeds", "1", "--workers", "1", "--no-fit", "--no-progress", "--out", str(Path(tmp) / "warm.csv")],
+                           env=env, check=True, cwd=tmp)
+            l0 = load_average()
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "cvtinfer", "calibrate", *GRID_0_1, "--workers", str(workers),
+                            "--no-fit", "--no-progress", "--out", str(lib)], env=env, check=True, cwd=tmp)
+            wall = time.perf_counter() - t0
+            card = json.loads(lib.with_suffix(".json").read_text())
+            out[side] = {"wall_s": wall, "cpu_s": float(card["cpu_s"]), "n_tissues": int(card["n_tissues"]),
+                         "n_rows": int(card["n_rows"]), "load_before": l0, "load_after": load_average()}
+            print(f"{side}: {card['n_tissues']} tissues, {card['n_rows']} rows in {wall:.0f} s wall, "
+                  f"{card['cpu_s']:.0f} s CPU (load {l0:.1f} -> {out[side]['load_after']:.1f})", flush=True)
+    return out
+
+
+# ---------------------------------------------------------------------------- the report
+def write_markdown(views: dict | None, rg: dict | None) -> str:
+    lines = ["# Measuring a library tissue's views: cost before and after", "",
+             "`python benchmarks/bench_views.py` (side by side in one run; the machine is the shared 2-core "
+             "development machine, its 1-min load average is given: quote the ratios, not the seconds).", ""]
+    if views:
+        v, j = views["cpu_s"]["views"], views["cpu_s"]["job"]
+        la = views["load_average"]
+        lines += [
+            f"## Per tissue of the shipped `static` library ({views['n_tissues']} tissues across its design)", "",
+            f"Baseline: commit `{views['baseline']}` (`{views['baseline_ref']}`); {views['rounds']} alternating rounds, "
+            f"each side in a fresh process; CPU time per tissue; load average {la['min']:.1f}–{la['max']:.1f} "
+            "on 2 cores during the run.", "",
+            "| what | baseline s | now s | ratio (means) | ratio (median per tissue) | per round |",
+            "|---|---|---|---|---|---|",
+            f"| views (`measure_views`: exact network + 2 renders, raw and labels) | {v['baseline_mean_s']:.3f} | "
+            f"{v['ours_mean_s']:.3f} | {v['ratio_of_means']:.2f} | {v['ratio_median_per_tissue']:.2f} | "
+            f"{', '.join(f'{x:.2f}' for x in v['ratio_per_round'])} |",
+            f"| whole job (`run_job`: simulation, rigidity, views) | {j['baseline_mean_s']:.3f} | {j['ours_mean_s']:.3f} | "
+            f"{j['ratio_of_means']:.2f} | {j['ratio_median_per_tissue']:.2f} | "
+            f"{', '.join(f'{x:.2f}' for x in j['ratio_per_round'])} |", ""]
+        r = views["rows"]
+        obs = r["observables"]
+        worst = sorted(obs.items(), key=lambda kv: -(kv[1]["max_abs_diff"] if np.isfinite(kv[1]["max_abs_diff"]) else 0))
+        lines += [
+            "### The rows", "",
+            f"{r['n_rows_common']} rows in both ({r['n_rows_ours']} now, {r['n_rows_baseline']} baseline; "
+            f"rows in one only: {r['rows_only_in_one'] or 'none'}); of {r['n_observables']} numeric columns, "
+            f"**{r['n_identical']} identical in every row** (max |now − baseline| = 0).", "",
+            "| column | max abs diff now vs baseline | median abs diff between two render seeds |", "|---|---|---|"]
+        shown = [kv for kv in worst if kv[1]["max_abs_diff"] != 0] or []
+        for name in ("mean_p", "var_p", "p6", "delta_cvt", "eq", "eq_steepness", "eq_curvature", "area_cv", "n_cells"):
+            if name in obs and all(name != s[0] for s in shown):
+                shown.append((name, obs[name]))
+        for name, s in shown:
+            lines.append(f"| {name} | {s['max_abs_diff']:.3g} | {s['seed_spread_median']:.3g} |")
+        lines.append("")
+    if rg:
+        lines += ["## Regenerating cvtinfer 0.1's paper-world static library", "",
+                  f"`cvtinfer calibrate {rg['grid']} --workers {rg['workers']} --no-fit` (484 tissues, no nuisance; the "
+                  "exact network and three fixed microscopes, each render measured raw and from its labels: 7 rows a "
+                  "tissue, 0.1 had 4). Issue 12's target: ≤ 90 s wall on this machine (0.1: 169 s).", "",
+                  "| package | tissues | rows | wall s | CPU s (card) | CPU s per tissue | wall if alone (CPU / 2) | load before → after |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for side in ("baseline", "ours"):
+            if side in rg:
+                s = rg[side]
+                name = f"baseline `{rg['baseline']}`" if side == "baseline" else "now"
+                lines.append(f"| {name} | {s['n_tissues']} | {s['n_rows']} | {s['wall_s']:.0f} | {s['cpu_s']:.0f} | "
+                             f"{s['cpu_s'] / s['n_tissues']:.3f} | {s['cpu_s'] / 2:.0f} | {s['load_before']:.1f} → {s['load_after']:.1f} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--baseline", default=None, help="git commit to compare with (e.g. d2f6f58)")
+    ap.add_argument("--tissues", type=int, default=24)
+    ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--regen", action="store_true", help="regenerate 0.1's grid library instead")
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args(argv)
+    OUT.mkdir(parents=True, exist_ok=True)
+    if args.regen:
+        res = regen(args.workers, args.baseline)
+        (OUT / "regen.json").write_text(json.dumps(res, indent=1))
+    else:
+        if not args.baseline:
+            ap.error("--baseline is needed to compare (the commit before the change)")
+        res = bench(args.baseline, args.tissues, args.rounds)
+        (OUT / "views.json").write_text(json.dumps(res, indent=1))
+    views = json.loads((OUT / "views.json").read_text()) if (OUT / "views.json").exists() else None
+    rg = json.loads((OUT / "regen.json").read_text()) if (OUT / "regen.json").exists() else None
+    md = write_markdown(views, rg)
+    (OUT / "views.md").write_text(md + "\n")
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

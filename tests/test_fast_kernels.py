@@ -1,0 +1,180 @@
+"""The faster kernels of the library's views give bit for bit what the plain ones gave.
+
+``junction_field`` and ``fill_polygons`` (rendering) and ``perturbed_polar`` (``eq_steepness``)
+were made cheaper without changing a result: each is compared here with its definition (the
+per-pair / per-pixel kernels kept as ``*_reference``, the numpy form of the Voronoi moments) on
+hard inputs, and the whole front end is run both ways on the shipped sample images and on
+rendered tissues (the same observables, the same rendered images and rows).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cvtinfer.front import _render_kernels as K
+from cvtinfer.geometry import voronoi as V
+
+SAMPLES = Path(__file__).resolve().parents[1] / "sample_data"
+
+
+def _perturbed_polar_numpy(vor, delta):
+    """perturbed_polar as it was written in numpy (cvtinfer before the kernels)."""
+    n = vor.n_points
+    if not vor.space.periodic:
+        return V.voronoi_of_centroids(vor.points + delta).region_moments()[2]
+    tiled = vor.tiled + delta[vor.tiled_id]
+    tri = V.triangulate(tiled, "eq_steepness")
+    simp = np.ascontiguousarray(tri.simplices, dtype=np.int64)
+    simp = V._ccw(tiled, simp[(simp < n).any(axis=1)])
+    cc = V._circumcentres(tiled[simp])
+    rad = np.hypot(*(cc - tiled[simp[:, 0]]).T)
+    m = vor._margin - np.abs(delta).max()
+    if not (np.all(np.isfinite(cc)) and np.all(cc - rad[:, None] >= -m)
+            and np.all(cc + rad[:, None] <= np.array([vor.space.lx, vor.space.ly]) + m)):
+        return V.voronoi_of_centroids(vor.points + delta, box=vor.space).region_moments()[2]
+    missing = np.ones(n, bool)
+    missing[simp[simp < n]] = False
+    return V.region_moments(tiled, simp, cc, n, missing)[2]
+
+
+@pytest.fixture
+def reference_kernels(monkeypatch):
+    """Swap the fast kernels for their definitions (the code as it was)."""
+    import cvtinfer.observables.quantizer as Q
+
+    def use():
+        monkeypatch.setattr(K, "junction_field", K.junction_field_reference)
+        monkeypatch.setattr(K, "fill_polygons", K.fill_polygons_reference)
+        monkeypatch.setattr(Q, "perturbed_polar", _perturbed_polar_numpy)
+
+    return use
+
+
+# ---------------------------------------------------------------------------- kernels
+def _random_segments(rng, n, h, w, *, short=False):
+    x0 = rng.uniform(-5, w + 5, n)
+    y0 = rng.uniform(-5, h + 5, n)
+    length = rng.uniform(0, 2.0, n) if short else rng.uniform(0, 15, n)
+    ang = rng.uniform(0, 2 * np.pi, n)
+    seg = np.stack([x0, y0, x0 + length * np.cos(ang), y0 + length * np.sin(ang)], 1)
+    seg[::7, 2:] = seg[::7, :2]  # zero-length pieces
+    seg[1::11] = seg[::11][: len(seg[1::11])]  # exact duplicates: ties for the nearest segment
+    seg[::5] = np.round(seg[::5])  # endpoints on pixel centres
+    return np.ascontiguousarray(seg)
+
+
+@pytest.mark.parametrize("case", range(6))
+def test_junction_field_is_the_per_pair_kernel(case):
+    rng = np.random.default_rng(case)
+    h, w = 37 + 5 * case, 41
+    segs = _random_segments(rng, 60 + 20 * case, h, w, short=case % 2 == 0)
+    bright = rng.lognormal(0, 0.6, len(segs))
+    bright[::9] = 0.0  # dark junctions
+    sigma = rng.uniform(0.3, 3.5, len(segs))
+    width = [0.2, 1.0, 1.5, 3.0, 0.5, 2.0][case]  # a thin line under a wide blur: tiny g(0)
+    reach = 0.5 * width + 3.5 * sigma.max() + 0.5
+    shape = np.array([h, w], np.int64)
+    d_ref, s_ref = K.junction_field_reference(shape, segs, bright, width, sigma, reach)
+    d, s = K.junction_field(shape, segs, bright, width, sigma, reach)
+    np.testing.assert_array_equal(d, d_ref)
+    np.testing.assert_array_equal(s, s_ref)
+    assert (s > 0).sum() > 0.3 * h * w  # the case is not empty
+
+
+def test_junction_field_skips_most_evaluations_yet_is_exact_on_a_rendering():
+    from cvtinfer.front.render import render_network, voronoi_network
+
+    net = voronoi_network(40, seed=3, lloyd=3)
+    kw = dict(cell_diameter_px=18, blur_px=1.6, junction_curvature=0.1, psf_anisotropy=0.3, psf_angle_deg=30.0,
+              seed=4)
+    fast = render_network(net, **kw)
+    import cvtinfer.front._render_kernels as mod
+
+    orig = mod.junction_field
+    try:
+        mod.junction_field = mod.junction_field_reference
+        ref = render_network(net, **kw)
+    finally:
+        mod.junction_field = orig
+    np.testing.assert_array_equal(fast.image, ref.image)
+    np.testing.assert_array_equal(fast.labels, ref.labels)
+
+
+def _random_polygon(rng, cx, cy, r, n, concave):
+    ang = np.sort(rng.uniform(0, 2 * np.pi, n))
+    rad = r * (rng.uniform(0.3, 1.0, n) if concave else np.ones(n))
+    return np.stack([cx + rad * np.cos(ang), cy + rad * np.sin(ang)], 1)
+
+
+@pytest.mark.parametrize("case", range(4))
+def test_fill_polygons_is_the_per_pixel_test(case):
+    rng = np.random.default_rng(10 + case)
+    h, w = 50, 47
+    polys = [_random_polygon(rng, *rng.uniform(-5, 52, 2), rng.uniform(1, 14), int(rng.integers(3, 40)), case % 2 == 1)
+             for _ in range(25)]
+    if case >= 2:  # vertices and horizontal edges exactly on pixel rows and centres
+        polys = [np.round(p) for p in polys]
+        polys.append(np.array([[3.0, 3.0], [20.0, 3.0], [20.0, 10.0], [10.0, 10.0], [10.0, 6.0], [3.0, 6.0]]))
+    xy = np.ascontiguousarray(np.concatenate(polys))
+    offsets = np.concatenate([[0], np.cumsum([len(p) for p in polys])]).astype(np.int64)
+    values = np.arange(1, len(polys) + 1, dtype=np.int32)
+    a = K.fill_polygons(np.zeros((h, w), np.int32), xy, offsets, values)
+    b = K.fill_polygons_reference(np.zeros((h, w), np.int32), xy, offsets, values)
+    np.testing.assert_array_equal(a, b)
+    assert (a > 0).sum() > 100
+
+
+@pytest.mark.parametrize("box", [None, (9.0, 8.0), (9.0, 8.0, 2.5)])
+def test_perturbed_polar_is_the_numpy_form(box):
+    rng = np.random.default_rng(0)
+    pts = rng.random((72, 2)) * np.array([9.0, 8.0])
+    vor = V.voronoi_of_centroids(pts, box=box)
+    for k in range(12):
+        delta = rng.standard_normal(pts.shape) * 0.05 * (1 + k % 4)
+        np.testing.assert_array_equal(V.perturbed_polar(vor, delta), _perturbed_polar_numpy(vor, delta))
+
+
+def test_perturbed_polar_is_the_numpy_form_on_a_lattice():
+    # collinear hull points of an open lattice: flat triangles, NaN regions
+    g = np.stack(np.meshgrid(np.arange(7.0) + 0.5, np.arange(6.0) + 0.5), -1).reshape(-1, 2)
+    vor = V.voronoi_of_centroids(g)
+    for delta in (np.zeros_like(g), 1e-3 * np.random.default_rng(1).standard_normal(g.shape)):
+        a, b = V.perturbed_polar(vor, delta), _perturbed_polar_numpy(vor, delta)
+        np.testing.assert_array_equal(a, b)
+    assert np.isnan(V.perturbed_polar(vor, np.zeros_like(g))).any()
+
+
+# ---------------------------------------------------------------------------- front end, both ways
+@pytest.mark.parametrize("name,kind", [("synthetic_raw.tif", "raw"), ("synthetic_labels.tif", "labels"),
+                                       ("synthetic_fluid_skeleton.png", "skeleton")])
+def test_sample_images_measure_the_same(name, kind, reference_kernels):
+    from cvtinfer.front.measurement import measure_image
+
+    fast = measure_image(SAMPLES / name, kind=kind)
+    reference_kernels()
+    ref = measure_image(SAMPLES / name, kind=kind)
+    assert fast.observables == ref.observables
+    assert fast.cells.equals(ref.cells)
+
+
+def test_library_views_measure_the_same(reference_kernels):
+    from cvtinfer.calibration.nuisance import DEFAULT_PRIOR
+    from cvtinfer.calibration.views import View, measure_views
+    from cvtinfer.front.render import voronoi_network
+
+    net = voronoi_network(100, seed=5, lloyd=2)
+    draws = DEFAULT_PRIOR.values([0.37, 0.81] + [0.6, 0.2, 0.9, 0.45, 0.3] + [0.15, 0.7] * 16)["views"]
+    views = [View("exact")] + [View(f"img{i}", **{k: v for k, v in d.items() if k in ("cell_diameter_px", "snr", "blur_px",
+                               "junction_width_px")}, extra=tuple((k, v) for k, v in d.items()
+                               if k not in ("cell_diameter_px", "snr", "blur_px", "junction_width_px")))
+                               for i, d in enumerate(draws)]
+    fast = measure_views(net, views, 17)
+    reference_kernels()
+    ref = measure_views(net, views, 17)
+    assert [r["input"] for r in fast] == ["network", "raw", "labels", "raw", "labels"]
+    assert fast == ref
+    assert all(math.isfinite(r["eq_steepness"]) for r in fast)
