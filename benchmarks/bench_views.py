@@ -47,6 +47,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # this checkout's cvtinfer and sim, not an installed copy
+    sys.path.insert(0, str(ROOT))
 OUT = ROOT / "benchmarks" / "results" / "speed"
 #: The grid of cvtinfer 0.1's shipped static library (its card's cli_equivalent).
 GRID_0_1 = ["--scene", "static", "--p0", "3.7:5.8:0.1", "--e", "0:0.5:0.05", "--seeds", "2"]
