@@ -1,9 +1,9 @@
 """Cost of measuring a library tissue's views, before and after, side by side, and whether the rows changed.
 
 A tissue of the shipped ``static`` library (``benchmarks/build_libraries.py``: a Sobol design
-over p0, e and the nuisance prior) is simulated, its shear modulus measured, then measured as
-the exact network and rendered twice with a random microscope, each render segmented as a raw
-image and measured from its exact labels (:func:`cvtinfer.calibration.views.measure_views`).
+over p0, e and the nuisance prior) is simulated, its shear modulus measured, then rendered twice
+with a random microscope, each render segmented as a raw image and measured from its exact
+labels (:func:`cvtinfer.calibration.views.measure_views`).
 This script takes ``--tissues`` tissues spread over that design and, in one run:
 
 * **views**: the CPU time of ``measure_views`` per tissue (the networks simulated once, here),
@@ -23,12 +23,18 @@ no nuisance, the exact network and three fixed microscopes) with ``--workers`` p
 records the wall time, the CPU time its card adds up, and the load average; with
 ``--baseline`` the baseline package regenerates it too, one after the other.
 
-Writes ``benchmarks/results/speed/views.json`` (or ``regen.json``) and ``views.md`` (both parts).
+``--profile`` times every stage of a library job (:data:`STAGES`: simulation, rigidity, rendering
+and its parts, segmentation, network extraction, vertex fit, observables and their Voronoi parts)
+per input kind, for the working tree (and the baseline with ``--baseline``).
+
+Writes ``benchmarks/results/speed/views.json`` (``regen.json``, ``profile.json``) and ``views.md``
+(all parts that have been run).
 
 Run::
 
     python benchmarks/bench_views.py --baseline d2f6f58 --tissues 24 --rounds 2
     python benchmarks/bench_views.py --regen --workers 2 [--baseline d2f6f58]
+    python benchmarks/bench_views.py --profile --tissues 16 [--baseline d2f6f58]
 """
 
 from __future__ import annotations
@@ -127,6 +133,111 @@ def child(what: str, data_path: str, out_path: str) -> None:
             r = run_job(j)
             res["cpu_s"].append(r["cpu_s"])
     Path(out_path).write_bytes(pickle.dumps(res))
+
+
+#: Stages timed by ``--profile``: (label, module, attribute); times are inclusive (nested ones included).
+STAGES = (
+    ("simulation", "sim", "simulate"),
+    ("rigidity", "sim.rigidity", "library_columns"),
+    ("render", "cvtinfer.front.render", "render_network"),
+    ("  render: junction field", "cvtinfer.front._render_kernels", "junction_field"),
+    ("  render: cell fill", "cvtinfer.front._render_kernels", "fill_polygons"),
+    ("  render: nuisance signal", "cvtinfer.front.render", "_nuisance_signal"),
+    ("  render: illumination + noise", "cvtinfer.front.render", "_image"),
+    ("segmentation", "cvtinfer.front.segmentation", "segment"),
+    ("network from labels", "cvtinfer.front.labels", "network_from_labels"),
+    ("vertices fitted in the image", "cvtinfer.front.vertices", "refine_vertices"),
+    ("observables", "cvtinfer.observables.summary", "measure_network"),
+    ("  observables: delta_cvt + Voronoi", "cvtinfer.observables.summary", "delta_cvt"),
+    ("  observables: eq_steepness", "cvtinfer.observables.summary", "eq_steepness"),
+)
+
+
+def profile_child(data_path: str, out_path: str) -> None:
+    """CPU time of every stage of :data:`STAGES` per input kind over the jobs of ``data_path``."""
+    import importlib
+
+    try:
+        from cvtinfer.calibration.executors import limit_threads
+
+        limit_threads()
+    except ImportError:  # pragma: no cover
+        pass
+    import cvtinfer.front.measurement as M
+    from cvtinfer.calibration.jobs import run_job
+
+    data = pickle.loads(Path(data_path).read_bytes())
+    totals: dict[tuple[str, str], float] = {}
+    state = {"kind": "network"}
+
+    def timed(label, fn):
+        def wrapper(*a, **k):
+            t0 = time.process_time()
+            try:
+                return fn(*a, **k)
+            finally:
+                key = (label, state["kind"] if label not in ("simulation", "rigidity") and not label.startswith("  render")
+                       and label != "render" else "-")
+                totals[key] = totals.get(key, 0.0) + time.process_time() - t0
+        return wrapper
+
+    for label, mod, attr in STAGES:
+        m = importlib.import_module(mod)
+        if hasattr(m, attr):
+            setattr(m, attr, timed(label, getattr(m, attr)))
+    inner = M._network_from_image
+
+    def network_from_image(img, *a, **k):
+        state["kind"] = img.kind
+        return inner(img, *a, **k)
+
+    M._network_from_image = network_from_image
+    import cvtinfer.calibration.views as Vw
+
+    measure_views = Vw.measure_views
+
+    def views(net, views, seed):
+        state["kind"] = "network"
+        return measure_views(net, views, seed)
+
+    Vw.measure_views = views
+    import cvtinfer.calibration.jobs as J
+
+    J.measure_views = views
+    run_job(data["jobs"][0])  # compile / load caches
+    totals.clear()
+    cpu = []
+    for j in data["jobs"]:
+        state["kind"] = "network"
+        cpu.append(run_job(j)["cpu_s"])
+    out = {"n": len(data["jobs"]), "job_cpu_s": float(np.mean(cpu)),
+           "stages": [[lab, kind, t / len(data["jobs"])] for (lab, kind), t in totals.items()]}
+    Path(out_path).write_bytes(pickle.dumps(out))
+
+
+def profile(ref: str | None, n_tissues: int) -> dict:
+    """Where a library job's CPU time goes, stage by stage, for ours (and the baseline)."""
+    jobs = library_jobs(n_tissues)
+    sides = [("ours", ROOT)]
+    sha = None
+    if ref:
+        pkg, sha = baseline_tree(ref)
+        sides.insert(0, ("baseline", pkg))
+    res = {"n_tissues": len(jobs), "baseline": sha, "load_before": load_average()}
+    with tempfile.TemporaryDirectory() as tmp:
+        data = Path(tmp) / "data.pkl"
+        data.write_bytes(pickle.dumps({"jobs": jobs}))
+        for side, pkg in sides:
+            out = Path(tmp) / f"{side}.pkl"
+            env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(pkg), str(ROOT)]))
+            code = ("import sys; sys.path.insert(0, sys.argv[1]); sys.path.insert(1, sys.argv[2]); "
+                    "import bench_views as b; b.profile_child(sys.argv[3], sys.argv[4])")
+            subprocess.run([sys.executable, "-c", code, str(pkg), str(ROOT / "benchmarks"), str(data), str(out)],
+                           env=env, check=True)
+            res[side] = pickle.loads(out.read_bytes())
+            print(f"{side}: {res[side]['job_cpu_s']:.3f} s CPU per job", flush=True)
+    res["load_after"] = load_average()
+    return res
 
 
 def baseline_tree(ref: str) -> tuple[Path, str]:
@@ -259,7 +370,7 @@ def regen(workers: int, ref: str | None) -> dict:
 
 
 # ---------------------------------------------------------------------------- the report
-def write_markdown(views: dict | None, rg: dict | None) -> str:
+def write_markdown(views: dict | None, rg: dict | None, prof: dict | None = None) -> str:
     lines = ["# Measuring a library tissue's views: cost before and after", "",
              "`python benchmarks/bench_views.py` (side by side in one run; the machine is the shared 2-core "
              "development machine, its 1-min load average is given: quote the ratios, not the seconds).", ""]
@@ -273,7 +384,7 @@ def write_markdown(views: dict | None, rg: dict | None) -> str:
             "on 2 cores during the run.", "",
             "| what | baseline s | now s | ratio (means) | ratio (median per tissue) | per round |",
             "|---|---|---|---|---|---|",
-            f"| views (`measure_views`: exact network + 2 renders, raw and labels) | {v['baseline_mean_s']:.3f} | "
+            f"| views (`measure_views`: 2 renders, each segmented raw and measured from its labels) | {v['baseline_mean_s']:.3f} | "
             f"{v['ours_mean_s']:.3f} | {v['ratio_of_means']:.2f} | {v['ratio_median_per_tissue']:.2f} | "
             f"{', '.join(f'{x:.2f}' for x in v['ratio_per_round'])} |",
             f"| whole job (`run_job`: simulation, rigidity, views) | {j['baseline_mean_s']:.3f} | {j['ours_mean_s']:.3f} | "
@@ -294,6 +405,29 @@ def write_markdown(views: dict | None, rg: dict | None) -> str:
                 shown.append((name, obs[name]))
         for name, s in shown:
             lines.append(f"| {name} | {s['max_abs_diff']:.3g} | {s['seed_spread_median']:.3g} |")
+        lines.append("")
+    if prof:
+        order = [lab for lab, _, _ in STAGES]
+        kinds = [k for k in ("-", "network", "raw", "labels")
+                 if any(k2 == k for s in ("baseline", "ours") if s in prof for _, k2, _ in prof[s]["stages"])]
+        lines += [f"## Where a library job's time goes ({prof['n_tissues']} tissues of the static design)", "",
+                  "`python benchmarks/bench_views.py --profile` (CPU s per tissue, inclusive: indented lines are part "
+                  "of the line above; a tissue's views are two renders, each segmented raw and measured from its "
+                  f"labels; load {prof['load_before']:.1f} → {prof['load_after']:.1f}).", ""]
+        sides = [s for s in ("baseline", "ours") if s in prof]
+        head = "| stage | " + " | ".join(f"{k if k != '-' else 'per tissue'} {'(' + s + ')' if len(sides) > 1 else ''}"
+                                         for k in kinds for s in sides) + " |"
+        lines += [head, "|---|" + "---|" * (len(kinds) * len(sides))]
+        for lab in order:
+            cells = []
+            for k in kinds:
+                for s in sides:
+                    v = sum(t for l2, k2, t in prof[s]["stages"] if l2 == lab and k2 == k)
+                    cells.append(f"{v:.4f}" if v else "")
+            if any(cells):
+                lines.append(f"| {lab.strip() if not lab.startswith('  ') else '↳ ' + lab.strip()} | " + " | ".join(cells) + " |")
+        lines.append("| whole job (run_job) | " + " | ".join(
+            f"{prof[s]['job_cpu_s']:.3f}" if k == "-" else "" for k in kinds for s in sides) + " |")
         lines.append("")
     if rg:
         lines += ["## Regenerating cvtinfer 0.1's paper-world static library", "",
@@ -318,12 +452,16 @@ def main(argv=None) -> int:
     ap.add_argument("--tissues", type=int, default=24)
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--regen", action="store_true", help="regenerate 0.1's grid library instead")
+    ap.add_argument("--profile", action="store_true", help="time every stage of a library job instead")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
     OUT.mkdir(parents=True, exist_ok=True)
     if args.regen:
         res = regen(args.workers, args.baseline)
         (OUT / "regen.json").write_text(json.dumps(res, indent=1))
+    elif args.profile:
+        res = profile(args.baseline, args.tissues)
+        (OUT / "profile.json").write_text(json.dumps(res, indent=1))
     else:
         if not args.baseline:
             ap.error("--baseline is needed to compare (the commit before the change)")
@@ -331,7 +469,8 @@ def main(argv=None) -> int:
         (OUT / "views.json").write_text(json.dumps(res, indent=1))
     views = json.loads((OUT / "views.json").read_text()) if (OUT / "views.json").exists() else None
     rg = json.loads((OUT / "regen.json").read_text()) if (OUT / "regen.json").exists() else None
-    md = write_markdown(views, rg)
+    prof = json.loads((OUT / "profile.json").read_text()) if (OUT / "profile.json").exists() else None
+    md = write_markdown(views, rg, prof)
     (OUT / "views.md").write_text(md + "\n")
     print(md)
     return 0

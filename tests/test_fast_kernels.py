@@ -43,13 +43,17 @@ def _perturbed_polar_numpy(vor, delta):
 
 @pytest.fixture
 def reference_kernels(monkeypatch):
-    """Swap the fast kernels for their definitions (the code as it was)."""
+    """Swap the fast kernels for their definitions and the lean image measurement for measure_image
+    (the code as it was)."""
+    import cvtinfer.front.measurement as M
     import cvtinfer.observables.quantizer as Q
 
     def use():
         monkeypatch.setattr(K, "junction_field", K.junction_field_reference)
         monkeypatch.setattr(K, "fill_polygons", K.fill_polygons_reference)
         monkeypatch.setattr(Q, "perturbed_polar", _perturbed_polar_numpy)
+        # library views measured through the user's front door, the per-cell table included
+        monkeypatch.setattr(M, "image_observables", lambda image, kind: M.measure_image(image, kind=kind).observables)
 
     return use
 
@@ -178,3 +182,31 @@ def test_library_views_measure_the_same(reference_kernels):
     assert [r["input"] for r in fast] == ["network", "raw", "labels", "raw", "labels"]
     assert fast == ref
     assert all(math.isfinite(r["eq_steepness"]) for r in fast)
+
+
+@pytest.mark.parametrize("kind", ["raw", "labels", "skeleton"])
+def test_image_observables_are_measure_images(kind):
+    from cvtinfer.front.measurement import image_observables, measure_image
+    from cvtinfer.front.render import render_network, voronoi_network
+
+    r = render_network(voronoi_network(60, seed=2, lloyd=4), cell_diameter_px=22, snr=6, junction_curvature=0.08,
+                       seed=3)
+    image = {"raw": r.image, "labels": r.labels, "skeleton": r.skeleton}[kind]
+    full = measure_image(image, kind=kind).observables
+    lean = image_observables(image, kind=kind)
+    assert list(lean) == list(full) and lean == full
+    assert "mean_area" in lean
+
+
+def test_image_observables_refuse_what_measure_image_refuses():
+    from cvtinfer.errors import InputError
+    from cvtinfer.front.measurement import image_observables, measure_image
+
+    flat = np.zeros((40, 40), np.int32)
+    flat[5:35, 5:35] = 1  # one cell touching nothing but background: no complete cell
+    with pytest.raises(InputError):
+        measure_image(flat, kind="labels")
+    with pytest.raises(InputError):
+        image_observables(flat, kind="labels")
+    with pytest.raises(InputError, match="kind"):
+        image_observables(flat, kind="auto")

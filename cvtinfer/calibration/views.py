@@ -72,7 +72,9 @@ def measure_views(net, views: Sequence[View], measure_seed: int) -> list[dict]:
     ``field`` (in ``extra``) images that fraction of the periodic box's area, a window at a
     random place, so that libraries see fields of view with fewer cells. An image view whose
     rendering cannot be segmented into cells (an extreme draw of the microscope: tiny cells at
-    low SNR) gives no raw row; the labels row is kept.
+    low SNR) gives no raw row; the labels row is kept. Images are measured by
+    :func:`cvtinfer.front.measurement.image_observables` (what ``measure_image`` reports, without
+    the per-cell table a library row does not keep).
     """
     from cvtinfer.errors import CvtinferError
     from cvtinfer.observables.summary import measure
@@ -83,7 +85,7 @@ def measure_views(net, views: Sequence[View], measure_seed: int) -> list[dict]:
             settings = {"cell_diameter_px": 0.0, "snr": math.inf}
             rows.append(_row(v.name, "network", settings, measure(net)))
             continue
-        from cvtinfer.front.measurement import measure_image
+        from cvtinfer.front.measurement import image_observables
         from cvtinfer.front.render import render_network
 
         settings = v.settings()
@@ -93,7 +95,7 @@ def measure_views(net, views: Sequence[View], measure_seed: int) -> list[dict]:
         rendered = render_network(net, **render, seed=seed, window=window)
         for kind, image in (("raw", rendered.image), ("labels", rendered.labels)):
             try:
-                obs = measure_image(image, kind=kind).observables
+                obs = image_observables(image, kind=kind)
             except CvtinferError:
                 continue
             rows.append(_row(v.name, kind, settings, obs))

@@ -24,7 +24,7 @@ import numpy as np
 from cvtinfer.errors import CvtinferError, InputError, NetworkError
 from cvtinfer.geometry.network import Network
 
-__all__ = ["Measurement", "measure_image", "KINDS"]
+__all__ = ["Measurement", "measure_image", "image_observables", "KINDS"]
 
 #: Values of ``kind`` that :func:`measure_image` accepts.
 KINDS = ("auto", "raw", "labels", "skeleton", "network")
@@ -213,6 +213,46 @@ def measure_image(
 
     cells.insert(1, "label", cell_labels(m))  # the user's own label IDs for a label image
     return m
+
+
+def image_observables(image: np.ndarray, *, kind: str) -> dict:
+    """The observables :func:`measure_image` reports for an in-memory image, without the per-cell table.
+
+    What library building measures every rendered view with (:mod:`cvtinfer.calibration.views`):
+    the same segmentation, network and observables (``mean_area`` included), minus the cell
+    table, the label IDs and the reading provenance that only a user's result needs.
+
+    Parameters
+    ----------
+    image : (H, W) ndarray
+        A raw stain, label image or skeleton.
+    kind : {"raw", "labels", "skeleton"}
+        What it is (no auto-detection).
+
+    Returns
+    -------
+    dict
+
+    Raises
+    ------
+    InputError
+        As :func:`measure_image`: the image does not segment into a network with a complete cell.
+    """
+    from cvtinfer.io.images import ImageInput
+    from cvtinfer.observables.summary import measure_network
+
+    if kind not in ("raw", "labels", "skeleton"):
+        raise InputError(f"image_observables needs kind raw, labels or skeleton, got {kind!r}")
+    img = ImageInput.from_array(image, kind=kind)
+    net, _ = _network_from_image(img, "<array>", None, dict(img.info))
+    try:
+        observables, _ = measure_network(net, table=False, mean_area=True)
+    except CvtinferError as exc:
+        raise _with_path(exc, "<array>") from None
+    if int(observables.get("n_cells", 0) or 0) == 0:
+        raise InputError(f"no complete cell to measure ({net.n_cells} segmented, all cut by the image edge or "
+                         "touching background); check --kind and --cell-diameter", path="<array>")
+    return dict(observables)
 
 
 def _pixel_size(given: float | None, info: dict) -> float | None:

@@ -722,7 +722,7 @@ def _cell_interiors(scene: _Scene, filled: np.ndarray, keep: np.ndarray, p: _Ima
     if p.nuclei != 0:
         area, centroid, _ = polygon_moments(scene.verts_px[scene.cell_vertices], scene.offsets)
         radius = p.nucleus_radius * np.sqrt(np.abs(area) / np.pi)
-        rr, cc = np.mgrid[0:scene.height, 0:scene.width]
+        rows, cols = np.arange(scene.height), np.arange(scene.width)
         for c in keep:  # visible cells only; a nucleus stays inside its cell
             x, y = centroid[c]
             r = radius[c]
@@ -730,7 +730,8 @@ def _cell_interiors(scene: _Scene, filled: np.ndarray, keep: np.ndarray, p: _Ima
             c0, c1 = max(0, int(x - r - 1)), min(scene.width, int(x + r + 2))
             if r0 >= r1 or c0 >= c1:
                 continue
-            disk = ((rr[r0:r1, c0:c1] - y) ** 2 + (cc[r0:r1, c0:c1] - x) ** 2 <= r * r) & (filled[r0:r1, c0:c1] == c + 1)
+            disk = (((rows[r0:r1, None] - y) ** 2 + (cols[None, c0:c1] - x) ** 2 <= r * r)
+                    & (filled[r0:r1, c0:c1] == c + 1))
             out[r0:r1, c0:c1][disk] += p.nuclei * level[1, c]
     return out
 

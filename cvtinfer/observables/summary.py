@@ -260,13 +260,23 @@ def measure(
 
 
 def measure_network(net: Any, *, extended: bool = True, sigma: float = EQ_SIGMA, pairs: int | None = None,
-                    seed: int = 0, table: bool = True) -> tuple[dict, Any]:
+                    seed: int = 0, table: bool = True, mean_area: bool = False) -> tuple[dict, Any]:
     """:func:`measure` and :func:`cell_table` from one computation (Δ_CVT computed once).
+
+    Parameters
+    ----------
+    net, extended, sigma, pairs, seed
+        As :func:`measure`.
+    table : bool, default True
+        Also build the per-cell table.
+    mean_area : bool, default False
+        Also report ``mean_area`` (last key): the mean area of the cells in the statistics, the
+        value :func:`cvtinfer.front.measurement.measure_image` adds from the table, without it.
 
     Returns
     -------
     observables : dict
-        As :func:`measure`.
+        As :func:`measure` (plus ``mean_area``).
     cells : pandas.DataFrame or None
         As :func:`cell_table` (None with ``table=False``).
     """
@@ -296,6 +306,10 @@ def measure_network(net: Any, *, extended: bool = True, sigma: float = EQ_SIGMA,
     bad = [k for k, v in out.items() if not np.isfinite(v)]
     if bad:  # pragma: no cover - a bug, not an input problem
         raise RuntimeError(f"non-finite observables {bad}; please report this network")
+    if mean_area:  # as measure_image reads it off the table's area column (NaN where not simple)
+        areas = np.where(cells.simple, cells.area, np.nan)[u]
+        if np.isfinite(areas).any():
+            out["mean_area"] = float(np.nanmean(areas))
     return out, (_table(net, cells, dc.per_cell, dc.eligible) if table else None)
 
 
