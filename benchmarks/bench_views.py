@@ -347,7 +347,7 @@ def regen(workers: int, ref: str | None) -> dict:
     if ref:
         pkg, sha = baseline_tree(ref)
         sides.append(("baseline", pkg))
-    out = {"grid": " ".join(GRID_0_1), "workers": workers, "baseline": sha}
+    out = {"grid": " ".join(GRID_0_1), "workers": workers, "baseline_commit": sha}
     for side, pkg in sides:
         with tempfile.TemporaryDirectory() as tmp:
             lib = Path(tmp) / "static_grid.csv"
@@ -374,6 +374,29 @@ def write_markdown(views: dict | None, rg: dict | None, prof: dict | None = None
     lines = ["# Measuring a library tissue's views: cost before and after", "",
              "`python benchmarks/bench_views.py` (side by side in one run; the machine is the shared 2-core "
              "development machine, its 1-min load average is given: quote the ratios, not the seconds).", ""]
+    lines += [
+        "## What was made cheaper, and what was left", "",
+        "Every change keeps every result bit for bit (the rows below; `tests/test_fast_kernels.py` runs the "
+        "sample images and library views both ways):", "",
+        "* **junction blur** (`_render_kernels.junction_field`): a pixel is within reach of ~9 pieces of a "
+        "curved junction and only the brightest value counts; the nearest piece's value starts the maximum and "
+        "another piece is evaluated (two `erf`) only where a rigorous tail bound of its value exceeds it: 1 in 4 "
+        "pairs; the kernel costs ~0.65x;",
+        "* **cell fill** (`fill_polygons`): the even-odd rule by scanline (each row's crossings once, sorted) "
+        "instead of a crossing test of every outline edge at every pixel: ~10x;",
+        "* **E_q steepness** (`voronoi.perturbed_polar`, 8–32 perturbed Voronoi diagrams per measurement): "
+        "orientation, circumcentres and polar moments in a compiled kernel that repeats numpy's operations in "
+        "order; Qhull's triangulation is what is left (~0.5x);",
+        "* **library rows** (`front.measurement.image_observables`): `measure_image`'s observables without the "
+        "per-cell table, label IDs and provenance a row does not keep; nuclei drawn without full-image index grids.",
+        "",
+        "Left as they are, because they would change results: the raw segmentation's cell-diameter estimate "
+        "(an FFT autocorrelation of awkward sizes, ~12 ms an image; a faster FFT size changes the profile in its "
+        "last bits, and so, rarely, the diameter and the whole segmentation a user gets); Qhull in the E_q "
+        "steepness (another triangulator orders triangles differently, so the sums differ in the last bit); "
+        "rendering once at the finest resolution and deriving coarser views (a shipped-library tissue's two "
+        "renders draw independent microscopes, and a downsampled image is not the image rendered at that "
+        "scale); float32 fields (not identical).", ""]
     if views:
         v, j = views["cpu_s"]["views"], views["cpu_s"]["job"]
         la = views["load_average"]
@@ -439,10 +462,20 @@ def write_markdown(views: dict | None, rg: dict | None, prof: dict | None = None
         for side in ("baseline", "ours"):
             if side in rg:
                 s = rg[side]
-                name = f"baseline `{rg['baseline']}`" if side == "baseline" else "now"
+                name = f"baseline `{rg.get('baseline_commit')}`" if side == "baseline" else "now"
                 lines.append(f"| {name} | {s['n_tissues']} | {s['n_rows']} | {s['wall_s']:.0f} | {s['cpu_s']:.0f} | "
                              f"{s['cpu_s'] / s['n_tissues']:.3f} | {s['cpu_s'] / 2:.0f} | {s['load_before']:.1f} → {s['load_after']:.1f} |")
         lines.append("")
+        if "baseline" in rg and "ours" in rg:
+            lines += [f"CPU now / baseline: {rg['ours']['cpu_s'] / rg['baseline']['cpu_s']:.2f}. The two builds ran one "
+                      "after the other while other builds shared the two cores (the load column), so their wall times "
+                      "say more about the load than about the code, and the CPU time is itself inflated by the "
+                      "sharing: the wall time on a free machine is at most about CPU / 2.", ""]
+        if "ours" in rg:
+            met = rg["ours"]["cpu_s"] / 2 <= 90
+            lines += [f"Target ≤ 90 s wall: **{'met' if met else 'not met'}** (about {rg['ours']['cpu_s'] / 2:.0f} s if the "
+                      "cores were free). A tissue's simulation alone is 0.27 s CPU here and its seven measurements "
+                      "(three renders) most of the rest.", ""]
     return "\n".join(lines)
 
 
@@ -453,10 +486,13 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--regen", action="store_true", help="regenerate 0.1's grid library instead")
     ap.add_argument("--profile", action="store_true", help="time every stage of a library job instead")
+    ap.add_argument("--report", action="store_true", help="only rewrite views.md from the JSON files")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
     OUT.mkdir(parents=True, exist_ok=True)
-    if args.regen:
+    if args.report:
+        pass
+    elif args.regen:
         res = regen(args.workers, args.baseline)
         (OUT / "regen.json").write_text(json.dumps(res, indent=1))
     elif args.profile:
