@@ -34,7 +34,7 @@ Run::
 
     python benchmarks/bench_views.py --baseline d2f6f58 --tissues 24 --rounds 2
     python benchmarks/bench_views.py --regen --workers 2 [--baseline d2f6f58]
-    python benchmarks/bench_views.py --profile --tissues 16 [--baseline d2f6f58]
+    python benchmarks/bench_views.py --profile --tissues 16 [--baseline d2f6f58] [--grid]
 """
 
 from __future__ import annotations
@@ -215,15 +215,26 @@ def profile_child(data_path: str, out_path: str) -> None:
     Path(out_path).write_bytes(pickle.dumps(out))
 
 
-def profile(ref: str | None, n_tissues: int) -> dict:
+def grid_jobs(n: int) -> list[dict]:
+    """``n`` jobs spread over cvtinfer 0.1's grid (:data:`GRID_0_1`: no nuisance, the default views)."""
+    from cvtinfer.calibration.design import grid_design
+    from cvtinfer.calibration.jobs import load_scene, make_jobs
+
+    pts = grid_design(np.round(np.arange(3.7, 5.8 + 1e-9, 0.1), 10), np.round(np.arange(0, 0.5 + 1e-9, 0.05), 10), 2)
+    pick = np.unique(np.linspace(0, len(pts) - 1, n).round().astype(int))
+    return make_jobs(load_scene("static"), [pts[i] for i in pick])
+
+
+def profile(ref: str | None, n_tissues: int, grid: bool = False) -> dict:
     """Where a library job's CPU time goes, stage by stage, for ours (and the baseline)."""
-    jobs = library_jobs(n_tissues)
+    jobs = grid_jobs(n_tissues) if grid else library_jobs(n_tissues)
     sides = [("ours", ROOT)]
     sha = None
     if ref:
         pkg, sha = baseline_tree(ref)
         sides.insert(0, ("baseline", pkg))
-    res = {"n_tissues": len(jobs), "baseline": sha, "load_before": load_average()}
+    res = {"n_tissues": len(jobs), "baseline": sha, "load_before": load_average(),
+           "design": "0.1 grid" if grid else "static library"}
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(tmp) / "data.pkl"
         data.write_bytes(pickle.dumps({"jobs": jobs}))
@@ -370,7 +381,7 @@ def regen(workers: int, ref: str | None) -> dict:
 
 
 # ---------------------------------------------------------------------------- the report
-def write_markdown(views: dict | None, rg: dict | None, prof: dict | None = None) -> str:
+def write_markdown(views: dict | None, rg: dict | None, profs: tuple = ()) -> str:
     lines = ["# Measuring a library tissue's views: cost before and after", "",
              "`python benchmarks/bench_views.py` (side by side in one run; the machine is the shared 2-core "
              "development machine, its 1-min load average is given: quote the ratios, not the seconds).", ""]
@@ -429,14 +440,21 @@ def write_markdown(views: dict | None, rg: dict | None, prof: dict | None = None
         for name, s in shown:
             lines.append(f"| {name} | {s['max_abs_diff']:.3g} | {s['seed_spread_median']:.3g} |")
         lines.append("")
-    if prof:
+    for prof in profs:
         order = [lab for lab, _, _ in STAGES]
         kinds = [k for k in ("-", "network", "raw", "labels")
                  if any(k2 == k for s in ("baseline", "ours") if s in prof for _, k2, _ in prof[s]["stages"])]
-        lines += [f"## Where a library job's time goes ({prof['n_tissues']} tissues of the static design)", "",
-                  "`python benchmarks/bench_views.py --profile` (CPU s per tissue, inclusive: indented lines are part "
-                  "of the line above; a tissue's views are two renders, each segmented raw and measured from its "
-                  f"labels; load {prof['load_before']:.1f} → {prof['load_after']:.1f}).", ""]
+        if prof.get("design") == "0.1 grid":
+            lines += [f"## Where a job of 0.1's grid library goes ({prof['n_tissues']} tissues across the grid)", "",
+                      "`python benchmarks/bench_views.py --profile --grid` (CPU s per tissue, inclusive; no nuisance, "
+                      "no rigidity; the exact network and three renders of the whole box at 16, 24 and 36 px, each "
+                      f"segmented raw and measured from its labels; load {prof['load_before']:.1f} → "
+                      f"{prof['load_after']:.1f}).", ""]
+        else:
+            lines += [f"## Where a library job's time goes ({prof['n_tissues']} tissues of the static design)", "",
+                      "`python benchmarks/bench_views.py --profile` (CPU s per tissue, inclusive: indented lines are "
+                      "part of the line above; a tissue's views are two renders, each segmented raw and measured from "
+                      f"its labels; load {prof['load_before']:.1f} → {prof['load_after']:.1f}).", ""]
         sides = [s for s in ("baseline", "ours") if s in prof]
         head = "| stage | " + " | ".join(f"{k if k != '-' else 'per tissue'} {'(' + s + ')' if len(sides) > 1 else ''}"
                                          for k in kinds for s in sides) + " |"
@@ -474,8 +492,8 @@ def write_markdown(views: dict | None, rg: dict | None, prof: dict | None = None
         if "ours" in rg:
             met = rg["ours"]["cpu_s"] / 2 <= 90
             lines += [f"Target ≤ 90 s wall: **{'met' if met else 'not met'}** (about {rg['ours']['cpu_s'] / 2:.0f} s if the "
-                      "cores were free). A tissue's simulation alone is 0.27 s CPU here and its seven measurements "
-                      "(three renders) most of the rest.", ""]
+                      "cores were free). A tissue's simulation alone is a third or more of its CPU and its seven measurements "
+                      "(three renders) most of the rest (the grid profile above).", ""]
     return "\n".join(lines)
 
 
@@ -487,6 +505,7 @@ def main(argv=None) -> int:
     ap.add_argument("--regen", action="store_true", help="regenerate 0.1's grid library instead")
     ap.add_argument("--profile", action="store_true", help="time every stage of a library job instead")
     ap.add_argument("--report", action="store_true", help="only rewrite views.md from the JSON files")
+    ap.add_argument("--grid", action="store_true", help="with --profile: jobs of 0.1's grid library")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
     OUT.mkdir(parents=True, exist_ok=True)
@@ -496,8 +515,8 @@ def main(argv=None) -> int:
         res = regen(args.workers, args.baseline)
         (OUT / "regen.json").write_text(json.dumps(res, indent=1))
     elif args.profile:
-        res = profile(args.baseline, args.tissues)
-        (OUT / "profile.json").write_text(json.dumps(res, indent=1))
+        res = profile(args.baseline, args.tissues, grid=args.grid)
+        (OUT / ("profile_grid.json" if args.grid else "profile.json")).write_text(json.dumps(res, indent=1))
     else:
         if not args.baseline:
             ap.error("--baseline is needed to compare (the commit before the change)")
@@ -505,8 +524,8 @@ def main(argv=None) -> int:
         (OUT / "views.json").write_text(json.dumps(res, indent=1))
     views = json.loads((OUT / "views.json").read_text()) if (OUT / "views.json").exists() else None
     rg = json.loads((OUT / "regen.json").read_text()) if (OUT / "regen.json").exists() else None
-    prof = json.loads((OUT / "profile.json").read_text()) if (OUT / "profile.json").exists() else None
-    md = write_markdown(views, rg, prof)
+    profs = tuple(json.loads((OUT / f).read_text()) for f in ("profile.json", "profile_grid.json") if (OUT / f).exists())
+    md = write_markdown(views, rg, profs)
     (OUT / "views.md").write_text(md + "\n")
     print(md)
     return 0
