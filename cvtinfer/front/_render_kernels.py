@@ -11,6 +11,14 @@ import math
 import numpy as np
 from sim.jit import njit
 
+#: ln sqrt(pi)
+_LOG_SQRT_PI = 0.5723649429247001
+#: Added to the log of junction_field's tail bound: covers 1 / (1 - 1e-6) and the rounding of the logs.
+_LOG_MARGIN = 1e-5
+#: ln 1e-8: where the maximum so far is below 1e-8 of a segment's peak ``b / g(0)``, erf's absolute
+#: rounding (1e-14 allowed) could matter, and junction_field skips nothing.
+_LOG_ROUNDING_FLOOR = -18.420680743952367
+
 
 @njit(cache=True)
 def junction_field(shape_hw, segments, brightness, line_width, sigma, reach):  # pragma: no cover - numba
@@ -45,9 +53,19 @@ def junction_field(shape_hw, segments, brightness, line_width, sigma, reach):  #
     The same values as :func:`junction_field_reference`, bit for bit, with fewer ``erf``
     evaluations (a pixel is within reach of ~9 pieces of a curved junction, and only the
     largest value counts): a first pass finds every pixel's nearest segment and starts the
-    maximum from its exact value; a second pass evaluates another segment at a pixel only when
-    a rigorous upper bound of its value (:func:`_value_bound`) exceeds the maximum so far.
-    Values skipped are at most the maximum, so the maximum is the same.
+    maximum ``S`` from its exact value; a second pass evaluates another segment at a pixel only
+    when an upper bound of its value exceeds ``S``. Values skipped are at most ``S``, so the
+    maximum is the same.
+
+    The bound: the value is ``v = b g(d) / g(0)`` with ``g(d) = (erf((h - d)/s2) + erf((h + d)/s2)) / 2``,
+    ``h`` half the line width, ``s2 = sqrt(2) sigma``. Beyond the line, ``A = (d - h)/s2 > 0`` and
+    ``g(d) = (1/sqrt(pi)) ∫_A^{A+W} exp(-x²) dx`` with ``W = 2h/s2``, at most
+    ``W exp(-A²) / sqrt(pi)`` (the integrand decreases). The computed ``g`` differs from the exact
+    one by at most ~1e-15 (erf is accurate to an ulp). So ``v <= S`` is certain when both
+    ``b W exp(-A²) / (sqrt(pi) g(0)) <= (1 - 1e-6) S`` (in logs, with ``_LOG_MARGIN`` for
+    rounding) and ``b 1e-14 / g(0) <= 1e-6 S`` (``_LOG_ROUNDING_FLOOR``): two comparisons per
+    pair and no transcendental function, ``ln S`` being kept per pixel. Inside the line
+    (``A <= 0``) nothing is skipped. Tests compare both kernels bit for bit.
     """
     h, w = shape_hw[0], shape_hw[1]
     dist = np.full((h, w), np.inf)
@@ -112,7 +130,7 @@ def junction_field(shape_hw, segments, brightness, line_width, sigma, reach):  #
                     continue
                 a = (d - half) / s2
                 if a > 0.0 and log_tail - a * a <= log_signal[r, c] and log_floor <= log_signal[r, c]:
-                    continue  # this segment's value is at most the maximum so far (see _skip_rule)
+                    continue  # this segment's value is at most the maximum so far (see Notes)
                 g = 0.5 * (math.erf((half - d) / s2) + math.erf((half + d) / s2)) / g0
                 v = b * g
                 if v > signal[r, c]:
@@ -146,29 +164,6 @@ def _row_span(r, x0, y0, x1, y1, reach, c0, c1):  # pragma: no cover - numba
     ca = max(c0, int(math.floor(min(x0, x1) - half_width)) - 1)
     cb = min(c1, int(math.ceil(max(x0, x1) + half_width)) + 1)
     return ca, cb
-
-
-#: ln sqrt(pi)
-_LOG_SQRT_PI = 0.5723649429247001
-#: Added to the log of the tail bound: covers (1 + 1e-9) / (1 - 1e-6) and the rounding of the logs.
-_LOG_MARGIN = 1e-5
-#: ln 1e-8: where the maximum so far is below 1e-8 of a segment's peak, erf's absolute rounding
-#: (1e-14 allowed) could matter, and nothing is skipped.
-_LOG_ROUNDING_FLOOR = -18.420680743952367
-
-
-def _skip_rule():  # pragma: no cover - documentation only
-    """Why :func:`junction_field` may skip a (pixel, segment) pair: its value is at most the maximum.
-
-    The value is ``v = b g(d) / g(0)`` with ``g(d) = (erf((h - d)/s2) + erf((h + d)/s2)) / 2``.
-    Beyond the line, ``A = (d - h)/s2 > 0`` and ``g(d) = (1/sqrt(pi)) ∫_A^{A + W} exp(-x²) dx``
-    with ``W = 2h/s2``, at most ``W exp(-A²) / sqrt(pi)`` (the integrand decreases). The computed
-    ``g`` adds at most ~1e-15 absolute to the exact one (erf is accurate to an ulp). So with
-    ``S`` the maximum so far, ``v <= S`` is certain when both ``b W exp(-A²) / (sqrt(pi) g(0))
-    <= (1 - 1e-6) S`` (the tail, with room for rounding: ``_LOG_MARGIN`` in logs) and
-    ``b 1e-14 / g(0) <= 1e-6 S`` (the rounding: ``_LOG_ROUNDING_FLOOR``). In logs this is two
-    comparisons per pair and no transcendental function; ``ln S`` is kept per pixel.
-    """
 
 
 @njit(cache=True)
