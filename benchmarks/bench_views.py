@@ -483,6 +483,9 @@ def write_markdown(views: dict | None, rg: dict | None, profs: tuple = ()) -> st
                 name = f"baseline `{rg.get('baseline_commit')}`" if side == "baseline" else "now"
                 lines.append(f"| {name} | {s['n_tissues']} | {s['n_rows']} | {s['wall_s']:.0f} | {s['cpu_s']:.0f} | "
                              f"{s['cpu_s'] / s['n_tissues']:.3f} | {s['cpu_s'] / 2:.0f} | {s['load_before']:.1f} → {s['load_after']:.1f} |")
+        for s in rg.get("extra_runs", []):
+            lines.append(f"| {s['what']} | {s['n_tissues']} | {s['n_rows']} | {s['wall_s']:.0f} | {s['cpu_s']:.0f} | "
+                         f"{s['cpu_s'] / s['n_tissues']:.3f} | {s['cpu_s'] / 2:.0f} | {s['load_before']:.1f} → {s['load_after']:.1f} |")
         lines.append("")
         if "baseline" in rg and "ours" in rg:
             lines += [f"CPU now / baseline: {rg['ours']['cpu_s'] / rg['baseline']['cpu_s']:.2f}. The two builds ran one "
