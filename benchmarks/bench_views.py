@@ -233,7 +233,7 @@ def profile(ref: str | None, n_tissues: int, grid: bool = False) -> dict:
     if ref:
         pkg, sha = baseline_tree(ref)
         sides.insert(0, ("baseline", pkg))
-    res = {"n_tissues": len(jobs), "baseline": sha, "load_before": load_average(),
+    res = {"n_tissues": len(jobs), "baseline_commit": sha, "load_before": load_average(),
            "design": "0.1 grid" if grid else "static library"}
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(tmp) / "data.pkl"
@@ -449,12 +449,13 @@ def write_markdown(views: dict | None, rg: dict | None, profs: tuple = ()) -> st
                       "`python benchmarks/bench_views.py --profile --grid` (CPU s per tissue, inclusive; no nuisance, "
                       "no rigidity; the exact network and three renders of the whole box at 16, 24 and 36 px, each "
                       f"segmented raw and measured from its labels; load {prof['load_before']:.1f} → "
-                      f"{prof['load_after']:.1f}).", ""]
+                      f"{prof['load_after']:.1f}; baseline `{prof.get('baseline_commit')}`).", ""]
         else:
             lines += [f"## Where a library job's time goes ({prof['n_tissues']} tissues of the static design)", "",
                       "`python benchmarks/bench_views.py --profile` (CPU s per tissue, inclusive: indented lines are "
                       "part of the line above; a tissue's views are two renders, each segmented raw and measured from "
-                      f"its labels; load {prof['load_before']:.1f} → {prof['load_after']:.1f}).", ""]
+                      f"its labels; load {prof['load_before']:.1f} → {prof['load_after']:.1f}; baseline "
+                      f"`{prof.get('baseline_commit')}`).", ""]
         sides = [s for s in ("baseline", "ours") if s in prof]
         head = "| stage | " + " | ".join(f"{k if k != '-' else 'per tissue'} {'(' + s + ')' if len(sides) > 1 else ''}"
                                          for k in kinds for s in sides) + " |"
@@ -496,7 +497,7 @@ def write_markdown(views: dict | None, rg: dict | None, profs: tuple = ()) -> st
             met = rg["ours"]["cpu_s"] / 2 <= 90
             lines += [f"Target ≤ 90 s wall: **{'met' if met else 'not met'}** (about {rg['ours']['cpu_s'] / 2:.0f} s if the "
                       "cores were free). A tissue's simulation alone is a third or more of its CPU and its seven measurements "
-                      "(three renders) most of the rest (the grid profile above).", ""]
+                      "(three renders) the rest (the grid profile above).", ""]
     return "\n".join(lines)
 
 
