@@ -57,8 +57,8 @@ SPECS = {
         "limitations": "e is weakly identified (the tissue is imaged unstretched); a reference area does not pin it. "
                        "On 64 held-out raw images of cyclic runs in the paper's world "
                        "(benchmarks/results/library/cyclic_scene_vs_surrogate.md): solid MAE(e) 0.095, fluid "
-                       "MAE(p0_eff) 0.042, phase 95 % by the p0_eff label (the misses: p0_eff 3.815-3.85, called "
-                       "rigid), intervals covering 0.90-0.94; the paper-world grid library "
+                       "MAE(p0_eff) 0.042, phase 95 % by the p0_eff label (the misses: p0_eff 3.815-3.85, "
+                       "called solid; two of them are rigid by their measured G: benchmarks/cyclic_rigidity_check.py), intervals covering 0.90-0.94; the paper-world grid library "
                        "benchmarks/results/library/cyclic_scene.csv (--library) reads them with solid MAE(e) 0.055 "
                        "and fluid MAE(p0_eff) 0.035: sharper where the preparation is known.",
     },
