@@ -57,7 +57,8 @@ SPECS = {
         "limitations": "e is weakly identified (the tissue is imaged unstretched); a reference area does not pin it. "
                        "On 64 held-out raw images of cyclic runs in the paper's world "
                        "(benchmarks/results/library/cyclic_scene_vs_surrogate.md): solid MAE(e) 0.095, fluid "
-                       "MAE(p0_eff) 0.042, phase 98 %, intervals covering 0.90-0.94; the paper-world grid library "
+                       "MAE(p0_eff) 0.042, phase 95 % by the p0_eff label (the misses: p0_eff 3.815-3.85, "
+                       "called solid; two of them are rigid by their measured G: benchmarks/cyclic_rigidity_check.py), intervals covering 0.90-0.94; the paper-world grid library "
                        "benchmarks/results/library/cyclic_scene.csv (--library) reads them with solid MAE(e) 0.055 "
                        "and fluid MAE(p0_eff) 0.035: sharper where the preparation is known.",
     },
@@ -69,8 +70,8 @@ SPECS = {
         "limitations": "A reference area does not pin e (a quench does not change areas). A quench and a static "
                        "stretch of the same depth give nearly the same shapes: the image does not tell them apart. "
                        "On 24 held-out raw quench images in the paper's world (benchmarks/bench_inference_e2e.py "
-                       "--library quench --scene quench --n 24): MAE(e) 0.065, MAE(p0_eff) 0.046, phase 96 %, "
-                       "intervals covering 0.92-1.00, against 0.036, 0.028 and 96 % for cvtinfer 0.1's paper-world grid "
+                       "--library quench --scene quench --n 24): MAE(e) 0.065, MAE(p0_eff) 0.046, phase 24 of 24 (by "
+                       "p0_eff), intervals covering 0.96-1.00, against 0.036, 0.028 and 96 % for cvtinfer 0.1's paper-world grid "
                        "library. 21 tissues (random starts at high p0 with strong motility) could not be prepared and "
                        "are absent.",
     },
