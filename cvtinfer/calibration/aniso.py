@@ -263,7 +263,7 @@ def run_aniso_job(job: Mapping[str, Any]) -> dict:
     from cvtinfer import __version__
     from cvtinfer.calibration.jobs import labels
     from cvtinfer.errors import CvtinferError
-    from cvtinfer.front.measurement import measure_image
+    from cvtinfer.front.measurement import image_observables
     from cvtinfer.geometry.network import Network
     from cvtinfer.observables.summary import measure
 
@@ -294,7 +294,7 @@ def run_aniso_job(job: Mapping[str, Any]) -> dict:
         # (as cvtinfer.calibration.views.measure_views does for isotropic libraries)
         for kind, image in (("raw", rendered.image), ("labels", rendered.labels)):
             try:
-                add(view.name, kind, settings, turn, measure_image(image, kind=kind).observables)
+                add(view.name, kind, settings, turn, image_observables(image, kind=kind))
             except (CvtinferError, ValueError):
                 continue
     if not any(r["view"] != "exact" for r in rows):
