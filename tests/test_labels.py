@@ -228,6 +228,24 @@ def test_wide_gaps_inside_the_tissue_are_junctions_not_background(tissue):
     assert network_from_labels(big).border.sum() > net.border.sum() + 3
 
 
+@pytest.mark.parametrize("lloyd", [0, 10])
+def test_label_images_read_the_same_geometry_whatever_the_junction_band(lloyd):
+    """A rendered tissue's exact labels with 1-px and 3-px junction bands give the same network
+    statistics: the gap filler must not turn wide gaps into background (all cells border) or
+    bias shapes."""
+    from cvtinfer.front.measurement import measure_image
+    from cvtinfer.front.render import render_network, voronoi_network
+
+    net = voronoi_network(120, seed=3, lloyd=lloyd)
+    obs = {jw: measure_image(render_network(net, cell_diameter_px=16, junction_width_px=jw, seed=2).labels,
+                             kind="labels").observables for jw in (1.0, 3.0)}
+    thin, wide = obs[1.0], obs[3.0]
+    assert wide["n_cells"] >= 0.9 * thin["n_cells"]
+    assert abs(wide["mean_p"] - thin["mean_p"]) < 0.01
+    assert abs(wide["p6"] - thin["p6"]) < 0.06
+    assert abs(wide["delta_cvt"] - thin["delta_cvt"]) < 0.01
+
+
 def test_short_edges_are_collapsed_and_counted():
     # four cells meeting at a slightly off 4-fold point: two 3-fold vertices 1 px apart
     lab = np.zeros((60, 60), dtype=int)
