@@ -62,13 +62,41 @@ def test_reference_area_pins_e(lib):
     obs = {"mean_p": 4.0, "var_p": 0.0095, "p6": 0.52, "n_cells": 200, "area_cv": 0.2, "mean_area": mean_area_px}
     r = lib.infer(obs, reference_area=a_ref, pixel_size=0.5)
     assert r["e"]["value"] == pytest.approx(0.1, abs=1e-12)
-    # interval from the sampling error of the mean area: 1.645 * cv / sqrt(n)
+    # a library without renders: the interval is the sampling error of the mean area alone,
+    # 1.645 * cv / sqrt(n) in log area
     rel = 1.645 * 0.2 / math.sqrt(200)
-    assert r["e"]["high"] == pytest.approx(math.sqrt(1.21 * (1 + rel)) - 1)
-    assert r["e"]["low"] == pytest.approx(math.sqrt(1.21 * (1 - rel)) - 1)
+    assert r["e"]["high"] == pytest.approx(math.sqrt(1.21 * math.exp(rel)) - 1)
+    assert r["e"]["low"] == pytest.approx(math.sqrt(1.21 * math.exp(-rel)) - 1)
     assert r["e_source"] == "reference_area" and r["identifiable"]["e"] is True
     assert r["p0"]["low"] <= 4.4 <= r["p0"]["high"]
     assert r["p0"]["value"] == pytest.approx(4.4, abs=0.06)
+
+
+def test_reference_area_interval_holds_the_front_end_error_of_the_mean_area():
+    """With renders in the library, the interval also holds how far the front end's mean area
+    strays from the render's true one (pi d^2 / 4), per the library's own rows."""
+    from cvtinfer.inference.answer import area_error_quantiles
+
+    t = synthetic_table(seeds=3)
+    rng = np.random.default_rng(0)
+    t["cell_diameter_px"] = 20.0
+    # measured areas scatter 5 % high to 20 % low of the true area (raw segmentation merges and splits)
+    t["mean_area"] = np.pi * 100.0 * np.exp(rng.uniform(-0.2, 0.05, len(t)))
+    card = {"name": "renders", "scene": "static", "area_pins_e": True,
+            "inference": {"method": "knn", "k": 8, "features": ["mean_p", "var_p", "p6"]}}
+    lib = Library(t, card)
+    below, above = area_error_quantiles(lib)
+    r = np.log(t["mean_area"] / (np.pi * 100.0))
+    assert below == pytest.approx(np.quantile(r, 0.05)) and above == pytest.approx(np.quantile(r, 0.95))
+    assert -0.2 < below < -0.17 and 0.03 < above < 0.05
+    obs = {"mean_p": 4.0, "var_p": 0.0095, "p6": 0.52, "n_cells": 200, "area_cv": 0.2, "mean_area": 1.21 * 400.0}
+    ans = lib.infer(obs, reference_area=400.0, pixel_size=1.0)
+    rel = 1.645 * 0.2 / math.sqrt(200)
+    assert ans["e"]["value"] == pytest.approx(0.1)
+    assert ans["e"]["high"] == pytest.approx(math.sqrt(1.21 * math.exp(math.hypot(below, rel))) - 1)
+    assert ans["e"]["low"] == pytest.approx(math.sqrt(1.21 * math.exp(-math.hypot(above, rel))) - 1)
+    # a measured area up to 20 % low means the true stretch may be ~10 % larger: the interval says so
+    assert ans["e"]["high"] > 0.19 and ans["e"]["low"] < 0.09
 
 
 @pytest.mark.parametrize("kw, match", [

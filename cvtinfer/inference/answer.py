@@ -18,7 +18,7 @@ import numpy as np
 from cvtinfer.errors import InputError
 from cvtinfer.inference.model import G_SOLID, P_RIGIDITY, PHASE_DEFINITIONS
 
-__all__ = ["infer", "stretch_from_area", "IDENTIFIED_WIDTH", "MIN_CELLS"]
+__all__ = ["infer", "stretch_from_area", "area_error_quantiles", "IDENTIFIED_WIDTH", "MIN_CELLS"]
 
 #: Interval width, as a fraction of the library's range, below which a quantity counts as identified.
 IDENTIFIED_WIDTH = 0.4
@@ -95,6 +95,9 @@ def infer(lib, observables: Mapping[str, Any], *, reference_area: float | None =
 def stretch_from_area(lib, obs: Mapping[str, Any], reference_area: float, pixel_size: float | None):
     """``(e, low, high)`` from the image's mean cell area and a control's (``e = sqrt(A / A_ref) - 1``).
 
+    The 90 % interval holds the sampling error of the image's mean area and the front end's
+    error of a mean area measured on the library's own renders (:func:`area_error_quantiles`).
+
     Raises
     ------
     InputError
@@ -122,9 +125,34 @@ def stretch_from_area(lib, obs: Mapping[str, Any], reference_area: float, pixel_
     a = float(area) * px * px
     n = max(float(obs.get("n_cells", 1) or 1), 1.0)
     cv = float(obs.get("area_cv", 0.0) or 0.0)
-    rel = 1.645 * cv / math.sqrt(n)  # 90 % of the sampling error of the mean area
+    rel = 1.645 * cv / math.sqrt(n)  # 90 % of the sampling error of the mean area (in log area)
+    # and the front end's own error of the mean area, as the library's renders measured it
+    # (segmentation merges and splits cells in raw images): log(measured / true) 5 %, 95 %
+    below, above = area_error_quantiles(lib)
+    log_lo = -math.sqrt(max(above, 0.0) ** 2 + rel ** 2)  # the true area can be this much smaller ...
+    log_hi = math.sqrt(min(below, 0.0) ** 2 + rel ** 2)   # ... or this much larger than measured
     value = math.sqrt(a / ref) - 1.0
-    return value, math.sqrt(a * max(1.0 - rel, 1e-6) / ref) - 1.0, math.sqrt(a * (1.0 + rel) / ref) - 1.0
+    return value, math.sqrt(a * math.exp(log_lo) / ref) - 1.0, math.sqrt(a * math.exp(log_hi) / ref) - 1.0
+
+
+def area_error_quantiles(lib) -> tuple[float, float]:
+    """The 5 % and 95 % quantiles of ``log(measured / true mean cell area)`` over the library's image rows.
+
+    A render's true mean cell area in pixels is ``π d² / 4`` (``d``: its ``cell_diameter_px``,
+    the renderer's scale); ``mean_area`` is what the front end measured on it, for this
+    library's input kind. ``(0, 0)`` for a library without image rows (only the sampling error
+    of the mean then enters the reference-area interval).
+    """
+    t = lib.training_table
+    if not {"mean_area", "cell_diameter_px"} <= set(t.columns):
+        return 0.0, 0.0
+    d = t["cell_diameter_px"].to_numpy(float)
+    a = t["mean_area"].to_numpy(float)
+    ok = np.isfinite(d) & np.isfinite(a) & (d > 0) & (a > 0)
+    if ok.sum() < 20:
+        return 0.0, 0.0
+    r = np.log(a[ok] / (math.pi * d[ok] ** 2 / 4.0))
+    return float(np.quantile(r, 0.05)), float(np.quantile(r, 0.95))
 
 
 def _identifiable(res: dict, model, *, pinned: bool) -> dict:
