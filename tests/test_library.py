@@ -74,23 +74,31 @@ def test_reference_area_pins_e(lib):
 
 def test_reference_area_interval_holds_the_front_end_error_of_the_mean_area():
     """With renders in the library, the interval also holds how far the front end's mean area
-    strays from the render's true one (pi d^2 / 4), per the library's own rows."""
+    strays from the render's true one (pi d^2 / 4), per the library's own rows of the image's phase."""
     from cvtinfer.inference.answer import area_error_quantiles
 
     t = synthetic_table(seeds=3)
     rng = np.random.default_rng(0)
     t["cell_diameter_px"] = 20.0
-    # measured areas scatter 5 % high to 20 % low of the true area (raw segmentation merges and splits)
-    t["mean_area"] = np.pi * 100.0 * np.exp(rng.uniform(-0.2, 0.05, len(t)))
+    # measured areas: fluids scatter 20 % low to 5 % high (raw segmentation merges and splits their
+    # irregular cells), solids within 2 %
+    fluid = t["p0_eff"].to_numpy() >= 3.81
+    spread = np.where(fluid, rng.uniform(-0.2, 0.05, len(t)), rng.uniform(-0.02, 0.02, len(t)))
+    t["mean_area"] = np.pi * 100.0 * np.exp(spread)
     card = {"name": "renders", "scene": "static", "area_pins_e": True,
             "inference": {"method": "knn", "k": 8, "features": ["mean_p", "var_p", "p6"]}}
     lib = Library(t, card)
-    below, above = area_error_quantiles(lib)
-    r = np.log(t["mean_area"] / (np.pi * 100.0))
-    assert below == pytest.approx(np.quantile(r, 0.05)) and above == pytest.approx(np.quantile(r, 0.95))
+    r = np.log(t["mean_area"] / (np.pi * 100.0)).to_numpy()
+    assert area_error_quantiles(lib) == pytest.approx((np.quantile(r, 0.05), np.quantile(r, 0.95)))
+    below, above = area_error_quantiles(lib, solid=False)
+    assert (below, above) == pytest.approx((np.quantile(r[fluid], 0.05), np.quantile(r[fluid], 0.95)))
     assert -0.2 < below < -0.17 and 0.03 < above < 0.05
+    s_below, s_above = area_error_quantiles(lib, solid=True)
+    assert -0.02 <= s_below < s_above <= 0.02
+    # a fluid image (p0 = 4.4, e = 0.1): the fluid rows' error enters, in quadrature with the sampling
     obs = {"mean_p": 4.0, "var_p": 0.0095, "p6": 0.52, "n_cells": 200, "area_cv": 0.2, "mean_area": 1.21 * 400.0}
     ans = lib.infer(obs, reference_area=400.0, pixel_size=1.0)
+    assert ans["phase"] == "fluid"
     rel = 1.645 * 0.2 / math.sqrt(200)
     assert ans["e"]["value"] == pytest.approx(0.1)
     assert ans["e"]["high"] == pytest.approx(math.sqrt(1.21 * math.exp(math.hypot(below, rel))) - 1)

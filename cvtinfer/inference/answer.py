@@ -43,7 +43,11 @@ def infer(lib, observables: Mapping[str, Any], *, reference_area: float | None =
     obs = dict(observables)
     e_pinned = None
     if reference_area is not None:
-        e_pinned = stretch_from_area(lib, obs, reference_area, pixel_size)
+        # the front end's area error differs between solids and fluids: take the phase the image
+        # shows (the plain model's), or both where it is not clear
+        p = float(lib.model().predict(obs)["p_solid"].iloc[0])
+        phase = True if p >= 0.9 else False if p <= 0.1 else None
+        e_pinned = stretch_from_area(lib, obs, reference_area, pixel_size, solid=phase)
         model = lib.model(condition_on_e=True)
         obs["e_known"] = e_pinned[0]
     else:
@@ -92,11 +96,13 @@ def infer(lib, observables: Mapping[str, Any], *, reference_area: float | None =
     return res
 
 
-def stretch_from_area(lib, obs: Mapping[str, Any], reference_area: float, pixel_size: float | None):
+def stretch_from_area(lib, obs: Mapping[str, Any], reference_area: float, pixel_size: float | None, *,
+                      solid: bool | None = None):
     """``(e, low, high)`` from the image's mean cell area and a control's (``e = sqrt(A / A_ref) - 1``).
 
     The 90 % interval holds the sampling error of the image's mean area and the front end's
-    error of a mean area measured on the library's own renders (:func:`area_error_quantiles`).
+    error of a mean area measured on the library's own renders (:func:`area_error_quantiles`,
+    over the library's solid or fluid tissues when ``solid`` says which the image is).
 
     Raises
     ------
@@ -128,15 +134,19 @@ def stretch_from_area(lib, obs: Mapping[str, Any], reference_area: float, pixel_
     rel = 1.645 * cv / math.sqrt(n)  # 90 % of the sampling error of the mean area (in log area)
     # and the front end's own error of the mean area, as the library's renders measured it
     # (segmentation merges and splits cells in raw images): log(measured / true) 5 %, 95 %
-    below, above = area_error_quantiles(lib)
+    below, above = area_error_quantiles(lib, solid=solid)
     log_lo = -math.sqrt(max(above, 0.0) ** 2 + rel ** 2)  # the true area can be this much smaller ...
     log_hi = math.sqrt(min(below, 0.0) ** 2 + rel ** 2)   # ... or this much larger than measured
     value = math.sqrt(a / ref) - 1.0
     return value, math.sqrt(a * math.exp(log_lo) / ref) - 1.0, math.sqrt(a * math.exp(log_hi) / ref) - 1.0
 
 
-def area_error_quantiles(lib) -> tuple[float, float]:
+def area_error_quantiles(lib, *, solid: bool | None = None) -> tuple[float, float]:
     """The 5 % and 95 % quantiles of ``log(measured / true mean cell area)`` over the library's image rows.
+
+    ``solid`` restricts them to the library's solid (True) or fluid (False) tissues, by its own
+    phase definition: raw segmentation errs far more on a fluid's irregular cells (static
+    library, raw: −0.05 to +0.05 in solids, −0.36 to +0.30 in fluids).
 
     A render's true mean cell area in pixels is ``π d² / 4`` (``d``: its ``cell_diameter_px``,
     the renderer's scale); ``mean_area`` is what the front end measured on it, for this
@@ -149,6 +159,12 @@ def area_error_quantiles(lib) -> tuple[float, float]:
     d = t["cell_diameter_px"].to_numpy(float)
     a = t["mean_area"].to_numpy(float)
     ok = np.isfinite(d) & np.isfinite(a) & (d > 0) & (a > 0)
+    if solid is not None:
+        from cvtinfer.inference.model import solid_labels
+
+        by = lib.card.get("inference", {}).get("phase_by", "p0_eff")
+        phase = solid_labels(t, by if by != "shear_modulus" or "shear_modulus" in t else "p0_eff")
+        ok &= (phase == 1.0) if solid else (phase == 0.0)
     if ok.sum() < 20:
         return 0.0, 0.0
     r = np.log(a[ok] / (math.pi * d[ok] ** 2 / 4.0))
