@@ -182,30 +182,10 @@ def measure_image(
     if cell_diameter is not None:
         info["cell_diameter_px"] = float(cell_diameter)
 
-    from cvtinfer.observables.summary import measure_network
-
-    try:
-        observables, cells = measure_network(net)
-        observables = dict(observables)
-    except CvtinferError as exc:
-        raise _with_path(exc, where) from None
-    if int(observables.get("n_cells", 0) or 0) == 0:
-        raise InputError(
-            f"no complete cell to measure ({net.n_cells} segmented, all cut by the image edge or touching "
-            "background); check --kind and --cell-diameter",
-            path=where,
-        )
+    observables, cells = _observables(net, where, table=True)
     if pixel_size is not None and "area" in cells:
         cells["area_um2"] = cells["area"] * float(pixel_size) ** 2
         cells["perimeter_um"] = cells["perimeter"] * float(pixel_size)
-
-    if "mean_area" not in observables and "area" in cells:
-        # The mean area (px², or network units) of the cells in the statistics: what
-        # --reference-area compares with, so `lib.infer(result.observables, ...)` can use it too.
-        used = cells["used"].to_numpy(bool) if "used" in cells else ~cells["border"].to_numpy(bool)
-        areas = cells["area"].to_numpy(float)[used]
-        if np.isfinite(areas).any():
-            observables = dict(observables, mean_area=float(np.nanmean(areas)))
 
     m = Measurement(input=where, kind=kind_out, kind_reason=reason, observables=observables, cells=cells,
                     network=net, labels=labels, image=image, info=info)
@@ -239,20 +219,28 @@ def image_observables(image: np.ndarray, *, kind: str) -> dict:
         As :func:`measure_image`: the image does not segment into a network with a complete cell.
     """
     from cvtinfer.io.images import ImageInput
-    from cvtinfer.observables.summary import measure_network
 
     if kind not in ("raw", "labels", "skeleton"):
         raise InputError(f"image_observables needs kind raw, labels or skeleton, got {kind!r}")
     img = ImageInput.from_array(image, kind=kind)
     net, _ = _network_from_image(img, "<array>", None, dict(img.info))
+    return _observables(net, "<array>", table=False)[0]
+
+
+def _observables(net: Network, where: str, *, table: bool):
+    """The network's observables (with ``mean_area``: the mean area, px² or network units, of the
+    cells in the statistics, what ``--reference-area`` compares with) and, with ``table``, its
+    cell table; a network without a complete cell is refused."""
+    from cvtinfer.observables.summary import measure_network
+
     try:
-        observables, _ = measure_network(net, table=False, mean_area=True)
+        observables, cells = measure_network(net, table=table, mean_area=True)
     except CvtinferError as exc:
-        raise _with_path(exc, "<array>") from None
+        raise _with_path(exc, where) from None
     if int(observables.get("n_cells", 0) or 0) == 0:
         raise InputError(f"no complete cell to measure ({net.n_cells} segmented, all cut by the image edge or "
-                         "touching background); check --kind and --cell-diameter", path="<array>")
-    return dict(observables)
+                         "touching background); check --kind and --cell-diameter", path=where)
+    return dict(observables), cells
 
 
 def _pixel_size(given: float | None, info: dict) -> float | None:

@@ -270,8 +270,8 @@ def measure_network(net: Any, *, extended: bool = True, sigma: float = EQ_SIGMA,
     table : bool, default True
         Also build the per-cell table.
     mean_area : bool, default False
-        Also report ``mean_area`` (last key): the mean area of the cells in the statistics, the
-        value :func:`cvtinfer.front.measurement.measure_image` adds from the table, without it.
+        Also report ``mean_area`` (last key): the mean area of the cells in the statistics (what
+        :func:`cvtinfer.front.measurement.measure_image` reports, for ``--reference-area``).
 
     Returns
     -------
@@ -306,7 +306,7 @@ def measure_network(net: Any, *, extended: bool = True, sigma: float = EQ_SIGMA,
     bad = [k for k, v in out.items() if not np.isfinite(v)]
     if bad:  # pragma: no cover - a bug, not an input problem
         raise RuntimeError(f"non-finite observables {bad}; please report this network")
-    if mean_area:  # as measure_image reads it off the table's area column (NaN where not simple)
+    if mean_area:  # the cells in the statistics; a self-intersecting polygon's area does not count
         areas = np.where(cells.simple, cells.area, np.nan)[u]
         if np.isfinite(areas).any():
             out["mean_area"] = float(np.nanmean(areas))
