@@ -46,6 +46,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from cvtinfer.errors import LibraryError
+from cvtinfer.inference.validation import conformal_quantile
 
 __all__ = ["TENSOR_TARGETS", "TENSOR_FEATURES", "THETA_AXIS", "theta_spread", "calibrate_theta", "predict_theta",
            "calibrate_isotropy", "isotropy_statistic", "add_tensor", "is_tensor_library", "tensor_block"]
@@ -148,11 +149,11 @@ def calibrate_theta(table, model, *, k: int = 10, coverage: float = 0.90) -> dic
     sigma = theta_spread(model, table, off, k, groups=groups, row_groups=groups)
     floor = max(0.1 * float(np.median(sigma)), 0.5)
     score = np.abs(off) / (sigma + floor)
-    q = _conformal_quantile(score, coverage)
+    q = conformal_quantile(score, coverage)
     # Mondrian by the neighbours' own spread: where it is small (an axis the shapes keep) the
     # scores are smaller than where it is large, and one quantile would over-cover the first
     group = _theta_group(sigma)
-    q_group = {g: _conformal_quantile(score[group == g], coverage) for g in ("sharp", "diffuse")
+    q_group = {g: conformal_quantile(score[group == g], coverage) for g in ("sharp", "diffuse")
                if (group == g).sum() >= MIN_THETA_GROUP}
     if len(q_group) < 2:
         q_group = {}
@@ -241,11 +242,11 @@ def calibrate_isotropy(table, *, method: str, features: Sequence[str], k: int, c
     if ok.sum() < 10:
         raise LibraryError(f"the anisotropy test needs isotropic tissues (e_aniso = 0) in the library; it has "
                            f"{int(ok.sum())} such rows")
-    t = _conformal_quantile(z[ok], coverage)
+    t = conformal_quantile(z[ok], coverage)
     # Mondrian by the predicted phase (known at prediction time): a fluid's isotropic tissues read a
     # larger z than a solid's, and one threshold for both would leave the fluids short of coverage
     pred_solid = oof["p_solid"].to_numpy(float) >= 0.5
-    by_phase = {name: (_conformal_quantile(z[ok & m], coverage) if (ok & m).sum() >= MIN_PHASE_ISOTROPIC else t)
+    by_phase = {name: (conformal_quantile(z[ok & m], coverage) if (ok & m).sum() >= MIN_PHASE_ISOTROPIC else t)
                 for name, m in (("solid", pred_solid), ("fluid", ~pred_solid))}
     t_row = np.where(pred_solid, by_phase["solid"], by_phase["fluid"])
     lo, hi = oof["e_aniso_low"].to_numpy(float), oof["e_aniso_high"].to_numpy(float)
@@ -267,11 +268,6 @@ def calibrate_isotropy(table, *, method: str, features: Sequence[str], k: int, c
           "cover_e_aniso": float(np.mean((y >= lo_test - 1e-9) & (y <= hi + 1e-9)))}
     return {"threshold": t, "threshold_by_phase": by_phase, "coverage": float(coverage),
             "n_isotropic": int(ok.sum()), "n_isotropic_solid": int((ok & pred_solid).sum()), "cv": cv}
-
-
-def _conformal_quantile(scores: np.ndarray, coverage: float) -> float:
-    n = len(scores)
-    return float(np.quantile(scores, min(1.0, math.ceil((n + 1) * coverage) / n)))
 
 
 def predict_theta(lib, observables: Mapping[str, Any]) -> tuple[float, float]:

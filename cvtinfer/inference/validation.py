@@ -18,7 +18,7 @@ from cvtinfer.inference.features import Standardizer, select_features, table_mat
 from cvtinfer.inference.model import (COVERAGE, MIN_GROUP, P_RIGIDITY, TARGETS, fit_model, interval_groups,
                                       neighbours, solid_labels)
 
-__all__ = ["cross_validate", "calibrate_intervals", "summarize_errors", "fold_groups"]
+__all__ = ["cross_validate", "calibrate_intervals", "conformal_quantile", "summarize_errors", "fold_groups"]
 
 
 def fold_groups(table: pd.DataFrame) -> np.ndarray:
@@ -129,10 +129,10 @@ def calibrate_intervals(
         n = int(np.isfinite(score).sum())
         if n == 0:  # pragma: no cover - a target with no measured value among the folds
             raise LibraryError(f"target {t} has no out-of-fold prediction to calibrate its intervals on")
-        q[t] = _conformal_quantile(score)
+        q[t] = conformal_quantile(score)
         # Mondrian conformal: one quantile per interval group with enough rows, so that the
         # coverage holds in each group (solid/fluid x uniform/spread cells), not only on average
-        per = {g: _conformal_quantile(score[groups == g]) for g in np.unique(groups)
+        per = {g: conformal_quantile(score[groups == g]) for g in np.unique(groups)
                if np.isfinite(score[groups == g]).sum() >= MIN_GROUP}
         if len(per) > 1:
             q_group[t] = per
@@ -146,10 +146,12 @@ def calibrate_intervals(
     return {"q": q, "q_group": q_group, "sigma_floor": floor, "distance_q99": float(np.quantile(dist[:, 0], 0.99))}
 
 
-def _conformal_quantile(score: np.ndarray) -> float:
-    """The split-conformal quantile of the finite scores at level :data:`COVERAGE`."""
-    s = score[np.isfinite(score)]
-    level = min(1.0, math.ceil((len(s) + 1) * COVERAGE) / len(s))
+def conformal_quantile(score: np.ndarray, coverage: float = COVERAGE) -> float:
+    """The split-conformal quantile of the finite scores: at level ``ceil((n + 1) coverage) / n``,
+    so that a new exchangeable score lies at or below it with probability at least ``coverage``."""
+    s = np.asarray(score, dtype=np.float64)
+    s = s[np.isfinite(s)]
+    level = min(1.0, math.ceil((len(s) + 1) * coverage) / len(s))
     return float(np.quantile(s, level))
 
 
