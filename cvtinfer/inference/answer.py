@@ -45,7 +45,7 @@ def infer(lib, observables: Mapping[str, Any], *, reference_area: float | None =
     if reference_area is not None:
         # the front end's area error differs between solids and fluids: take the phase the image
         # shows (the plain model's), or both where it is not clear
-        p = float(lib.model().predict(obs)["p_solid"].iloc[0])
+        p = float(lib.model().predict_points(obs)["p_solid"][0])
         phase = True if p >= 0.9 else False if p <= 0.1 else None
         e_pinned = stretch_from_area(lib, obs, reference_area, pixel_size, solid=phase)
         model = lib.model(condition_on_e=True)
@@ -162,9 +162,8 @@ def area_error_quantiles(lib, *, solid: bool | None = None) -> tuple[float, floa
     if solid is not None:
         from cvtinfer.inference.model import solid_labels
 
-        by = lib.card.get("inference", {}).get("phase_by", "p0_eff")
-        phase = solid_labels(t, by if by != "shear_modulus" or "shear_modulus" in t else "p0_eff")
-        ok &= (phase == 1.0) if solid else (phase == 0.0)
+        phase = solid_labels(t, lib.model().phase_by)
+        ok &= phase == (1.0 if solid else 0.0)
     if ok.sum() < 20:
         return 0.0, 0.0
     r = np.log(a[ok] / (math.pi * d[ok] ** 2 / 4.0))
