@@ -183,9 +183,10 @@ def add_rigidity(kind: str, workers: int) -> pd.DataFrame:
     with ProcessPoolExecutor(workers) as pool:
         g = pd.DataFrame(list(pool.map(rigidity_truth, [(kind, int(i)) for i in sorted(df["i"].unique())])))
     df = df.merge(g, on=["set", "i"], how="left")
-    tmp = path.with_suffix(".csv.tmp")
-    df.to_csv(tmp, index=False)
-    os.replace(tmp, path)
+    from cvtinfer.io.atomic import atomic_path
+
+    with atomic_path(path, suffix=".csv") as tmp:
+        df.to_csv(tmp, index=False)
     return df
 
 
