@@ -8,7 +8,14 @@
   fluid by p0_eff (>= 3.81) are rigid (G > sim.rigidity.FLUID_G);
 * the share of the library's own rows outside its adequacy envelope, per model;
 * the held-out heterogeneous fluid p0_eff error by p0_eff band and input
-  (``benchmarks/results/realtissue/answers_static.csv``, from ``bench_real_tissue.py static``).
+  (``benchmarks/results/realtissue/answers_static.csv``, from ``bench_real_tissue.py static``);
+* rigidity (G >= G_SOLID) by p0_eff band and cell-size spread, and the out-of-fold phase accuracy
+  of a classifier trained on each phase definition, scored against each (raw model), with how
+  well P(solid) is calibrated for polydisperse tissues near the transition;
+* which renders have a label-image row beside their raw row, by junction width, spread and cell
+  size (a label image the front end could not measure when the library was built has none);
+* the front end's error of the mean cell area, log(measured / true), by input and phase (what
+  the reference-area interval holds).
 """
 
 from __future__ import annotations
@@ -66,6 +73,75 @@ def heldout_fluid_error(answers: pd.DataFrame) -> pd.DataFrame:
     return h.assign(err=err, band=_band(h["p0_eff"])).groupby(["input", "band"])["err"].agg(["count", "mean"])
 
 
+def rigid_by_spread(lib: pd.DataFrame) -> pd.DataFrame:
+    """Share of tissues rigid by their measured G, by p0_eff band and cell-size spread sigma_area."""
+    from cvtinfer.inference.model import G_SOLID
+
+    t = lib.drop_duplicates("seed")
+    t = t[np.isfinite(t["shear_modulus"])]
+    spread = pd.cut(t["sigma_area"], [-0.01, 0.05, 0.3, 1.0], labels=["<0.05", "0.05-0.3", ">0.3"]).astype(str)
+    rigid = t["shear_modulus"] >= G_SOLID
+    return t.assign(band=_band(t["p0_eff"]), spread=spread, rigid=rigid).groupby(["band", "spread"])["rigid"].agg(
+        ["count", "sum", "mean"])
+
+
+def phase_by_definition() -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Out-of-fold phase accuracy of classifiers trained on each definition, scored against each
+    (raw model of the static library), and P(solid) against the rigid share for polydisperse
+    (sigma_area > 0.25) tissues at p0_eff 3.75-4.2."""
+    from cvtinfer.inference.library import Library
+    from cvtinfer.inference.model import solid_labels
+    from cvtinfer.inference.validation import cross_validate
+
+    lib = Library.load("static")
+    inf = lib.card["inference"]
+    table = lib.training_table
+    acc, calib = {}, None
+    for trained in ("p0_eff", "shear_modulus"):
+        cv = cross_validate(table, method=inf["method"], features=inf["features"], targets=("p0_eff",), k=inf["k"],
+                            phase_by=trained)
+        said = cv["p_solid"].to_numpy() >= 0.5
+        for scored in ("p0_eff", "shear_modulus"):
+            y = solid_labels(cv, scored)
+            known = np.isfinite(y)
+            acc[(f"trained by {trained}", f"scored by {scored}")] = float((said[known] == (y[known] > 0.5)).mean())
+        if trained == "shear_modulus":
+            y = solid_labels(cv, "shear_modulus")
+            near = (np.isfinite(y) & (table["sigma_area"].to_numpy() > 0.25) & (cv["p0_eff"].to_numpy() > 3.75)
+                    & (cv["p0_eff"].to_numpy() < 4.2))
+            bins = pd.cut(cv["p_solid"][near], [0, 0.1, 0.9, 0.99, 1.0], include_lowest=True).astype(str)
+            calib = pd.DataFrame({"p_solid": bins, "rigid": y[near]}).groupby("p_solid")["rigid"].agg(["count", "mean"])
+    table_acc = pd.Series(acc).unstack()
+    return table_acc, calib
+
+
+def label_rows_kept(lib: pd.DataFrame) -> pd.DataFrame:
+    """Share of raw rows whose render also has a label-image row, by junction width, spread and cell size."""
+    raw = lib[lib["input"] == "raw"]
+    have = lib[lib["input"] == "labels"][["seed", "view"]].assign(labels=True)
+    m = raw.merge(have, on=["seed", "view"], how="left")
+    m["labels"] = m["labels"].fillna(False).astype(bool)
+    parts = {
+        "junction_width_px": pd.cut(m["junction_width_px"], [0, 1.5, 2.0, 2.5, 3.1]),
+        "sigma_area": pd.cut(m["sigma_area"], [-0.01, 0.1, 0.2, 0.3, 0.4, 0.5]),
+        "cell_diameter_px": pd.cut(m["cell_diameter_px"], [0, 20, 30, 45, 70]),
+    }
+    frames = [m.groupby(b.astype(str))["labels"].agg(["count", "mean"]).assign(by=name).rename_axis("bin")
+              for name, b in parts.items()]
+    return pd.concat(frames).reset_index().set_index(["by", "bin"])
+
+
+def area_error(lib: pd.DataFrame) -> pd.DataFrame:
+    """5 %, 50 %, 95 % of log(measured / true mean cell area) by input and phase (by measured G)."""
+    from cvtinfer.inference.model import G_SOLID
+
+    img = lib[lib["input"].isin(["raw", "labels"])]
+    r = np.log(img["mean_area"] / (np.pi * img["cell_diameter_px"] ** 2 / 4.0))
+    phase = np.where(img["shear_modulus"] >= G_SOLID, "solid", "fluid")
+    return pd.DataFrame({"input": img["input"], "phase": phase, "r": r}).dropna().groupby(["input", "phase"])["r"].agg(
+        count="count", q05=lambda x: x.quantile(0.05), q50="median", q95=lambda x: x.quantile(0.95))
+
+
 def envelope_share() -> str:
     """How many of each model's own training rows fall outside its envelope."""
     from cvtinfer.inference.library import Library
@@ -90,6 +166,13 @@ def main() -> None:
     table, line = shear_modulus_coverage(lib)
     parts += ["## Shear modulus measured, by p0_eff band", "", _markdown(table), "", line, ""]
     parts += ["## The adequacy envelope on the library's own rows", "", envelope_share(), ""]
+    parts += ["## Rigid (G >= 1e-4) by p0_eff band and cell-size spread", "", _markdown(rigid_by_spread(lib)), ""]
+    acc, calib = phase_by_definition()
+    parts += ["## Phase accuracy out of fold, by the definition trained on and scored against (raw model)", "",
+              _markdown(acc), "", "P(solid) of the classifier trained on G against the rigid share, polydisperse "
+              "tissues (sigma_area > 0.25) at p0_eff 3.75-4.2:", "", _markdown(calib), ""]
+    parts += ["## Renders with a label-image row beside their raw row", "", _markdown(label_rows_kept(lib)), ""]
+    parts += ["## log(measured / true mean cell area), by input and phase", "", _markdown(area_error(lib)), ""]
     answers = ROOT / "benchmarks" / "results" / "realtissue" / "answers_static.csv"
     if answers.exists():
         parts += ["## Held-out heterogeneous fluids: |p0_eff error| by band", "",
