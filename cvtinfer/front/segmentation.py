@@ -28,6 +28,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from scipy.fft import irfft2, next_fast_len, rfft2
 
 from cvtinfer.errors import InputError
 from cvtinfer.io.images import ImageInput
@@ -265,9 +266,10 @@ def estimate_cell_diameter(image: np.ndarray) -> float:
     rmax = int(min(256, min(h, w) // 2))
     ridge = _ridge(_normalise(img), 1.5)
     r = ridge - ridge.mean()
-    # zero-padding by rmax keeps lags up to rmax free of wrap-around
-    shape = (h + rmax, w + rmax)
-    ac = np.fft.irfft2(np.abs(np.fft.rfft2(r, s=shape)) ** 2, s=shape)
+    # zero-padding by at least rmax keeps lags up to rmax free of wrap-around; padding on to a
+    # size with small prime factors changes no lag but halves the cost (float32, one thread)
+    shape = (next_fast_len(h + rmax, real=True), next_fast_len(w + rmax, real=True))
+    ac = irfft2(np.abs(rfft2(r, s=shape, workers=1)) ** 2, s=shape, workers=1)
     win = np.concatenate([ac[: rmax + 1], ac[-rmax:]], axis=0)
     win = np.concatenate([win[:, : rmax + 1], win[:, -rmax:]], axis=1)
     win = np.fft.fftshift(win, axes=(0, 1))  # zero lag at (rmax, rmax)
