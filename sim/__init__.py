@@ -27,10 +27,10 @@ from .effects import (AnisoCyclicStretch, AnisoStaticStretch, AreaPolydispersity
 from .errors import SceneError, SimulationError  # noqa: E402
 from .scene import Phase, Scene  # noqa: E402
 from .tissue import Tissue  # noqa: E402
-from ._simulate import prepare, simulate, simulate_branches, trajectory  # noqa: E402
+from ._simulate import prepare, shared_phases, simulate, simulate_branches, trajectory  # noqa: E402
 from .engine.run import Checkpoint  # noqa: E402
 
-__all__ = ["simulate", "prepare", "simulate_branches", "trajectory", "Checkpoint", "Scene", "Phase", "Tissue", "Box",
+__all__ = ["simulate", "prepare", "shared_phases", "simulate_branches", "trajectory", "Checkpoint", "Scene", "Phase", "Tissue", "Box",
            "scenes", "effects", "SceneError", "SimulationError", "mechanics", "rigidity", "Motility", "Noise", "StaticStretch",
            "CyclicStretch", "CyclicSurrogate", "Quench", "AreaPolydispersity", "ShapeDispersion", "TensionFluctuations",
            "AnisoStaticStretch", "AnisoCyclicStretch", "SimpleShear", "__version__"]

@@ -189,7 +189,9 @@ def simulate_branches(scenes: Sequence[Scene], progress: Callable[[int, int, str
         return []
     for sc in scenes:
         _check_scene(sc, "simulate_branches")
-    shared = _shared_phases(scenes)
+    shared = shared_phases(scenes)
+    if shared == 0:
+        raise ValueError("scenes share no first phase: run them with sim.simulate instead")
     prep = prepare(scenes[0], shared, progress)
     for sc in scenes[1:]:
         why = prep.compatible(sc)
@@ -202,15 +204,23 @@ def simulate_branches(scenes: Sequence[Scene], progress: Callable[[int, int, str
     return out
 
 
-def _shared_phases(scenes: list) -> int:
-    """How many leading phases all scenes have in common (at most all but the last of each)."""
+def shared_phases(scenes: Sequence[Scene]) -> int:
+    """How many leading phases all ``scenes`` have in common, at most all but the last of each.
+
+    0 when they share no first phase. (Whether they also share constants, ``p0``, seed and
+    tissue, :func:`simulate` checks against the checkpoint.)
+
+    Examples
+    --------
+    >>> import sim
+    >>> sim.shared_phases([sim.scenes.static(3.9, e) for e in (0.0, 0.2)])
+    2
+    """
     dicts = [[p.to_dict() for p in sc.phases] for sc in scenes]
     n = min(len(d) for d in dicts) - 1
     k = 0
     while k < n and all(d[k] == dicts[0][k] for d in dicts):
         k += 1
-    if k == 0:
-        raise ValueError("scenes share no first phase: run them with sim.simulate instead")
     return k
 
 

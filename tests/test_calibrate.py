@@ -18,6 +18,7 @@ from cvtinfer.calibration.build import (
     View, calibrate, derive_seed, file_sha256, journal_path, load_scene, make_jobs, parse_grid,
     protocol_hash, read_journal, run_job, scene_at,
 )
+from cvtinfer.calibration.jobs import run_branch_job
 from cvtinfer.errors import InputError, LibraryError
 
 TINY = dict(n_cells=36, prep_motility_steps=300, prep_relax_steps=300, steps=300, ramp_steps=100)
@@ -110,18 +111,67 @@ def test_table_has_one_row_per_tissue_and_view_with_truth_and_provenance(referen
         assert col in t
     assert "scene" not in t  # rows carry no scene name: the card names the scene, the effects mean it
     assert (t["n_cells"] == 36).all() and (t["view"] == "exact").all()
-    assert t["sim_seed"].nunique() == 12
-    # the stored observables are those of the tissue the row names, simulated afresh
+    # a grid shares preparations: one simulator seed per (p0, seed), the same at every e
+    assert t["sim_seed"].nunique() == 6
+    assert (t.groupby(["p0", "seed"])["sim_seed"].nunique() == 1).all()
+    # the stored observables are those of the tissue the row names, simulated afresh and straight
     r = t.iloc[5]
     from cvtinfer.geometry.network import Network
     from cvtinfer.observables.summary import measure
     tissue = sim.simulate(sim.scenes.get("static", p0=r.p0, e=r.e, seed=int(r.sim_seed), **TINY))
-    assert measure(Network.from_tissue(tissue))["mean_p"] == pytest.approx(r.mean_p, rel=1e-12)
+    assert measure(Network.from_tissue(tissue))["mean_p"] == r.mean_p
     card = json.loads(reference.with_suffix(".json").read_text())
     assert card["csv_sha256"] == file_sha256(reference)
-    assert card["grid"] == {"p0": [3.8, 4.0, 4.2], "e": [0.0, 0.2], "seeds": 2}
+    assert card["grid"] == {"p0": [3.8, 4.0, 4.2], "e": [0.0, 0.2], "seeds": 2, "branch": True}
     assert card["n_tissues"] == 12 and card["cpu_s"] > 0
     assert not journal_path(reference).exists()
+
+
+def test_unbranched_grid_draws_a_preparation_per_tissue(reference, tmp_path):
+    out = _cal(tmp_path / "straight.csv", branch=False)
+    t, ref = pd.read_csv(out), pd.read_csv(reference)
+    assert t["sim_seed"].nunique() == 12
+    assert "branch" not in json.loads(out.with_suffix(".json").read_text())["grid"]
+    # the tissue at (p0, e, seed) is calibrate's derived seed, simulated straight
+    r = t.iloc[3]
+    tpl = load_scene("static", **TINY)
+    assert int(r.sim_seed) == derive_seed(protocol_hash(tpl), r.p0, r.e, int(r.seed))
+    assert list(t[["p0", "e", "seed"]].itertuples()) == list(ref[["p0", "e", "seed"]].itertuples())
+    assert not np.array_equal(t["mean_p"], ref["mean_p"])
+
+
+def test_branching_is_refused_where_nothing_is_shared(tmp_path):
+    from cvtinfer.calibration.design import grid_design
+
+    pts = grid_design([3.9], [0.0, 0.1], 2)
+    with pytest.raises(LibraryError, match="grid, not to a design"):
+        _cal(tmp_path / "d.csv", design=pts, branch=True)
+    one_phase = sim.Scene(name="plain", p0=4.0, e=0.0, seed=0, n_cells=36,
+                          phases=(sim.Phase("stretch", 200, effects=(sim.StaticStretch(e=0.0, ramp_steps=50),)),))
+    with pytest.raises(LibraryError, match="nothing to share"):
+        calibrate(one_phase, tmp_path / "p.csv", p0="3.9", e="0:0.1:0.1", seeds=1, views=EXACT, workers=1,
+                  progress=False, branch=True)
+    assert not (tmp_path / "p.csv").exists()
+
+
+def test_a_failed_stretch_fails_its_tissue_not_its_preparation(monkeypatch):
+    from cvtinfer.calibration import jobs as J
+    from cvtinfer.calibration.design import grid_design
+
+    tpl = load_scene("static", **TINY)
+    job, = J.make_branch_jobs(tpl, grid_design([3.9], [0.0, 0.1, 0.2], 1), views=EXACT)
+    real = sim.simulate
+
+    def flaky(scene, *a, **kw):
+        if scene.e == 0.1:
+            raise sim.SimulationError("blew up (test)")
+        return real(scene, *a, **kw)
+
+    monkeypatch.setattr(sim, "simulate", flaky)
+    res = J.run_branch_job(job)
+    assert [t["n_rows"] for t in res["tissues"]] == [1, 0, 1]
+    assert "blew up" in res["tissues"][1]["error"] and "error" not in res
+    assert [r["e"] for r in res["rows"]] == [0.0, 0.2]
 
 
 def test_rerun_reproduces_the_table_exactly(reference, tmp_path):
@@ -145,21 +195,23 @@ def test_dask_local_cluster_gives_the_same_table(reference, tmp_path):
 def test_interrupted_run_resumes_to_the_same_table(reference, tmp_path):
     out = tmp_path / "int.csv"
     with pytest.raises(KeyboardInterrupt):
-        _cal(out, _stop_after=5)
+        _cal(out, _stop_after=4)
     header, done = read_journal(journal_path(out))
-    assert len(done) == 5 and header["seeds"] == 2 and not out.exists()
+    # one job per preparation: (p0, seed), each with the tissues of every e
+    assert len(done) == 4 and header["seeds"] == 2 and not out.exists()
+    assert all(len(r["rows"]) == 2 for r in done.values())
     # a kill in the middle of a write leaves a torn last line: it must be ignored
     with open(journal_path(out), "ab") as fh:
-        fh.write(b'{"key": [4.2, 0.2, 1], "rows": [{"p0"')
+        fh.write(b'{"key": [4.2, 1], "rows": [{"p0"')
     calls = []
     def counting(job):
         calls.append(job["key"])
-        return run_job(job)
-    _cal(out, resume=True, job_fn=counting)
-    assert len(calls) == 7  # only what was missing
+        return run_branch_job(job)
+    _cal(out, resume=True, job_fn=counting, branch=True)
+    assert len(calls) == 2  # only what was missing
     assert out.read_bytes() == reference.read_bytes()
     # resuming a finished build does nothing
-    _cal(out, resume=True, job_fn=lambda j: pytest.fail("nothing should run"))
+    _cal(out, resume=True, job_fn=lambda j: pytest.fail("nothing should run"), branch=True)
 
 
 def test_killed_process_resumes_to_the_same_table(reference, tmp_path):

@@ -1,11 +1,19 @@
 """Building calibration libraries: a grid of (p0, e) x seeds for one scene, measured like images.
 
-Every grid point ``(p0, e, seed)`` becomes one *job*: simulate the scene with a seed derived
-deterministically from ``(protocol hash, p0, e, seed)``, then measure the final tissue in every
+Every grid point ``(p0, e, seed)`` becomes one tissue: simulate the scene with a seed derived
+deterministically from the protocol hash and the point, then measure the final tissue in every
 *view* of :data:`DEFAULT_VIEWS` -- rendered as a raw junction image at a typical resolution and
 noise level, segmented and measured by the very code that measures a user's image (border cells
 dropped, finite window, pixel noise) -- plus the exact periodic network (view ``"exact"``, kept
 for diagnostics; inference does not use it by default).
+
+On a grid the tissues of one ``(p0, seed)`` share their preparation (``branch=True``, the
+default where the scene's preparation does not depend on ``e``): one *job* prepares once and
+branches into every ``e`` (:func:`cvtinfer.calibration.jobs.run_branch_job`), with the
+preparation's seed ``(protocol hash, p0, seed)``. The e direction of the library then carries no
+preparation noise (what the paper's comparisons at one preparation assume), and a tissue costs
+its stretch alone plus a share of one preparation. ``branch=False`` (and every design with
+nuisance) runs one job per tissue with the seed ``(protocol hash, p0, e, seed)``.
 
 Jobs run on a local process pool (default) or on a Dask cluster (``scheduler=ADDRESS``). Each
 finished job is appended to a journal ``<out>.partial.jsonl`` in a single ``write`` of one line,
@@ -36,7 +44,8 @@ from typing import Any, Callable, Mapping, Sequence
 from cvtinfer.calibration.design import design_hash, grid_design
 from cvtinfer.calibration.executors import run_jobs
 from cvtinfer.calibration.grid import derive_seed, parse_grid
-from cvtinfer.calibration.jobs import labels, load_scene, make_jobs, protocol_hash, run_job, scene_at
+from cvtinfer.calibration.jobs import (labels, load_scene, make_branch_jobs, make_jobs, protocol_hash, run_branch_job,
+                                      run_job, scene_at)
 from cvtinfer.calibration.journal import JOURNAL_FORMAT, JOURNAL_SUFFIX, Journal, journal_path, read_journal
 from cvtinfer.calibration.views import DEFAULT_VIEWS, View
 from cvtinfer.errors import LibraryError
@@ -67,6 +76,7 @@ def calibrate(
     design_info: Mapping[str, Any] | None = None,
     job_fn: Callable[[Mapping[str, Any]], dict] = run_job,
     rigidity: bool = False,
+    branch: bool | None = None,
     _stop_after: int | None = None,
 ) -> Path:
     """Build a calibration library and write it as CSV with its model card.
@@ -108,6 +118,12 @@ def calibrate(
         Add every tissue's shear modulus and T1 rate to its rows (columns ``shear_modulus``,
         ``shear_modulus_unstretched``, ``shear_modulus_rel``, ``t1_rate``, ``rigidity_error``;
         ``docs/rigidity.md``); the fitted model then also infers ``shear_modulus``.
+    branch : bool, optional
+        Grids only: prepare each ``(p0, seed)`` once and branch into every ``e`` (see the module
+        docstring). Default: wherever the scene has a preparation that does not depend on ``e``
+        and no other ``job_fn`` is given (with ``branch=True``, a ``job_fn`` runs preparation
+        jobs, as :func:`~cvtinfer.calibration.jobs.run_branch_job` does). True where it is
+        impossible is a LibraryError.
 
     Returns
     -------
@@ -139,14 +155,26 @@ def calibrate(
         grid = {"design": design_hash(design), "n_tissues": len(design), **dict(design_info or {})}
     if rigidity:
         grid["rigidity"] = True  # part of the run's identity: a journal without G does not resume it
+    jobs = None
+    if branch or (branch is None and job_fn is run_job and "design" not in grid):
+        if "design" in grid:
+            raise LibraryError("shared preparations (branch) apply to a p0 x e grid, not to a design")
+        jobs = make_branch_jobs(template, design, views=views, rigidity=rigidity)
+        if jobs is None and branch:
+            raise LibraryError(f"scene {template.name!r} has no preparation that is the same at every e, so there "
+                               "is nothing to share; build it without branching")
+    if jobs is not None:
+        grid["branch"] = True  # part of the run's identity: the tissues differ from unbranched ones
+        job_fn = run_branch_job if job_fn is run_job else job_fn
+    else:
+        jobs = make_jobs(template, design, views=views, rigidity=rigidity)
     grid = json.loads(json.dumps(grid))  # as it reads back from a journal or card (tuples become lists)
-    jobs = make_jobs(template, design, views=views, rigidity=rigidity)
     header = run_header(template, grid, views)
     journal = Journal(journal_path(out), header)
     done: dict[tuple, dict] = {}
     if resume and journal.exists():
         # refuses a journal of another run; each job's rows must be of that job's views
-        done = journal.resume({tuple(j["key"]): {v["name"] for v in j["views"]} for j in jobs})
+        done = journal.resume({tuple(j["key"]): _view_names(j) for j in jobs})
     elif resume and out.exists() and card_path(out).exists():
         if _finished_build(out, header, grid):
             return out  # finished earlier: nothing left to do
@@ -167,21 +195,29 @@ def calibrate(
                    TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), disable=not progress,
                    transient=False)
     with bar:
-        task = bar.add_task(template.name, total=len(jobs), completed=len(jobs) - len(todo))
+        task = bar.add_task(template.name, total=len(design),
+                            completed=len(design) - sum(_n_tissues(j) for j in todo))
         for n, res in enumerate(run_jobs(todo, workers, scheduler, job_fn)):
             if not started:
                 journal.start()
                 started = True
             journal.append(res)
             done[tuple(res["key"])] = res
-            bar.advance(task)
+            bar.advance(task, len(res.get("tissues", ())) or 1)
             if _stop_after is not None and n + 1 >= _stop_after:
                 raise KeyboardInterrupt("stopped after %d jobs (testing hook)" % _stop_after)
     wall = time.perf_counter() - t_wall
     rows = []
     for j in jobs:
         rows.extend(done[tuple(j["key"])]["rows"])
-    failed = [list(k) for k, r in done.items() if r.get("error")]
+    if "branch" in grid:  # rows in the order of the design, as an unbranched build has them
+        order = {tuple(pt.key): i for i, pt in enumerate(design)}
+        rows.sort(key=lambda r: order[(r["p0"], r["e"], r["seed"])])
+        failed = [t["key"] for r in done.values() for t in r.get("tissues", ()) if t.get("error")]
+        errors = {t["error"] for r in done.values() for t in r.get("tissues", ()) if t.get("error")}
+    else:
+        failed = [list(k) for k, r in done.items() if r.get("error")]
+        errors = {r["error"] for r in done.values() if r.get("error")}
     if not rows:
         errs = "; ".join(sorted({r.get("error", "") for r in done.values()})[:3])
         raise LibraryError(f"no tissue of the grid could be simulated and measured ({errs})")
@@ -194,15 +230,25 @@ def calibrate(
         "area_pins_e": meaning.area_pins_e, "measured_phase": meaning.measured_phase,
         "grid_drivers": list(meaning.drivers),
         "scene_template": template.to_dict(), "grid": grid,
-        "views": header["views"], "overrides": dict(overrides or {}), "n_tissues": len(jobs) - len(failed),
+        "views": header["views"], "overrides": dict(overrides or {}), "n_tissues": len(design) - len(failed),
         "n_rows": len(table), "n_failed": len(failed), "failed": failed[:50],
-        "failures": sorted({r["error"] for r in done.values() if r.get("error")})[:10],
+        "failures": sorted(errors)[:10],
         "cpu_s": float(sum(r.get("cpu_s", 0.0) for r in done.values())), "wall_s_last_run": wall,
         "csv_sha256": file_sha256(out), "version": str(table["version"].iloc[0]),
     }
     write_card(card_path(out), card)
     journal.path.unlink(missing_ok=True)
     return out
+
+
+def _n_tissues(job: Mapping[str, Any]) -> int:
+    """Tissues in a job: those of a preparation job, else one."""
+    return len(job.get("tissues", ())) or 1
+
+
+def _view_names(job: Mapping[str, Any]) -> set:
+    """The names of the views a job's rows may come from."""
+    return {v["name"] for t in job.get("tissues", [job]) for v in t["views"]}
 
 
 def _template(scene: Any, overrides: dict):

@@ -1,4 +1,11 @@
-"""One job per grid point: simulate the scene there and measure the tissue in every view."""
+"""Calibration jobs: simulate a scene at design points and measure each tissue in every view.
+
+A *tissue job* (:func:`make_jobs`, :func:`run_job`) is one design point. A *preparation job*
+(:func:`make_branch_jobs`, :func:`run_branch_job`) is every ``e`` of one ``(p0, replicate)`` of a
+grid: the phases the scenes share (the preparation) run once and each stretch continues from that
+checkpoint (:func:`sim.prepare`), so the tissues at different ``e`` differ by their stretch alone,
+and the preparation is paid once instead of once per ``e``.
+"""
 
 from __future__ import annotations
 
@@ -14,7 +21,8 @@ from cvtinfer.calibration.grid import derive_seed
 from cvtinfer.calibration.views import DEFAULT_VIEWS, View, measure_views
 from cvtinfer.errors import LibraryError
 
-__all__ = ["load_scene", "scene_at", "protocol_hash", "labels", "make_jobs", "run_job"]
+__all__ = ["load_scene", "scene_at", "protocol_hash", "labels", "make_jobs", "run_job", "make_branch_jobs",
+           "run_branch_job", "shared_phases"]
 
 
 def load_scene(scene: Any, **overrides):
@@ -123,28 +131,137 @@ def run_job(job: Mapping[str, Any]) -> dict:
     """
     import sim
 
-    from cvtinfer import __version__
-    from cvtinfer.errors import CvtinferError
-    from cvtinfer.geometry.network import Network
-
     t0 = time.process_time()
     scene = sim.Scene.from_dict(job["scene"])
     try:
         tissue = sim.simulate(scene)
+    except sim.SimulationError as exc:
+        return {"key": job["key"], "rows": [], "error": f"{type(exc).__name__}: {exc}",
+                "cpu_s": time.process_time() - t0}
+    out = _measured(job, scene, tissue)
+    out["cpu_s"] = time.process_time() - t0
+    return out
+
+
+def _measured(job: Mapping[str, Any], scene, tissue) -> dict:
+    """The rows of one simulated tissue (``job``: its key, views, seeds, truth), or its error."""
+    import sim
+
+    from cvtinfer import __version__
+    from cvtinfer.errors import CvtinferError
+    from cvtinfer.geometry.network import Network
+
+    try:
         net = Network.from_tissue(tissue)
         rows = measure_views(net, [View(**{**v, "extra": tuple(map(tuple, v.get("extra", ())))}) for v in job["views"]],
                              job["measure_seed"])
     except (sim.SimulationError, CvtinferError) as exc:
-        return {"key": job["key"], "rows": [], "error": f"{type(exc).__name__}: {exc}",
-                "cpu_s": time.process_time() - t0}
+        return {"key": job["key"], "rows": [], "error": f"{type(exc).__name__}: {exc}"}
     if not rows:
-        return {"key": job["key"], "rows": [], "error": "no view of the tissue could be segmented",
-                "cpu_s": time.process_time() - t0}
+        return {"key": job["key"], "rows": [], "error": "no view of the tissue could be segmented"}
     truth = {**job["truth"], **labels(scene)}
     base = {**truth, "start": scene.start, "sim_seed": scene.seed, "n_cells_sim": scene.n_cells}
     if job.get("rigidity"):  # NaN and a reason in rigidity_error where a relaxation fails
         base.update(sim.rigidity.library_columns(tissue, scene))
     tail = {"version": __version__, "sim_version": sim.__version__, "scene_hash": scene.hash(),
             "protocol_hash": job["protocol"]}
-    out = [{**base, **r, **tail} for r in rows]
-    return {"key": job["key"], "rows": out, "cpu_s": time.process_time() - t0}
+    return {"key": job["key"], "rows": [{**base, **r, **tail} for r in rows]}
+
+
+def shared_phases(scenes: Sequence) -> int:
+    """How many leading phases ``scenes`` can share as one preparation: 0 unless they agree in
+    everything but ``e`` and their later phases (constants, p0, seed, tissue), else
+    :func:`sim.shared_phases`."""
+    import sim
+
+    scenes = list(scenes)
+    head = [{k: v for k, v in sc.to_dict().items() if k not in ("phases", "e")} for sc in scenes]
+    if any(d != head[0] for d in head[1:]):
+        return 0
+    return sim.shared_phases(scenes)
+
+
+def make_branch_jobs(template, design: Sequence, *, views: Sequence[View] = DEFAULT_VIEWS,
+                     rigidity: bool = False) -> list[dict] | None:
+    """One job per preparation: every tissue of a grid at one ``(p0, replicate)``, all ``e``.
+
+    The simulator seed is the preparation's, ``derive_seed(protocol + "/preparation", p0, 0,
+    replicate)``, the same for every ``e`` of the group (that is what lets them share it); the
+    measurement seed stays per tissue, as in :func:`make_jobs`. The tissues are byte for byte
+    those of :func:`run_job` given the same scenes (``sim.prepare`` then ``sim.simulate(start=)``).
+
+    Parameters
+    ----------
+    template : sim.Scene
+    design : sequence of DesignPoint
+        A grid design without nuisance (:func:`cvtinfer.calibration.design.grid_design`).
+    views, rigidity
+        As for :func:`make_jobs`.
+
+    Returns
+    -------
+    list of dict or None
+        The jobs, in the order the groups first appear in ``design``; None when the scene has
+        no preparation that does not depend on ``e`` (nothing to share: use :func:`make_jobs`).
+    """
+    proto = protocol_hash(template)
+    groups: dict[tuple, list] = {}
+    for pt in design:
+        if pt.nuisance:
+            raise LibraryError("shared preparations need a grid design without nuisance (every tissue of a "
+                               "(p0, replicate) prepared alike); build this design without branching")
+        groups.setdefault((pt.p0, pt.replicate), []).append(pt)
+    if not groups:
+        return None
+    # the preparation must not depend on e: probe the template at two stretches
+    p0 = next(iter(groups))[0]
+    if shared_phases([scene_at(template, p0, e, 0) for e in (0.0, 0.1234)]) == 0:
+        return None
+    jobs = []
+    for (p0, rep), pts in groups.items():
+        seed = derive_seed(proto + "/preparation", p0, 0.0, rep)
+        tissues = [{"key": list(pt.key), "scene": scene_at(template, pt.p0, pt.e, seed).to_dict(),
+                    "protocol": proto, "views": [asdict(v) for v in views],
+                    "measure_seed": derive_seed(proto + "/measure", pt.p0, pt.e, pt.replicate),
+                    "truth": {"p0": pt.p0, "e": pt.e, "seed": pt.replicate},
+                    **({"rigidity": True} if rigidity else {})} for pt in pts]
+        jobs.append({"key": [p0, rep], "protocol": proto, "tissues": tissues})
+    return jobs
+
+
+def run_branch_job(job: Mapping[str, Any]) -> dict:
+    """Prepare once, then simulate and measure every tissue of a preparation job (a worker's job).
+
+    Returns
+    -------
+    dict
+        ``{"key": [p0, replicate], "rows": [...], "tissues": [{"key", "n_rows", "error"?}], "cpu_s",
+        "prep_cpu_s"}``; a tissue whose stretch fails is reported in ``tissues`` and the others go
+        on; when the preparation itself fails, every tissue carries its error.
+    """
+    import sim
+
+    t0 = time.process_time()
+    scenes = [sim.Scene.from_dict(t["scene"]) for t in job["tissues"]]
+    out = {"key": job["key"], "rows": [], "tissues": []}
+    try:
+        prep = sim.prepare(scenes[0], shared_phases(scenes))
+    except sim.SimulationError as exc:
+        err = f"{type(exc).__name__} in the shared preparation: {exc}"
+        out["tissues"] = [{"key": t["key"], "n_rows": 0, "error": err} for t in job["tissues"]]
+        out["error"] = err
+        out["cpu_s"] = out["prep_cpu_s"] = time.process_time() - t0
+        return out
+    out["prep_cpu_s"] = time.process_time() - t0
+    for tjob, scene in zip(job["tissues"], scenes):
+        try:
+            res = _measured(tjob, scene, sim.simulate(scene, start=prep))
+        except sim.SimulationError as exc:
+            res = {"key": tjob["key"], "rows": [], "error": f"{type(exc).__name__}: {exc}"}
+        out["rows"].extend(res["rows"])
+        out["tissues"].append({"key": tjob["key"], "n_rows": len(res["rows"]),
+                               **({"error": res["error"]} if res.get("error") else {})})
+    if not out["rows"]:
+        out["error"] = "; ".join(sorted({t["error"] for t in out["tissues"] if t.get("error")})[:3])
+    out["cpu_s"] = time.process_time() - t0
+    return out

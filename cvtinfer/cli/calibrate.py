@@ -33,6 +33,8 @@ def register(app: typer.Typer) -> None:
         cells: Optional[int] = typer.Option(None, "--cells", help="Cells per tissue (built-in scenes; default 256)."),
         rigidity: bool = typer.Option(False, "--rigidity", help="Also measure every tissue's shear modulus and T1 rate "
                                       "(about 2x the simulation's CPU time); the model then infers shear_modulus."),
+        branch: Optional[bool] = typer.Option(None, "--branch/--no-branch", help="Grids: prepare each (p0, seed) "
+                                              "once and branch into every e (default where the scene allows it)."),
         fit: bool = typer.Option(True, "--fit/--no-fit", help="Cross-validate and calibrate the model into the card."),
         progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bar with ETA on stderr."),
     ) -> None:
@@ -55,7 +57,7 @@ def register(app: typer.Typer) -> None:
         try:
             path = calibrate(scene, out, p0=p0, e=e, seeds=seeds, workers=workers, scheduler=scheduler,
                              resume=resume, progress=progress, overrides=overrides, rigidity=rigidity,
-                             design=design, design_info=info, **({"views": views} if views else {}))
+                             branch=branch, design=design, design_info=info, **({"views": views} if views else {}))
         except KeyboardInterrupt:
             from cvtinfer.calibration.journal import journal_path
 
