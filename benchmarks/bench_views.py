@@ -352,14 +352,18 @@ def bench(ref: str, n_tissues: int, rounds: int) -> dict:
 
 
 def regen(workers: int, ref: str | None) -> dict:
-    """Regenerate cvtinfer 0.1's static grid library with each package; wall time, CPU time, load."""
-    sides = [("ours", ROOT)]
+    """Regenerate cvtinfer 0.1's static grid library with each package; wall time, CPU time, load.
+
+    Sides, run one after the other: ``ours`` (the default: a grid shares its preparations),
+    ``ours_straight`` (``--no-branch``: one preparation per tissue, as before) and the baseline.
+    """
+    sides = [("ours", ROOT, []), ("ours_straight", ROOT, ["--no-branch"])]
     sha = None
     if ref:
         pkg, sha = baseline_tree(ref)
-        sides.append(("baseline", pkg))
+        sides.append(("baseline", pkg, []))
     out = {"grid": " ".join(GRID_0_1), "workers": workers, "baseline_commit": sha}
-    for side, pkg in sides:
+    for side, pkg, extra in sides:
         with tempfile.TemporaryDirectory() as tmp:
             lib = Path(tmp) / "static_grid.csv"
             env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(pkg), str(ROOT)]))
@@ -370,11 +374,12 @@ def regen(workers: int, ref: str | None) -> dict:
             l0 = load_average()
             t0 = time.perf_counter()
             subprocess.run([sys.executable, "-m", "cvtinfer", "calibrate", *GRID_0_1, "--workers", str(workers),
-                            "--no-fit", "--no-progress", "--out", str(lib)], env=env, check=True, cwd=tmp)
+                            "--no-fit", "--no-progress", "--out", str(lib), *extra], env=env, check=True, cwd=tmp)
             wall = time.perf_counter() - t0
             card = json.loads(lib.with_suffix(".json").read_text())
             out[side] = {"wall_s": wall, "cpu_s": float(card["cpu_s"]), "n_tissues": int(card["n_tissues"]),
-                         "n_rows": int(card["n_rows"]), "load_before": l0, "load_after": load_average()}
+                         "n_rows": int(card["n_rows"]), "load_before": l0, "load_after": load_average(),
+                         "options": " ".join(extra)}
             print(f"{side}: {card['n_tissues']} tissues, {card['n_rows']} rows in {wall:.0f} s wall, "
                   f"{card['cpu_s']:.0f} s CPU (load {l0:.1f} -> {out[side]['load_after']:.1f})", flush=True)
     return out
@@ -478,26 +483,29 @@ def write_markdown(views: dict | None, rg: dict | None, profs: tuple = ()) -> st
                   "tissue, 0.1 had 4). Issue 12's target: ≤ 90 s wall on this machine (0.1: 169 s).", "",
                   "| package | tissues | rows | wall s | CPU s (card) | CPU s per tissue | wall if alone (CPU / 2) | load before → after |",
                   "|---|---|---|---|---|---|---|---|"]
-        for side in ("baseline", "ours"):
+        names = {"baseline": f"baseline `{rg.get('baseline_commit')}`", "ours_straight": "now, `--no-branch`",
+                 "ours": "now (the default: preparations shared)"}
+        for side in ("baseline", "ours_straight", "ours"):
             if side in rg:
                 s = rg[side]
-                name = f"baseline `{rg.get('baseline_commit')}`" if side == "baseline" else "now"
-                lines.append(f"| {name} | {s['n_tissues']} | {s['n_rows']} | {s['wall_s']:.0f} | {s['cpu_s']:.0f} | "
+                lines.append(f"| {names[side]} | {s['n_tissues']} | {s['n_rows']} | {s['wall_s']:.0f} | {s['cpu_s']:.0f} | "
                              f"{s['cpu_s'] / s['n_tissues']:.3f} | {s['cpu_s'] / 2:.0f} | {s['load_before']:.1f} → {s['load_after']:.1f} |")
         for s in rg.get("extra_runs", []):
             lines.append(f"| {s['what']} | {s['n_tissues']} | {s['n_rows']} | {s['wall_s']:.0f} | {s['cpu_s']:.0f} | "
                          f"{s['cpu_s'] / s['n_tissues']:.3f} | {s['cpu_s'] / 2:.0f} | {s['load_before']:.1f} → {s['load_after']:.1f} |")
         lines.append("")
         if "baseline" in rg and "ours" in rg:
-            lines += [f"CPU now / baseline: {rg['ours']['cpu_s'] / rg['baseline']['cpu_s']:.2f}. The two builds ran one "
-                      "after the other while other builds shared the two cores (the load column), so their wall times "
-                      "say more about the load than about the code, and the CPU time is itself inflated by the "
-                      "sharing: the wall time on a free machine is at most about CPU / 2.", ""]
+            ratios = ", ".join(f"{names[k]} {rg[k]['cpu_s'] / rg['baseline']['cpu_s']:.2f}" for k in ("ours_straight", "ours")
+                               if k in rg)
+            lines += [f"CPU / baseline: {ratios}. The builds ran one after the other on the shared machine (the load "
+                      "column), so their wall times say more about the load than about the code; the wall time on a "
+                      "free machine is about CPU / 2.", ""]
         if "ours" in rg:
-            met = rg["ours"]["cpu_s"] / 2 <= 90
-            lines += [f"Target ≤ 90 s wall: **{'met' if met else 'not met'}** (about {rg['ours']['cpu_s'] / 2:.0f} s if the "
-                      "cores were free). A tissue's simulation alone is a third or more of its CPU and its seven measurements "
-                      "(three renders) the rest (the grid profile above).", ""]
+            met = rg["ours"]["wall_s"] <= 90
+            lines += [f"Target ≤ 90 s wall: **{'met' if met else 'not met'}** ({rg['ours']['wall_s']:.0f} s wall, about "
+                      f"{rg['ours']['cpu_s'] / 2:.0f} s if the cores were free). With shared preparations a tissue's "
+                      "simulation is its stretch alone (5 000 of the scene's 11 000 steps) plus a share of one "
+                      "preparation, and its seven measurements (three renders) are the larger part of the cost.", ""]
     return "\n".join(lines)
 
 
