@@ -261,10 +261,14 @@ def estimate_cell_diameter(image: np.ndarray) -> float:
     float
         Estimated diameter, clipped to [4, min(H, W) / 2] (lags up to 256 px are searched).
     """
-    img = np.asarray(image, dtype=np.float32)
-    h, w = img.shape
+    return _diameter_of_normalised(_normalise(np.asarray(image, dtype=np.float32)))
+
+
+def _diameter_of_normalised(x: np.ndarray) -> float:
+    """:func:`estimate_cell_diameter` of an image already passed through :func:`_normalise`."""
+    h, w = x.shape
     rmax = int(min(256, min(h, w) // 2))
-    ridge = _ridge(_normalise(img), 1.5)
+    ridge = _ridge(x, 1.5)
     r = ridge - ridge.mean()
     # zero-padding by at least rmax keeps lags up to rmax free of wrap-around; padding on to a
     # size with small prime factors changes no lag but halves the cost (float32, one thread)
@@ -410,8 +414,8 @@ def segment_raw(image: np.ndarray, *, cell_diameter: float | None = None, seed_s
 
     img = np.asarray(image, dtype=np.float32)
     estimated = cell_diameter is None
-    d = estimate_cell_diameter(img) if estimated else float(cell_diameter)
     x = _normalise(img)
+    d = _diameter_of_normalised(x) if estimated else float(cell_diameter)
     x = x - _blur_large(x, d)
     scale = np.sqrt(_blur_large(x * x, d)) + 1e-3
     x = x / scale
