@@ -29,9 +29,17 @@ ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
 HELD_OUT = ROOT / "benchmarks" / "results" / "realtissue"
 
-_PREP = ("Each tissue's preparation, variability and microscope come from the nuisance prior: a third in the "
+_PREP_MOTILITY = ("Each tissue's preparation, variability and microscope come from the nuisance prior: a third in the "
          "paper's world (the scene's own preparation, uniform cells), two thirds varied (honeycomb or random "
          "start, motility strength and duration, lognormal cell-size spread sigma_area 0-0.5, per-cell p0 spread "
+         "sigma_p0 0-0.06, junction-tension fluctuations 0-0.15); each tissue is rendered twice, each time with a random "
+         "microscope (cell diameter 14-60 px, blur, junction width, SNR, illumination, field of view 20-100 %), "
+         "segmented as a user's raw image would be, and measured again from the render's exact labels.")
+# the prior since noise preparations joined it (the static library of 0.3; cyclic and quench predate it)
+_PREP = ("Each tissue's preparation, variability and microscope come from the nuisance prior: a third in the "
+         "paper's world (the scene's own preparation, uniform cells), two thirds varied (honeycomb or random "
+         "start; a preparation by self-propelled cells of random strength, or, for a third of them, by thermal noise "
+         "on the vertices at T 0.0005-0.01; random duration; lognormal cell-size spread sigma_area 0-0.5, per-cell p0 spread "
          "sigma_p0 0-0.06, junction-tension fluctuations 0-0.15); each tissue is rendered twice, each time with a random "
          "microscope (cell diameter 14-60 px, blur, junction width, SNR, illumination, field of view 20-100 %), "
          "segmented as a user's raw image would be, and measured again from the render's exact labels.")
@@ -42,7 +50,7 @@ SPECS = {
         "scene": "static", "n": 2048, "seed": 21, "p0": (3.7, 5.4), "e": (0.0, 0.5), "method": "gbr", "k": 10,
         "protocol": "Paper's static scene: 256 cells; a preparation (3000 steps with self-propelled cells, 3000 of "
                     "relaxation, zeta = 1), then an isotropic stretch of coordinates and box to 1 + e over 1000 steps, "
-                    "held to 5000 steps; dt = 0.01, KA = KP = 1. " + _PREP,
+                    "held to 5000 steps; dt = 0.01, KA = KP = 1. ",
         "limitations": "Held-out heterogeneous tissues prepared by thermal noise (a preparation the library never "
                        "uses) are read worse than the library's own CV says, most near the transition where a spread "
                        "of p0 makes tissues with p0_eff just above 3.81 rigid (benchmarks/results/realtissue/). A "
@@ -53,7 +61,7 @@ SPECS = {
         "scene": "cyclic", "n": 1024, "seed": 22, "p0": (3.7, 5.4), "e": (0.0, 0.5), "method": "gbr", "k": 10,
         "protocol": "Paper's cyclic scene (zebrafish heartbeat): the static scene's preparation, then 150 000 steps "
                     "of a sinusoidal stretch between 1 and 1 + e with period 50 steps at zeta = 100, measured "
-                    "unstretched at the end of a cycle; p0_eff = p0 / sqrt(1 + e). " + _PREP,
+                    "unstretched at the end of a cycle; p0_eff = p0 / sqrt(1 + e). ",
         "limitations": "e is weakly identified (the tissue is imaged unstretched); a reference area does not pin it. "
                        "On 64 held-out raw images of cyclic runs in the paper's world "
                        "(benchmarks/results/library/cyclic_scene_vs_surrogate.md): solid MAE(e) 0.095, fluid "
@@ -66,7 +74,7 @@ SPECS = {
         "scene": "quench", "n": 1024, "seed": 23, "p0": (3.7, 5.8), "e": (0.0, 0.5), "method": "gbr", "k": 10,
         "protocol": "Paper's quench scene (Fig. S4): the static scene's preparation, then p0 lowered linearly to "
                     "p0 / (1 + e) over 1000 steps and held to 5000 steps (zeta = 1); no stretch, so cell areas do not "
-                    "change and p0_eff = p0 / (1 + e). " + _PREP,
+                    "change and p0_eff = p0 / (1 + e). ",
         "limitations": "A reference area does not pin e (a quench does not change areas). A quench and a static "
                        "stretch of the same depth give nearly the same shapes: the image does not tell them apart. "
                        "On 24 held-out raw quench images in the paper's world (benchmarks/bench_inference_e2e.py "
@@ -107,7 +115,9 @@ def build(name: str, workers: int | None = None, card_only: bool = False, models
         lib.finalize_card(method=spec["method"], k=spec["k"])
         lib.card["fit_s"] = time.perf_counter() - t1
         lib.card["wall_s_build"] = lib.card.get("wall_s_last_run", wall)
-    lib.card["protocol"] = spec["protocol"]
+    # the prior the rows were drawn from, as the card records it, says which preparations they have
+    prior = lib.card.get("grid", {}).get("prior", {}).get("tissue", {})
+    lib.card["protocol"] = spec["protocol"] + (_PREP if "prep" in prior else _PREP_MOTILITY)
     lib.card["limitations"] = spec["limitations"]
     lib.card["build_command"] = f"python benchmarks/build_libraries.py {name}"
     lib.card["cli_equivalent"] = (f"cvtinfer calibrate --scene {spec['scene']} --tissues {spec['n']} --design-seed "

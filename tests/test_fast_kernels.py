@@ -171,7 +171,7 @@ def test_library_views_measure_the_same(reference_kernels):
     from cvtinfer.front.render import voronoi_network
 
     net = voronoi_network(100, seed=5, lloyd=2)
-    draws = DEFAULT_PRIOR.values([0.37, 0.81] + [0.6, 0.2, 0.9, 0.45, 0.3] + [0.15, 0.7] * 16)["views"]
+    draws = DEFAULT_PRIOR.values([0.5] * len(DEFAULT_PRIOR.tissue) + [0.15, 0.7] * 16)["views"]
     views = [View("exact")] + [View(f"img{i}", **{k: v for k, v in d.items() if k in ("cell_diameter_px", "snr", "blur_px",
                                "junction_width_px")}, extra=tuple((k, v) for k, v in d.items()
                                if k not in ("cell_diameter_px", "snr", "blur_px", "junction_width_px")))

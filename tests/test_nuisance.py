@@ -63,6 +63,32 @@ def test_a_varied_draw_becomes_effects_read_from_the_scene_not_its_name():
     assert apply(renamed, values).protocol_hash() == out.protocol_hash()
 
 
+def test_a_noise_preparation_replaces_the_motility_and_nothing_else():
+    scene = sim.scenes.static(p0=3.9, e=0.1, seed=3)
+    values = {"world": "varied", "start": "honeycomb", "prep": "noise", "prep_temperature": 0.004,
+              "motility_v0": 0.37, "prep_scale": 0.5}
+    out = apply(scene, values)
+    for before, after in zip(scene.phases, out.phases):
+        mot = before.effect("motility")
+        if mot is not None and mot.active:  # the preparation: thermal noise in place of crawling
+            assert after.effect("motility") is None and after.effect("noise").temperature == 0.004
+            assert after.steps == round(0.5 * before.steps)
+        else:
+            assert after == before
+    # a motility draw ignores the temperature; the paper's world has neither
+    assert apply(scene, {**values, "prep": "motility"}).phases[0].effect("motility").v0 == 0.37
+    assert "prep" not in DEFAULT_PRIOR.values([0.0] * DEFAULT_PRIOR.n_dims)
+    with pytest.raises(LibraryError, match="prep must be"):
+        apply(scene, {**values, "prep": "heat"})
+    # a third of the varied tissues of a design are prepared by noise, at every temperature of the prior
+    pts = sobol_design(256, p0=(3.7, 5.4), e=(0.0, 0.5), prior=DEFAULT_PRIOR, seed=1)
+    varied = [pt.nuisance for pt in pts if pt.nuisance["world"] == "varied"]
+    by_noise = [v for v in varied if v["prep"] == "noise"]
+    assert 0.25 < len(by_noise) / len(varied) < 0.42
+    temps = [v["prep_temperature"] for v in by_noise]
+    assert min(temps) < 0.001 and max(temps) > 0.005
+
+
 def test_sobol_design_is_space_filling_deterministic_and_within_ranges():
     a = sobol_design(256, p0=(3.7, 5.4), e=(0.0, 0.5), prior=DEFAULT_PRIOR, seed=4)
     b = sobol_design(256, p0=(3.7, 5.4), e=(0.0, 0.5), prior=DEFAULT_PRIOR, seed=4)

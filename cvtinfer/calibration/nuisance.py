@@ -1,7 +1,8 @@
 """What real tissues vary in that the inference must not depend on: the nuisance of a library.
 
 A library built with a :class:`NuisancePrior` draws, per tissue, the preparation (honeycomb or
-random start, motility strength and duration), the biological variability (cell-size
+random start; what drives it, self-propelled cells or thermal noise on the vertices; its strength
+and duration), the biological variability (cell-size
 polydispersity, spread of target shape index between cells, junction-tension fluctuations) and,
 per image view, the microscope (cell diameter in pixels, blur, junction width, SNR, illumination,
 background, junction brightness spread). The inference is then fitted over all of them, i.e.
@@ -13,7 +14,8 @@ maps points of the unit cube to values (:meth:`NuisancePrior.values`), so space-
 (:mod:`cvtinfer.calibration.design`) cover it evenly.
 
 How a tissue's values change its scene is :func:`apply`: it reads only what the scene's effects
-are, never names: the *preparation* is every phase with an active :class:`sim.Motility`.
+are, never names: the *preparation* is every phase with an active :class:`sim.Motility`; a
+tissue prepared by noise has a :class:`sim.Noise` in its place.
 
 Examples
 --------
@@ -88,7 +90,10 @@ TISSUE_KEYS = {
     "world": "'paper': the scene's own preparation and uniform cells (every other tissue key "
              "ignored: no variability); 'varied': the other keys as drawn",
     "start": "initial network: 'honeycomb' or 'voronoi' (random)",
-    "motility_v0": "self-propulsion speed of the preparation (replaces every active Motility's v0)",
+    "prep": "what drives the preparation: 'motility' (self-propelled cells, the scene's own) or 'noise' "
+            "(thermal noise on the vertices at prep_temperature, in place of every active Motility)",
+    "prep_temperature": "temperature of a 'noise' preparation (sim.Noise; energy units K_A A0^2)",
+    "motility_v0": "self-propulsion speed of a 'motility' preparation (replaces every active Motility's v0)",
     "prep_scale": "factor on the length of the preparation (every phase with active motility)",
     "sigma_area": "cell-size polydispersity: CV of the per-cell target areas (AreaPolydispersity)",
     "sigma_p0": "relative spread of per-cell target shape index (ShapeDispersion)",
@@ -167,6 +172,10 @@ DEFAULT_PRIOR = NuisancePrior(
         # read as well as a library of that world alone reads them
         "world": Choice(("paper", "varied"), (1, 2)),
         "start": Choice(("honeycomb", "voronoi")),
+        # real tissues' histories are unknown: active crawling, or fluctuations without
+        # persistence; a third of the varied tissues are prepared by thermal noise
+        "prep": Choice(("motility", "noise"), (2, 1)),
+        "prep_temperature": LogUniform(0.0005, 0.01),
         "motility_v0": Uniform(0.2, 1.0),
         "prep_scale": LogUniform(0.5, 2.0),
         "sigma_area": Uniform(0.0, 0.5),
@@ -212,12 +221,18 @@ def apply(scene, values: Mapping[str, Any]):
     if "start" in values:
         changes["start"] = values["start"]
     phases = list(scene.phases)
+    by_noise = values.get("prep", "motility") == "noise"
+    if values.get("prep", "motility") not in ("motility", "noise"):
+        raise LibraryError(f"prep must be 'motility' or 'noise', got {values['prep']!r}")
     for i, ph in enumerate(phases):
         mot = ph.effect("motility")
         if mot is None or not mot.active:
             continue
         effects = ph.effects
-        if "motility_v0" in values:
+        if by_noise:
+            effects = tuple(sim.Noise(float(values["prep_temperature"])) if e.kind == "motility" else e
+                            for e in effects)
+        elif "motility_v0" in values:
             effects = tuple(dataclasses.replace(e, v0=float(values["motility_v0"])) if e.kind == "motility" else e
                             for e in effects)
         steps = ph.steps

@@ -32,7 +32,7 @@ NOT_FEATURES = {
     "n_cells", "n_border", "n_cells_sim", "p0", "e", "e_eff", "p0_eff", "seed", "sim_seed",
     "mean_area", "median_area", "area_mean", "cell_diameter_px", "snr", "blur_px", "view",
     # nuisance of the library's tissues and of its microscope views
-    "start", "motility_v0", "prep_scale", "sigma_area", "sigma_p0", "tension_sigma",
+    "start", "prep", "prep_temperature", "motility_v0", "prep_scale", "sigma_area", "sigma_p0", "tension_sigma",
     "junction_width_px", "illumination", "background", "intensity_cv", "noise", "junction_curvature",
     "junction_texture", "vertex_brightness", "cytoplasm", "nuclei", "psf_anisotropy", "psf_angle_deg",
     "elong_axis_deg",  # a direction, not a shape
