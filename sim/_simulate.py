@@ -12,7 +12,7 @@ from .tissue import Tissue
 if TYPE_CHECKING:  # pragma: no cover
     from .engine.run import Checkpoint
 
-__all__ = ["simulate", "prepare", "simulate_branches", "trajectory"]
+__all__ = ["simulate", "prepare", "shared_phases", "simulate_branches", "trajectory"]
 
 
 def _meta(scene: Scene, summary: dict, box) -> dict:

@@ -140,11 +140,23 @@ def test_unbranched_grid_draws_a_preparation_per_tissue(reference, tmp_path):
     assert not np.array_equal(t["mean_p"], ref["mean_p"])
 
 
+def test_a_run_resumes_the_way_it_began(tmp_path):
+    # an unbranched run (e.g. one begun before branching was the default), resumed without saying
+    out = tmp_path / "old.csv"
+    with pytest.raises(KeyboardInterrupt):
+        _cal(out, branch=False, _stop_after=3)
+    _cal(out, resume=True)
+    straight = _cal(tmp_path / "straight.csv", branch=False)
+    assert out.read_bytes() == straight.read_bytes()
+    assert "branch" not in json.loads(out.with_suffix(".json").read_text())["grid"]
+    _cal(out, resume=True, job_fn=lambda j: pytest.fail("finished: nothing should run"))
+
+
 def test_branching_is_refused_where_nothing_is_shared(tmp_path):
     from cvtinfer.calibration.design import grid_design
 
     pts = grid_design([3.9], [0.0, 0.1], 2)
-    with pytest.raises(LibraryError, match="grid, not to a design"):
+    with pytest.raises(LibraryError, match="not to a design of tissues"):
         _cal(tmp_path / "d.csv", design=pts, branch=True)
     one_phase = sim.Scene(name="plain", p0=4.0, e=0.0, seed=0, n_cells=36,
                           phases=(sim.Phase("stretch", 200, effects=(sim.StaticStretch(e=0.0, ramp_steps=50),)),))

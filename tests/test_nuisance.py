@@ -80,6 +80,14 @@ def test_a_noise_preparation_replaces_the_motility_and_nothing_else():
     assert "prep" not in DEFAULT_PRIOR.values([0.0] * DEFAULT_PRIOR.n_dims)
     with pytest.raises(LibraryError, match="prep must be"):
         apply(scene, {**values, "prep": "heat"})
+    with pytest.raises(LibraryError, match="needs prep_temperature"):
+        apply(scene, {k: v for k, v in values.items() if k != "prep_temperature"})
+    with pytest.raises(LibraryError, match="must also draw prep_temperature"):
+        NuisancePrior(tissue={"prep": Choice(("motility", "noise"))})
+    # a scene with noise of its own in the preparation: the drawn temperature replaces it
+    noisy = sim.scenes.static(p0=3.9, e=0.1, seed=3, noise=0.001)
+    prep = apply(noisy, values).phases[0]
+    assert [e.kind for e in prep.effects] == ["noise"] and prep.effect("noise").temperature == 0.004
     # a third of the varied tissues of a design are prepared by noise, at every temperature of the prior
     pts = sobol_design(256, p0=(3.7, 5.4), e=(0.0, 0.5), prior=DEFAULT_PRIOR, seed=1)
     varied = [pt.nuisance for pt in pts if pt.nuisance["world"] == "varied"]

@@ -156,9 +156,12 @@ def calibrate(
     if rigidity:
         grid["rigidity"] = True  # part of the run's identity: a journal without G does not resume it
     jobs = None
+    if branch is None and resume:
+        branch = _resumed_branch(out)  # an interrupted or finished run goes on the way it began
     if branch or (branch is None and job_fn is run_job and "design" not in grid):
         if "design" in grid:
-            raise LibraryError("shared preparations (branch) apply to a p0 x e grid, not to a design")
+            raise LibraryError("shared preparations (--branch) apply to a p0 x e grid, not to a design of "
+                               "tissues (--tissues), whose tissues are each prepared differently")
         jobs = make_branch_jobs(template, design, views=views, rigidity=rigidity)
         if jobs is None and branch:
             raise LibraryError(f"scene {template.name!r} has no preparation that is the same at every e, so there "
@@ -197,13 +200,14 @@ def calibrate(
     with bar:
         task = bar.add_task(template.name, total=len(design),
                             completed=len(design) - sum(_n_tissues(j) for j in todo))
+        size = {tuple(j["key"]): _n_tissues(j) for j in todo}
         for n, res in enumerate(run_jobs(todo, workers, scheduler, job_fn)):
             if not started:
                 journal.start()
                 started = True
             journal.append(res)
             done[tuple(res["key"])] = res
-            bar.advance(task, len(res.get("tissues", ())) or 1)
+            bar.advance(task, size.get(tuple(res["key"]), 1))
             if _stop_after is not None and n + 1 >= _stop_after:
                 raise KeyboardInterrupt("stopped after %d jobs (testing hook)" % _stop_after)
     wall = time.perf_counter() - t_wall
@@ -213,8 +217,10 @@ def calibrate(
     if "branch" in grid:  # rows in the order of the design, as an unbranched build has them
         order = {tuple(pt.key): i for i, pt in enumerate(design)}
         rows.sort(key=lambda r: order[(r["p0"], r["e"], r["seed"])])
-        failed = [t["key"] for r in done.values() for t in r.get("tissues", ()) if t.get("error")]
+        measured = {(r["p0"], r["e"], r["seed"]) for r in rows}
+        failed = [list(pt.key) for pt in design if tuple(pt.key) not in measured]
         errors = {t["error"] for r in done.values() for t in r.get("tissues", ()) if t.get("error")}
+        errors |= {r["error"] for r in done.values() if r.get("error") and not r.get("tissues")}
     else:
         failed = [list(k) for k, r in done.items() if r.get("error")]
         errors = {r["error"] for r in done.values() if r.get("error")}
@@ -239,6 +245,22 @@ def calibrate(
     write_card(card_path(out), card)
     journal.path.unlink(missing_ok=True)
     return out
+
+
+def _resumed_branch(out: Path) -> bool | None:
+    """Whether the run to resume at ``out`` (its journal, else its finished card) shares
+    preparations; None when there is nothing to resume or it cannot be read."""
+    try:
+        jp = journal_path(out)
+        if jp.exists():
+            header, _ = read_journal(jp)
+            return None if not isinstance(header, dict) else bool(header.get("branch", False))
+        if out.exists() and card_path(out).exists():
+            grid = read_card(card_path(out)).get("grid", {})
+            return None if "design" in grid else bool(grid.get("branch", False))
+    except (LibraryError, OSError, ValueError):
+        return None
+    return None
 
 
 def _n_tissues(job: Mapping[str, Any]) -> int:

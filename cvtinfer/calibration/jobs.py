@@ -256,7 +256,7 @@ def run_branch_job(job: Mapping[str, Any]) -> dict:
     for tjob, scene in zip(job["tissues"], scenes):
         try:
             res = _measured(tjob, scene, sim.simulate(scene, start=prep))
-        except sim.SimulationError as exc:
+        except (sim.SimulationError, sim.SceneError, ValueError) as exc:  # ValueError: cannot continue from prep
             res = {"key": tjob["key"], "rows": [], "error": f"{type(exc).__name__}: {exc}"}
         out["rows"].extend(res["rows"])
         out["tissues"].append({"key": tjob["key"], "n_rows": len(res["rows"]),

@@ -92,7 +92,8 @@ TISSUE_KEYS = {
     "start": "initial network: 'honeycomb' or 'voronoi' (random)",
     "prep": "what drives the preparation: 'motility' (self-propelled cells, the scene's own) or 'noise' "
             "(thermal noise on the vertices at prep_temperature, in place of every active Motility)",
-    "prep_temperature": "temperature of a 'noise' preparation (sim.Noise; energy units K_A A0^2)",
+    "prep_temperature": "temperature of a 'noise' preparation (sim.Noise; energy units K_A A0^2); drawn for "
+                        "every tissue, used only where prep is 'noise' (motility_v0 only where it is 'motility')",
     "motility_v0": "self-propulsion speed of a 'motility' preparation (replaces every active Motility's v0)",
     "prep_scale": "factor on the length of the preparation (every phase with active motility)",
     "sigma_area": "cell-size polydispersity: CV of the per-cell target areas (AreaPolydispersity)",
@@ -128,6 +129,8 @@ class NuisancePrior:
         if bad:
             raise LibraryError(f"unknown nuisance key(s) {', '.join(sorted(bad))}; tissue keys: "
                                f"{', '.join(TISSUE_KEYS)}; view keys: {', '.join(VIEW_KEYS)}")
+        if "prep" in self.tissue and "prep_temperature" not in self.tissue:
+            raise LibraryError("a prior that draws prep must also draw prep_temperature (for 'noise' preparations)")
         if int(self.n_views) < 1:
             raise LibraryError(f"a tissue needs at least one image view, got n_views={self.n_views}")
 
@@ -229,9 +232,11 @@ def apply(scene, values: Mapping[str, Any]):
         if mot is None or not mot.active:
             continue
         effects = ph.effects
-        if by_noise:
+        if by_noise:  # thermal noise drives it: crawling (and any noise the scene had) give way
+            if "prep_temperature" not in values:
+                raise LibraryError("a 'noise' preparation needs prep_temperature")
             effects = tuple(sim.Noise(float(values["prep_temperature"])) if e.kind == "motility" else e
-                            for e in effects)
+                            for e in effects if e.kind != "noise")
         elif "motility_v0" in values:
             effects = tuple(dataclasses.replace(e, v0=float(values["motility_v0"])) if e.kind == "motility" else e
                             for e in effects)

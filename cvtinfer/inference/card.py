@@ -18,7 +18,8 @@ field                      value
 ``area_pins_e``            boolean
 ``measured_phase``         string (the phase in which the scene's tissue is imaged)
 ``grid_drivers``           list of strings (the effects that follow the grid's e)
-``grid``                   ``{"p0": [number, ...], "e": [number, ...], "seeds": int >= 1}``
+``grid``                   ``{"p0": [number, ...], "e": [number, ...], "seeds": int >= 1}``, with
+                           ``"branch": true`` when each (p0, seed) was prepared once for every e
 ``views``                  list of objects ``{"name": str, number fields ...}``
 ``n_tissues`` ...          ``n_tissues``, ``n_rows``, ``n_failed``: int >= 0
 ``protocol_hash_at_build`` 16 hex digits
