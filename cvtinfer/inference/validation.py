@@ -15,8 +15,8 @@ import pandas as pd
 
 from cvtinfer.errors import LibraryError
 from cvtinfer.inference.features import Standardizer, select_features, table_matrix
-from cvtinfer.inference.model import (COVERAGE, MIN_GROUP, P_RIGIDITY, TARGETS, fit_model, interval_groups,
-                                      neighbours, solid_labels)
+from cvtinfer.inference.model import (COVERAGE, MIN_GROUP, NONNEGATIVE_TARGETS, P_RIGIDITY, TARGETS, fit_model,
+                                      interval_groups, neighbours, solid_labels)
 
 __all__ = ["cross_validate", "calibrate_intervals", "conformal_quantile", "summarize_errors", "fold_groups"]
 
@@ -191,6 +191,8 @@ def summarize_errors(pred: pd.DataFrame, *, truth: pd.DataFrame | None = None,
             r[f"mae_{t}"] = float(err.mean()) if known.any() else math.nan
             if f"{t}_low" in pred:
                 y = truth[t].to_numpy(float)[known]
+                if t in NONNEGATIVE_TARGETS:  # a fluid's measured G of -1e-6 is a numerical zero: its truth is 0
+                    y = np.maximum(y, 0.0)
                 lo = pred[f"{t}_low"].to_numpy(float)[known] - 1e-9
                 hi = pred[f"{t}_high"].to_numpy(float)[known] + 1e-9
                 r[f"cover_{t}"] = float(((y >= lo) & (y <= hi)).mean()) if known.any() else math.nan
