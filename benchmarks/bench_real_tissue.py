@@ -4,9 +4,9 @@ For each library given (a shipped name or a CSV) and each held-out set of
 ``benchmarks/heldout_tissues.py``, every tissue's observables are inferred as a user's image
 would be, and the table printed and written to ``benchmarks/results/realtissue/``:
 
-* in-model sets (``homogeneous``, ``heterogeneous``): MAE of e in the solid and of p0_eff in the
+* in-model sets (``homogeneous``, ``heterogeneous``, ``histories``): MAE of e in the solid and of p0_eff in the
   fluid (solid/fluid by the true p0_eff), phase accuracy, 90 % interval coverage per stratum
-  (phase x start x variability x blur), and the fraction the adequacy test flags (should be
+  (phase x start x variability x blur x preparation), and the fraction the adequacy test flags (should be
   <= 5 %). The phase is scored against the library's own definition (``phase_acc``; rigid by the
   true shear modulus where the library measured G: ``heldout_tissues.py --rigidity`` adds it) and
   against both definitions side by side (``phase_acc_p0_eff``, ``phase_acc_rigid``), and the MAEs
@@ -32,7 +32,7 @@ import pandas as pd
 from cvtinfer.inference.model import G_SOLID, P_RIGIDITY
 
 OUT = Path(__file__).resolve().parent / "results" / "realtissue"
-IN_MODEL = ("homogeneous", "heterogeneous")
+IN_MODEL = ("homogeneous", "heterogeneous", "histories")
 OUT_OF_MODEL = ("mixed_types", "anisotropic", "noise")
 
 
@@ -110,11 +110,12 @@ def summary(ans: pd.DataFrame) -> pd.DataFrame:
             strata = pd.DataFrame({"phase": np.where(m["p0_eff"] < P_RIGIDITY, "solid", "fluid"),
                                    "start": m.get("start", "honeycomb"),
                                    "variability": np.where(m.get("sigma_area", 0).fillna(0) > 0.01, "hetero", "homo"),
-                                   "blur": np.where(m["render_blur_px"] > 1.6, "blur>1.6", "blur<=1.6")}, index=m.index)
+                                   "blur": np.where(m["render_blur_px"] > 1.6, "blur>1.6", "blur<=1.6"),
+                                   "prep": m["prep"].fillna("motility") if "prep" in m else "motility"}, index=m.index)
             for key, g in m.groupby([strata[c] for c in strata.columns]):
                 out.append({"set": s, "input": kind, "stratum": " ".join(key), "n": len(g), "measured": len(g),
                             "flagged": float((~g["confident"].astype(bool)).mean()),
-                            "cover_e": _cover(g, "e"), "cover_p0_eff": _cover(g, "p0_eff"),
+                            "cover_e": _cover(g, "e"), "cover_p0": _cover(g, "p0"), "cover_p0_eff": _cover(g, "p0_eff"),
                             "model_cover_e": _cover(g, "e", True), "model_cover_p0_eff": _cover(g, "p0_eff", True)})
     return pd.DataFrame(out)
 

@@ -51,9 +51,11 @@ SPECS = {
         "protocol": "Paper's static scene: 256 cells; a preparation (3000 steps with self-propelled cells, 3000 of "
                     "relaxation, zeta = 1), then an isotropic stretch of coordinates and box to 1 + e over 1000 steps, "
                     "held to 5000 steps; dt = 0.01, KA = KP = 1. ",
-        "limitations": "Held-out heterogeneous tissues prepared by thermal noise (a preparation the library never "
-                       "uses) are read worse than the library's own CV says, most near the transition where a spread "
-                       "of p0 makes tissues with p0_eff just above 3.81 rigid (benchmarks/results/realtissue/). A "
+        "limitations": "Tissues prepared by a history the prior lacks are read worse than the library's own CV "
+                       "says: on held-out heterogeneous tissues prepared by junction-tension pulses alone, by thermal "
+                       "noise hotter than the prior's, or not at all (benchmarks/results/realtissue/, set histories) "
+                       "the raw intervals cover e, p0 and p0_eff in 78 %, 68 % and 88 %. Near the transition a spread "
+                       "of p0 makes tissues with p0_eff just above 3.81 rigid, and their p0_eff reads low. A "
                        "two-cell-type tissue imaged raw is not told from a broad single population. A reference area "
                        "(--reference-area with --pixel-size) pins e for this scene.",
     },

@@ -18,11 +18,16 @@ observables with the truth (``benchmarks/results/realtissue/heldout_<set>.csv``,
     out of the model: a tissue stretched 1.35 x 0.8 along the image axes (an affine map of the
     final periodic network before rendering);
 ``noise``
-    out of the model: images that are not tissue (pure noise, smooth noise, random blobs).
+    out of the model: images that are not tissue (pure noise, smooth noise, random blobs);
+``histories``
+    the heterogeneous set's variability and microscopes, prepared by histories that no library
+    draws, not even one whose prior has thermal-noise preparations: active junction-tension
+    fluctuations alone (σ 0.3-0.5, no crawling), thermal noise hotter than any library's
+    (T 0.015-0.03), or no preparation at all (a short relaxation of the start).
 
 Run: ``python benchmarks/heldout_tissues.py [--sets homogeneous,heterogeneous,...] [--n 120]``
 
-``--rigidity`` adds the true rigidity to the cached homogeneous and heterogeneous sets: each
+``--rigidity`` adds the true rigidity to the cached in-model sets among ``--sets``: each
 tissue is simulated again (same seed, same scene) and its shear modulus measured as a library's
 is (:func:`sim.rigidity.library_columns`), in column ``shear_modulus`` (NaN where the relaxation
 failed, with ``rigidity_error``). It is the truth of the phase by rigidity.
@@ -46,7 +51,7 @@ import sim
 from sim.effects.base import Effect, check_number
 
 OUT = Path(__file__).resolve().parent / "results" / "realtissue"
-SETS = ("homogeneous", "heterogeneous", "mixed_types", "anisotropic", "noise")
+SETS = ("homogeneous", "heterogeneous", "mixed_types", "anisotropic", "noise", "histories")
 
 
 @sim.effects.register
@@ -82,15 +87,28 @@ def _scene(kind: str, i: int, rng) -> tuple[sim.Scene, dict]:
     truth = {"p0": p0, "e": e, "seed": seed, "sigma_area": 0.0, "sigma_p0": 0.0, "start": "honeycomb",
              "prep": "motility"}
     s = sim.scenes.static(p0=p0, e=e, seed=seed)
-    if kind in ("heterogeneous", "mixed_types"):
+    if kind in ("heterogeneous", "mixed_types", "histories"):
         start = "voronoi" if rng.random() < 0.5 else "honeycomb"
         sa = float(rng.uniform(0.15, 0.45))
         sp = float(rng.uniform(0.0, 0.06))
-        tissue = (sim.AreaPolydispersity(sa), sim.ShapeDispersion(sp)) if kind == "heterogeneous" else (
-            TwoCellTypes(4.0), sim.ShapeDispersion(sp))
+        tissue = (TwoCellTypes(4.0), sim.ShapeDispersion(sp)) if kind == "mixed_types" else (
+            sim.AreaPolydispersity(sa), sim.ShapeDispersion(sp))
         s = s.replace(start=start, tissue=tissue)
-        truth.update(sigma_area=sa if kind == "heterogeneous" else math.nan, sigma_p0=sp, start=start)
-        if rng.random() < 0.5:  # a preparation the libraries never use: thermal noise, no motility
+        truth.update(sigma_area=sa if kind != "mixed_types" else math.nan, sigma_p0=sp, start=start)
+        if kind == "histories":
+            which = ("tension", "hot_noise", "none")[i % 3]
+            if which == "tension":  # myosin-like pulses of junction tension, no crawling
+                prep = (sim.Phase("prep_tension", 5000, 1.0,
+                                  (sim.TensionFluctuations(float(rng.uniform(0.3, 0.5)), float(rng.uniform(1.0, 3.0))),)),
+                        sim.Phase("prep_relax", 2000, 1.0))
+            elif which == "hot_noise":
+                prep = (sim.Phase("prep_noise", 3000, 1.0, (sim.Noise(float(rng.uniform(0.015, 0.03))),)),
+                        sim.Phase("prep_relax", 3000, 1.0))
+            else:  # the start, barely relaxed
+                prep = (sim.Phase("prep_relax", 500, 1.0),)
+            s = s.replace(phases=prep + s.phases[2:])
+            truth["prep"] = which
+        elif rng.random() < 0.5:  # a preparation the libraries never used before 0.3: thermal noise, no motility
             prep = (sim.Phase("prep_noise", 4000, 1.0, (sim.Noise(0.003),)), sim.Phase("prep_relax", 2000, 1.0))
             s = s.replace(phases=prep + s.phases[2:])
             truth["prep"] = "noise"
@@ -139,7 +157,7 @@ def one(args) -> list[dict]:
                 net = _stretched(net, 1.35, 0.8)
             micro = _microscope(rng)
             window = None
-            if kind == "heterogeneous":  # a field of view of 25-100 % of the tissue
+            if kind in ("heterogeneous", "histories"):  # a field of view of 25-100 % of the tissue
                 from cvtinfer.calibration.views import field_window
 
                 micro["field"] = float(rng.uniform(0.25, 1.0))
@@ -218,10 +236,12 @@ def main(argv=None):
     ap.add_argument("--n", type=int, default=120)
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--rigidity", action="store_true",
-                    help="add the true shear modulus to the cached homogeneous and heterogeneous sets")
+                    help="add the true shear modulus to the cached homogeneous, heterogeneous and histories sets")
     args = ap.parse_args(argv)
     if args.rigidity:
-        for kind in ("homogeneous", "heterogeneous"):
+        for kind in args.sets.split(","):
+            if kind not in ("homogeneous", "heterogeneous", "histories") or not (OUT / f"heldout_{kind}.csv").exists():
+                continue
             t0 = time.time()
             df = add_rigidity(kind, args.workers)
             g = df.groupby("i")["shear_modulus"].first()
