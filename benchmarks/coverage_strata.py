@@ -42,6 +42,7 @@ def coverage_table(lib, targets, *, grouped: bool = True) -> pd.DataFrame:
     """Per stratum (and overall): n and the out-of-fold coverage of each target's interval
     (``grouped=False``: with one conformal quantile over the whole prior)."""
     from cvtinfer.inference.validation import cross_validate
+    from cvtinfer.inference.model import NONNEGATIVE_TARGETS
 
     inf = lib.card["inference"]
     table = lib.training_table
@@ -59,6 +60,8 @@ def coverage_table(lib, targets, *, grouped: bool = True) -> pd.DataFrame:
         rec = {"stratum": " ".join(keys), "n": len(d)}
         for t in targets:
             y, lo, hi = d[t].to_numpy(float), d[f"{t}_low"].to_numpy(float), d[f"{t}_high"].to_numpy(float)
+            if t in NONNEGATIVE_TARGETS:  # a measured -1e-6 of a fluid is the zero its interval starts at
+                y = np.maximum(y, 0.0)
             ok = np.isfinite(y)
             rec[f"cover_{t}"] = float(((y[ok] >= lo[ok] - 1e-9) & (y[ok] <= hi[ok] + 1e-9)).mean()) if ok.any() else np.nan
         rows.append(rec)
