@@ -35,7 +35,7 @@ _PREP_MOTILITY = ("Each tissue's preparation, variability and microscope come fr
          "sigma_p0 0-0.06, junction-tension fluctuations 0-0.15); each tissue is rendered twice, each time with a random "
          "microscope (cell diameter 14-60 px, blur, junction width, SNR, illumination, field of view 20-100 %), "
          "segmented as a user's raw image would be, and measured again from the render's exact labels.")
-# the prior since noise preparations joined it (the static library of 0.3; cyclic and quench predate it)
+# the prior since noise preparations joined it (static and quench; the shipped cyclic library predates it)
 _PREP = ("Each tissue's preparation, variability and microscope come from the nuisance prior: a third in the "
          "paper's world (the scene's own preparation, uniform cells), two thirds varied (honeycomb or random "
          "start; a preparation by self-propelled cells of random strength, or, for a third of them, by thermal noise "
@@ -80,9 +80,9 @@ SPECS = {
         "limitations": "A reference area does not pin e (a quench does not change areas). A quench and a static "
                        "stretch of the same depth give nearly the same shapes: the image does not tell them apart. "
                        "On 24 held-out raw quench images in the paper's world (benchmarks/bench_inference_e2e.py "
-                       "--library quench --scene quench --n 24): MAE(e) 0.065, MAE(p0_eff) 0.046, phase 24 of 24 (by "
-                       "p0_eff), intervals covering 0.96-1.00, against 0.036, 0.028 and 96 % for cvtinfer 0.1's paper-world grid "
-                       "library. 21 tissues (random starts at high p0 with strong motility) could not be prepared and "
+                       "--library quench --scene quench --n 24): MAE(e) 0.058, MAE(p0_eff) 0.040, phase 24 of 24 (by "
+                       "p0_eff), intervals covering 1.00, against 0.036, 0.028 and 96 % for cvtinfer 0.1's paper-world grid "
+                       "library. 23 tissues (random starts at high p0 with strong motility) could not be prepared and "
                        "are absent.",
     },
 }
