@@ -165,3 +165,25 @@ def test_summary_splits_solid_and_fluid_by_true_p0_eff():
     assert s.loc["fluid", "phase_acc"] == 0.0 and s.loc["solid", "phase_acc"] == 1.0
     assert 3.8 / 1.1 < P_RIGIDITY < 4.4 / 1.1
     assert math.isclose(s.loc["all", "mae_p0"], 0.05)
+
+
+def test_cv_folds_deal_the_tissues_of_a_sobol_design_at_random():
+    """The folds must not split a Sobol library along e: its tissue index (``seed``) is correlated
+    with its coordinates, and dealing equal-size groups in index order (scikit-learn's GroupKFold)
+    gave folds of e < 0.25 and e >= 0.25 only, so every out-of-fold prediction extrapolated."""
+    from cvtinfer.calibration.design import sobol_design
+    from cvtinfer.calibration.nuisance import NO_NUISANCE
+    from cvtinfer.inference.validation import group_folds
+
+    pts = sobol_design(512, p0=(3.7, 5.4), e=(0.0, 0.5), prior=NO_NUISANCE, seed=3)
+    e = np.repeat([pt.e for pt in pts], 2)  # two views per tissue
+    seed = np.repeat(np.arange(len(pts)), 2)
+    folds = group_folds(seed, 4)
+    tested = np.concatenate([test for _, test in folds])
+    assert sorted(tested) == list(range(len(seed)))  # every row tested once
+    for train, test in folds:
+        assert not set(seed[train]) & set(seed[test])  # a tissue's views stay together
+        assert abs(len(test) - len(seed) / 4) <= 2
+        assert e[test].min() < 0.05 and e[test].max() > 0.45  # each fold spans the stretch
+        assert abs(e[test].mean() - 0.25) < 0.03
+    assert [t.tolist() for _, t in group_folds(seed, 4)] == [t.tolist() for _, t in folds]  # deterministic

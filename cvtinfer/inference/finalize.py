@@ -72,7 +72,7 @@ def finalize(lib, *, method: str | None = None, k: int | None = None, targets: S
     cv = cross_validate(table, features=feats, calibration=inf["calibration"], phase_by=inf["phase_by"], **common)
     summary = summarize_errors(cv, targets=inf["targets"], phase_by=inf["phase_by"])
     inf["cv"] = {idx: {c: _finite(v) for c, v in row.items()} for idx, row in summary.to_dict("index").items()}
-    inf["cv_protocol"] = "GroupKFold by seed (all views of a tissue in one fold), image views only"
+    inf["cv_protocol"] = "4 folds by seed, tissues dealt to folds at random (all views of a tissue in one fold), image views only"
     model = lib.model()
     adequacy = Adequacy.fit(table, model.features, targets=model.targets, k=10)
     inf["adequacy"] = adequacy.calibrate(table, cv)

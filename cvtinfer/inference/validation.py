@@ -18,12 +18,35 @@ from cvtinfer.inference.features import Standardizer, select_features, table_mat
 from cvtinfer.inference.model import (COVERAGE, MIN_GROUP, NONNEGATIVE_TARGETS, P_RIGIDITY, TARGETS, fit_model,
                                       interval_groups, neighbours, solid_labels)
 
-__all__ = ["cross_validate", "calibrate_intervals", "conformal_quantile", "summarize_errors", "fold_groups"]
+__all__ = ["cross_validate", "calibrate_intervals", "conformal_quantile", "summarize_errors", "fold_groups",
+           "group_folds"]
 
 
 def fold_groups(table: pd.DataFrame) -> np.ndarray:
     """The fold groups of a table's rows (its ``seed`` column)."""
     return table["seed"].to_numpy()
+
+
+def group_folds(groups: np.ndarray, n_folds: int, *, seed: int = 0) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``(train, test)`` row indices of ``n_folds`` folds that keep every group in one fold, the
+    groups dealt to the folds in a seeded random order.
+
+    Not scikit-learn's ``GroupKFold``: with groups of equal size it deals them in label order,
+    and a Sobol design's index (the ``seed`` of its tissues) is correlated with its coordinates
+    in its low bits, so the folds split the library along ``e`` (half of them ``e < 0.25``, half
+    above) and every out-of-fold prediction was an extrapolation.
+
+    Examples
+    --------
+    >>> folds = group_folds(np.repeat(np.arange(8), 2), 4)
+    >>> [len(test) for _, test in folds]
+    [4, 4, 4, 4]
+    """
+    uniq, inv = np.unique(groups, return_inverse=True)
+    fold_of = np.random.default_rng([int(seed), 20261215]).permutation(len(uniq)) % int(n_folds)
+    fold = fold_of[inv]
+    rows = np.arange(len(groups))
+    return [(rows[fold != k], rows[fold == k]) for k in range(int(n_folds))]
 
 
 def cross_validate(
@@ -52,19 +75,16 @@ def cross_validate(
         ``nn_distance`` and, when ``calibration`` is given, interval columns ``<t>_low``/``<t>_high``.
     """
     targets = tuple(targets)
-    from sklearn.model_selection import GroupKFold
-
     table = table.reset_index(drop=True)
     groups = fold_groups(table)
     n_groups = len(np.unique(groups))
     if n_groups < 2:
         raise LibraryError("cross-validation grouped by seed needs at least two seeds")
-    folds = GroupKFold(n_splits=min(n_folds, n_groups))
     keep = ("p0", "e", "p0_eff", "shear_modulus", "seed", "view", *targets)
     out = table[list(dict.fromkeys(c for c in keep if c in table))].copy()
     dummy = {"q": {t: 1.0 for t in targets}, "sigma_floor": {t: 0.0 for t in targets}}
     cols: dict[str, np.ndarray] = {}
-    for train, test in folds.split(table, groups=groups):
+    for train, test in group_folds(groups, min(n_folds, n_groups), seed=seed):
         m = fit_model(table.iloc[train], method=method, features=features, targets=targets, k=k,
                       calibration=calibration or dummy, condition_on_e=condition_on_e, seed=seed, phase_by=phase_by)
         test_rows = table.iloc[test]
