@@ -35,7 +35,7 @@ _PREP_MOTILITY = ("Each tissue's preparation, variability and microscope come fr
          "sigma_p0 0-0.06, junction-tension fluctuations 0-0.15); each tissue is rendered twice, each time with a random "
          "microscope (cell diameter 14-60 px, blur, junction width, SNR, illumination, field of view 20-100 %), "
          "segmented as a user's raw image would be, and measured again from the render's exact labels.")
-# the prior since noise preparations joined it (static and quench; the shipped cyclic library predates it)
+# the prior since noise preparations joined it (every shipped isotropic library is built with it)
 _PREP = ("Each tissue's preparation, variability and microscope come from the nuisance prior: a third in the "
          "paper's world (the scene's own preparation, uniform cells), two thirds varied (honeycomb or random "
          "start; a preparation by self-propelled cells of random strength, or, for a third of them, by thermal noise "
@@ -66,9 +66,9 @@ SPECS = {
                     "unstretched at the end of a cycle; p0_eff = p0 / sqrt(1 + e). ",
         "limitations": "e is weakly identified (the tissue is imaged unstretched); a reference area does not pin it. "
                        "On 64 held-out raw images of cyclic runs in the paper's world "
-                       "(benchmarks/results/library/cyclic_scene_vs_surrogate.md): solid MAE(e) 0.095, fluid "
-                       "MAE(p0_eff) 0.042, phase 95 % by the p0_eff label (the misses: p0_eff 3.815-3.85, "
-                       "called solid; two of them are rigid by their measured G: benchmarks/cyclic_rigidity_check.py), intervals covering 0.90-0.94; the paper-world grid library "
+                       "(benchmarks/results/library/cyclic_scene_vs_surrogate.md): solid MAE(e) 0.078, fluid "
+                       "MAE(p0_eff) 0.044, phase 95 % by the p0_eff label (the misses: p0_eff 3.815-3.85, "
+                       "called solid; two of them are rigid by their measured G: benchmarks/cyclic_rigidity_check.py), intervals covering 0.90-1.00; the paper-world grid library "
                        "benchmarks/results/library/cyclic_scene.csv (--library) reads them with solid MAE(e) 0.055 "
                        "and fluid MAE(p0_eff) 0.035: sharper where the preparation is known.",
     },
