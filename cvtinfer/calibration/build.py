@@ -46,7 +46,8 @@ from cvtinfer.calibration.executors import run_jobs
 from cvtinfer.calibration.grid import derive_seed, parse_grid
 from cvtinfer.calibration.jobs import (labels, load_scene, make_branch_jobs, make_jobs, protocol_hash, run_branch_job,
                                       run_job, scene_at)
-from cvtinfer.calibration.journal import JOURNAL_FORMAT, JOURNAL_SUFFIX, Journal, journal_path, read_journal
+from cvtinfer.calibration.journal import (JOURNAL_FORMAT, JOURNAL_SUFFIX, Journal, journal_header, journal_path,
+                                         read_journal)
 from cvtinfer.calibration.views import DEFAULT_VIEWS, View
 from cvtinfer.errors import LibraryError
 from cvtinfer.inference.card import card_path, file_sha256, read_card, write_card
@@ -253,8 +254,8 @@ def _resumed_branch(out: Path) -> bool | None:
     try:
         jp = journal_path(out)
         if jp.exists():
-            header, _ = read_journal(jp)
-            return None if not isinstance(header, dict) else bool(header.get("branch", False))
+            header = journal_header(jp)
+            return None if header is None else bool(header.get("branch", False))
         if out.exists() and card_path(out).exists():
             grid = read_card(card_path(out)).get("grid", {})
             return None if "design" in grid else bool(grid.get("branch", False))

@@ -31,7 +31,7 @@ from cvtinfer.errors import CvtinferError, LibraryError
 from cvtinfer.io.atomic import atomic_path
 from cvtinfer.io.untrusted import limit, loads_json
 
-__all__ = ["JOURNAL_SUFFIX", "JOURNAL_FORMAT", "Journal", "journal_path", "read_journal", "run_identity"]
+__all__ = ["JOURNAL_SUFFIX", "JOURNAL_FORMAT", "Journal", "journal_path", "journal_header", "read_journal", "run_identity"]
 
 JOURNAL_SUFFIX = ".partial.jsonl"
 JOURNAL_FORMAT = 2  # 2: run identity in every line, header required
@@ -200,6 +200,17 @@ class Journal:
                     or row.get("view") not in views:
                 return "holds a row of another protocol or view"
         return None
+
+
+def journal_header(path: str | os.PathLike) -> dict | None:
+    """The header of a journal (its first line), without reading its records; None when the
+    journal is absent or its first line is not an intact header."""
+    path = Path(path)
+    if not path.exists():
+        return None
+    head = _decode(next(Journal(path, {})._lines(), b""))
+    header = head.get("header") if head is not None else None
+    return header if isinstance(header, dict) else None
 
 
 def read_journal(path: str | os.PathLike) -> tuple[dict | None, dict[tuple, dict]]:
