@@ -409,7 +409,7 @@ def write_markdown(views: dict | None, rg: dict | None, profs: tuple = ()) -> st
         "Since this table: the raw segmentation's cell-diameter estimate (an FFT autocorrelation of awkward "
         "sizes) pads on to a fast FFT size (commit b744c50): no lag of the autocorrelation changes, its profile "
         "may in the last bits, and so, rarely, the integer diameter; it was the same on 160 of 160 varied renders "
-        "and on every sample image, at 0.44x the cost. Left as they are, because they would change results: Qhull in the E_q "
+        "and on every sample image, at 0.46x the CPU (`benchmarks/bench_diameter_fft.py`). Left as they are, because they would change results: Qhull in the E_q "
         "steepness (another triangulator orders triangles differently, so the sums differ in the last bit); "
         "rendering once at the finest resolution and deriving coarser views (a shipped-library tissue's two "
         "renders draw independent microscopes, and a downsampled image is not the image rendered at that "
