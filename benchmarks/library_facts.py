@@ -15,7 +15,9 @@
 * which renders have a label-image row beside their raw row, by junction width, spread and cell
   size (a label image the front end could not measure when the library was built has none);
 * the front end's error of the mean cell area, log(measured / true), by input and phase (what
-  the reference-area interval holds).
+  the reference-area interval holds);
+* the hexagon fraction of the library's honeycomb-started solids by preparation and tension
+  fluctuations (how much order a thermal-noise preparation leaves).
 """
 
 from __future__ import annotations
@@ -156,6 +158,17 @@ def envelope_share() -> str:
     return "; ".join(out)
 
 
+def hexagons_by_preparation(lib: pd.DataFrame) -> pd.DataFrame:
+    """How much order a preparation leaves: the share of varied honeycomb-started solids
+    (p0_eff < 3.81, label images) with P(6) > 0.8, and their median P(6), by preparation and by
+    the tension fluctuations of every phase (weak: sigma < 0.03)."""
+    d = lib[(lib["input"] == "labels") & (lib["p0_eff"] < 3.81) & (lib["world"] == "varied")
+            & (lib["start"] == "honeycomb")]
+    d = d.assign(ordered=d["p6"] > 0.8, tension=np.where(d["tension_sigma"] < 0.03, "weak", "stronger"))
+    return d.groupby(["prep", "tension"]).agg(count=("p6", "size"), share_p6_above_0_8=("ordered", "mean"),
+                                              median_p6=("p6", "median"))
+
+
 def main() -> None:
     lib = pd.read_csv(ROOT / "models" / "static.csv")
     parts = ["# Figures about the shipped static library", "",
@@ -173,6 +186,14 @@ def main() -> None:
               "tissues (sigma_area > 0.25) at p0_eff 3.75-4.2:", "", _markdown(calib), ""]
     parts += ["## Renders with a label-image row beside their raw row", "", _markdown(label_rows_kept(lib)), ""]
     parts += ["## log(measured / true mean cell area), by input and phase", "", _markdown(area_error(lib)), ""]
+    parts += ["## Order left by the preparation: honeycomb-started varied solids (label images)", "",
+              _markdown(hexagons_by_preparation(lib)), ""]
+    held = ROOT / "benchmarks" / "results" / "realtissue" / "heldout_heterogeneous.csv"
+    if held.exists():
+        h = pd.read_csv(held)
+        h = h[(h["input"] == "labels") & (h["p0_eff"] < 3.81) & (h["start"] == "honeycomb")]
+        parts += ["Held-out heterogeneous honeycomb-started solids (labels), median P(6) by preparation:", "",
+                  _markdown(h.groupby("prep")["p6"].agg(["count", "median"])), ""]
     answers = ROOT / "benchmarks" / "results" / "realtissue" / "answers_static.csv"
     if answers.exists():
         parts += ["## Held-out heterogeneous fluids: |p0_eff error| by band", "",
