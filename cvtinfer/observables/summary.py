@@ -87,6 +87,13 @@ OBSERVABLES: dict[str, str] = {
     "p_nn_corr": "Pearson correlation of p between neighbouring used cells (0 if p is constant)",
     "n_nn_corr": "Pearson correlation of the number of sides between neighbouring used cells (0 if constant)",
     "aw_a": "Aboav-Weaire parameter a: least squares of n(m_n - 6) = -a (n - 6) + mu2 over used cells (0 if n is constant)",
+    "area_n_corr": "Pearson correlation of log cell area with the number of sides over used cells (Lewis's law; "
+                   "0 if either is constant)",
+    "lewis_slope": "least-squares slope of A / <A> against the number of sides over used cells (0 if n is constant)",
+    "area_excess_corr": "Pearson correlation of log cell area with p - p_n, p_n = sqrt(4 n tan(pi/n)) the shape index "
+                        "of the regular n-gon, over used cells (0 if either is constant)",
+    "angle_dev": "median |theta - 120 deg| of the cells' corner angles theta at junctions of exactly three cells, all "
+                 "used, in degrees (0 for a honeycomb, and where there is no such junction)",
     "eq_voronoi": "quantizer energy of the Voronoi regions of the centroids about the centroids, / (N Ā²)",
     "eq_curvature": "exact small-noise limit of eq_steepness / σ²: Ā Σ tr H_ii / (2 E_0), H the Hessian of the Voronoi quantizer energy",
     "eq_steepness": "mean ΔE/E_0 of the Voronoi quantizer energy when every centroid moves by N(0, (σ√Ā)²) per axis, σ = 0.05, antithetic pairs (4 for 256 cells), seed 0 (Fig. S2)",
@@ -104,7 +111,7 @@ OBSERVABLES = {k: OBSERVABLES[k] for k in (
     "mean_n", "mu2", "area_cv", "log_area_skew", "log_area_kurt", "log_area_moors", "elong_mean", "elong_order", "elong_axis_deg",
     "frac_4fold",
     *(f"p_q{q}" for q in _QP), *(f"dcvt_q{q}" for q in _QD),
-    "p_nn_corr", "n_nn_corr", "aw_a", "eq_voronoi", "eq_curvature", "eq_steepness",
+    "p_nn_corr", "n_nn_corr", "aw_a", "area_n_corr", "lewis_slope", "area_excess_corr", "angle_dev", "eq_voronoi", "eq_curvature", "eq_steepness",
     "n_cells_total", "n_border", "n_self_intersecting", "n_degenerate", "n_dcvt_cells",
     "dcvt_frac_swapped", "dcvt_frac_fallback",
 )}  # fmt: skip
@@ -198,11 +205,14 @@ def _cells(net: Any) -> _Cells:
     return _Cells(area, perimeter, centroid, polar, inertia, n_sides, nb, border, simple, degenerate, used)
 
 
-def _corr(x: np.ndarray, y: np.ndarray) -> float:
+def _corr(x: np.ndarray, y: np.ndarray, scale: float | None = None) -> float:
+    """Pearson correlation; 0 when either spread is below 1e-12 of ``scale`` (default: the
+    largest magnitude; pass 1 for quantities of order one that may sit near 0, like log areas)."""
     if x.size < 2:
         return 0.0
     sx, sy = x.std(), y.std()
-    scale = max(np.abs(x).max(), np.abs(y).max(), 1e-300)
+    if scale is None:
+        scale = max(np.abs(x).max(), np.abs(y).max(), 1e-300)
     if sx <= 1e-12 * scale or sy <= 1e-12 * scale:
         return 0.0
     return float(np.mean((x - x.mean()) * (y - y.mean())) / (sx * sy))
@@ -295,6 +305,8 @@ def measure_network(net: Any, *, extended: bool = True, sigma: float = EQ_SIGMA,
     out.update(_topology_statistics(net, cells))
     out.update(_size_and_elongation(cells))
     out.update(_neighbour_correlations(net, cells))
+    out.update(_size_topology_statistics(cells))
+    out.update(_junction_angles(net, cells))
     out.update(_quantizer_statistics(net, dc, extended=extended, sigma=sigma, pairs=pairs, seed=seed))
     out.update(_counts(net, cells, dc))
     # --- shape anisotropy (issue 13): cvtinfer/observables/anisotropy.py ---
@@ -412,6 +424,53 @@ def _neighbour_correlations(net: Any, cells: _Cells) -> dict:
     vx = x.var()
     aw = float(-np.mean((x - x.mean()) * (y - y.mean())) / vx) if x.size > 1 and vx > 1e-12 else 0.0
     return {"p_nn_corr": _corr(pc[si], pc[sj]), "n_nn_corr": _corr(nn[si], nn[sj]), "aw_a": aw}
+
+
+def regular_shape_index(n: np.ndarray) -> np.ndarray:
+    """Shape index ``sqrt(4 n tan(pi / n))`` of the regular n-gon (3.7224 for n = 6)."""
+    n = np.asarray(n, dtype=np.float64)
+    return np.sqrt(4.0 * n * np.tan(np.pi / n))
+
+
+def _size_topology_statistics(cells: _Cells) -> dict:
+    """How cell size goes with topology and shape (Lewis's law and its kin).
+
+    A stretched tissue is held by junction tension, and tension ties a cell's area to its number
+    of sides; a tissue near its rest area keeps the target areas its cells were born with,
+    whatever their sides. These couplings carry the stretch where cell-to-cell variability
+    blurs ⟨p⟩ and Δ_CVT (measured: ``benchmarks/library_facts.py``).
+    """
+    u = cells.used
+    la = np.log(cells.area[u])
+    n = cells.n_sides[u].astype(np.float64)
+    p = cells.perimeter[u] / np.sqrt(cells.area[u])
+    rel = cells.area[u] / cells.area[u].mean()
+    vn = n.var()
+    slope = float(np.mean((n - n.mean()) * (rel - rel.mean())) / vn) if n.size > 1 and vn > 1e-12 else 0.0
+    excess = p - regular_shape_index(np.maximum(n, 3.0))
+    return {"area_n_corr": _corr(la, n, 1.0), "lewis_slope": slope, "area_excess_corr": _corr(la, excess, 1.0)}
+
+
+def _junction_angles(net: Any, cells: _Cells) -> dict:
+    """Median deviation from 120° of the corner angles at three-cell junctions between used cells.
+
+    Tension balance sets these angles: equal tensions give 120°, and the spread of tensions
+    between junctions, relative to their mean, sets how far they stray.
+    """
+    cv = np.asarray(net.cell_vertices)
+    coe = np.asarray(net.cell_of_entry)
+    d = np.asarray(net.edge_vectors, dtype=np.float64)  # entry k -> next entry
+    prev = np.empty_like(net.next_entry)
+    prev[net.next_entry] = np.arange(prev.size)
+    a, b = d[prev], d
+    # cells are counter-clockwise: the corner angle is pi minus the signed turn at the vertex
+    turn = np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], np.einsum("ij,ij->i", a, b))
+    corner = np.degrees(np.pi - turn)
+    unused_at = np.bincount(cv[~cells.used[coe]], minlength=net.n_vertices)
+    ok = (np.asarray(net.vertex_n_cells)[cv] == 3) & (unused_at[cv] == 0)
+    if not ok.any():
+        return {"angle_dev": 0.0}
+    return {"angle_dev": float(np.median(np.abs(corner[ok] - 120.0)))}
 
 
 def _quantizer_statistics(net: Any, dc: DeltaCVT, *, extended: bool, sigma: float, pairs: int | None,
