@@ -94,3 +94,12 @@ def test_stretch_couples_size_to_topology_in_a_polydisperse_solid():
         tissue = sim.simulate(base.replace(phases=sim.scenes.static(p0=3.75, e=e, seed=3).phases))
         corr.append(measure(Network.from_tissue(tissue), extended=False)["area_n_corr"])
     assert corr[1] > corr[0] + 0.1
+
+
+def test_couplings_are_inference_features_and_angles_only_a_descriptor():
+    from cvtinfer.inference.features import select_features
+    from cvtinfer.observables.summary import OBSERVABLES
+
+    chosen = select_features(list(OBSERVABLES))
+    assert {"area_n_corr", "lewis_slope", "area_excess_corr"} <= set(chosen)
+    assert "angle_dev" in OBSERVABLES and "angle_dev" not in chosen

@@ -23,7 +23,7 @@ __all__ = ["select_features", "Standardizer", "NOT_FEATURES", "table_matrix"]
 # (or matches a prefix below) is a candidate feature.
 _FEATURES = (
     "mean_p", "var_p", "p6", "delta_cvt", "eq", "area_cv", "mean_n", "mu2", "frac_4fold", "eq_steepness",
-    "eq_voronoi", "p_nn_corr", "n_nn_corr", "aw_a", "area_n_corr", "lewis_slope", "area_excess_corr", "angle_dev", "log_area_skew", "log_area_kurt", "log_area_moors",
+    "eq_voronoi", "p_nn_corr", "n_nn_corr", "aw_a", "area_n_corr", "lewis_slope", "area_excess_corr", "log_area_skew", "log_area_kurt", "log_area_moors",
     "elong_mean", "elong_order",
 )
 _FEATURE_PREFIXES = ("pn_", "p_q", "dcvt_q", "corr_", "nn_", "neighbour_", "neighbor_")

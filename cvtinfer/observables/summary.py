@@ -438,7 +438,7 @@ def _size_topology_statistics(cells: _Cells) -> dict:
     A stretched tissue is held by junction tension, and tension ties a cell's area to its number
     of sides; a tissue near its rest area keeps the target areas its cells were born with,
     whatever their sides. These couplings carry the stretch where cell-to-cell variability
-    blurs ⟨p⟩ and Δ_CVT (measured: ``benchmarks/library_facts.py``).
+    blurs ⟨p⟩ and Δ_CVT (measured: ``benchmarks/feature_ablation.py``).
     """
     u = cells.used
     la = np.log(cells.area[u])
@@ -455,7 +455,8 @@ def _junction_angles(net: Any, cells: _Cells) -> dict:
     """Median deviation from 120° of the corner angles at three-cell junctions between used cells.
 
     Tension balance sets these angles: equal tensions give 120°, and the spread of tensions
-    between junctions, relative to their mean, sets how far they stray.
+    between junctions, relative to their mean, sets how far they stray. A descriptor, not an
+    inference feature: it reads active tension fluctuations as much as the stretch.
     """
     cv = np.asarray(net.cell_vertices)
     coe = np.asarray(net.cell_of_entry)
