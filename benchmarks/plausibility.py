@@ -4,7 +4,9 @@ Three sets go through the front end (:func:`cvtinfer.front.measurement.measure_i
 :func:`cvtinfer.front.plausibility.assess`:
 
 * **real**: every TIFF under ``shared/data/real`` (raw stacks, label images, skeletons), read
-  with default settings; all should be plausible (numbers only are written, no image data);
+  with default settings; all should be plausible (numbers only are written, no image data),
+  except the raw frames of the Drosophila pupal abdomen (:data:`TWO_SIZES`): histoblasts among
+  larval cells, which one cell diameter cannot segment, should be flagged;
 * **rendered**: library-like tissues -- the static scene at 5 p0 x 3 e, rendered in the three
   image views of the shipped libraries -- and Voronoi tissues at cell diameters 12/20/30 px and
   SNR 3/5/20, as raw images, labels and skeletons; all should be plausible;
@@ -36,7 +38,10 @@ from cvtinfer.front.render import render_network, voronoi_network
 
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "results" / "plausibility"
-METRICS = ("junction_contrast", "frac_3_sided", "frac_4fold", "mean_sides", "area_cv", "border_fraction", "n_cells")
+#: Real raw images of two very different cell sizes, segmented with one cell diameter: flagged.
+TWO_SIZES = ("skeletor_pupal_abdomen/Images/",)
+METRICS = ("junction_contrast", "dark_boundaries", "crossed_cells", "frac_3_sided", "frac_4fold", "mean_sides", "area_cv",
+           "border_fraction", "n_cells")
 
 
 def _root(arg: str | None) -> Path | None:
@@ -151,9 +156,14 @@ def summarise(rows: list[dict]) -> str:
             v = [r[m] for r in rows if r["set"] == s and r.get(m) is not None]
             cells.append(f"{min(v):.3g} – {max(v):.3g}" if v else "–")
         lines.append(f"| {m} | {op} {t:g} | " + " | ".join(cells) + " |")
-    wrong = [r for r in rows if (r["set"] != "hostile" and r["outcome"] != "plausible")
-             or (r["set"] == "hostile" and r["outcome"] == "plausible")]
-    lines += ["", f"Misjudged: {len(wrong)}" + (":" if wrong else "."), ""]
+    def should_flag(r):
+        return r["set"] == "hostile" or (r["set"] == "real" and any(t in r["name"] for t in TWO_SIZES))
+
+    wrong = [r for r in rows if (not should_flag(r) and r["outcome"] != "plausible")
+             or (should_flag(r) and r["outcome"] == "plausible")]
+    lines += ["", "Expected: real and rendered plausible, except the real raw frames of two cell sizes "
+              f"({', '.join(TWO_SIZES)}), which should be flagged like the hostile inputs.", "",
+              f"Misjudged: {len(wrong)}" + (":" if wrong else "."), ""]
     for r in wrong:
         lines.append(f"- {r['set']} `{r['name']}`: {r['outcome']} {r.get('reasons', '')}")
     return "\n".join(lines) + "\n"

@@ -671,6 +671,84 @@ def test_junction_contrast_against_a_hand_computed_value():
     assert junction_contrast(-image, labels) < 0
 
 
+def _clean_render(d=30, **kw):
+    """A rendered junction image and the front end's own segmentation of it (cells that tile)."""
+    from cvtinfer.front.measurement import measure_image
+    from cvtinfer.front.render import render_network, voronoi_network
+
+    r = render_network(voronoi_network(100, seed=5, lloyd=10), cell_diameter_px=d, snr=10.0, seed=2, **kw)
+    m = measure_image(r.image)
+    return m.image, m.labels
+
+
+def _split_cells(labels):
+    """Every cell cut in two by a vertical line through its centroid: boundaries off the junctions."""
+    out = labels.copy()
+    rows, cols = np.indices(labels.shape)
+    n = int(labels.max())
+    cx = np.bincount(labels.ravel(), cols.ravel(), n + 1) / np.maximum(np.bincount(labels.ravel(), minlength=n + 1), 1)
+    right = (labels > 0) & (cols > cx[labels])
+    out[right] += n
+    return out
+
+
+def _merge_neighbours(labels):
+    """Pairs of neighbouring cells merged into one: junctions inside cells."""
+    a, b = labels[:, :-1].ravel(), labels[:, 1:].ravel()
+    pairs = {(int(min(x, y)), int(max(x, y))) for x, y in zip(a, b) if x != y and x > 0 and y > 0}
+    parent = np.arange(int(labels.max()) + 1)
+    used = set()
+    for x, y in sorted(pairs):
+        if x not in used and y not in used:
+            parent[y] = x
+            used.update((x, y))
+    return parent[labels]
+
+
+def test_segmentation_support_is_quiet_on_a_clean_segmentation():
+    from cvtinfer.front.plausibility import segmentation_support
+
+    image, labels = _clean_render()
+    q = segmentation_support(image, labels)
+    assert q["dark_boundaries"] < 0.02 and q["crossed_cells"] < 0.05, q
+
+
+def test_cells_split_off_the_junctions_are_flagged():
+    from cvtinfer.front.plausibility import THRESHOLDS, assess, segmentation_support
+    from cvtinfer.front.labels import network_from_labels
+    from cvtinfer.observables.summary import measure
+
+    image, labels = _clean_render()
+    split = _split_cells(labels)
+    q = segmentation_support(image, split)
+    assert q["dark_boundaries"] > 3 * THRESHOLDS["dark_boundaries"][1], q
+    net = network_from_labels(split)
+    verdict = assess(net, measure(net), image=image, labels=split)
+    assert not verdict["plausible"] and any("where the stain is dark" in x for x in verdict["reasons"])
+
+
+def test_cells_merged_across_junctions_are_flagged():
+    from cvtinfer.front.plausibility import THRESHOLDS, segmentation_support
+
+    image, labels = _clean_render()
+    merged = _merge_neighbours(labels)
+    assert len(np.unique(merged)) < 0.7 * len(np.unique(labels))
+    q = segmentation_support(image, merged)
+    assert q["crossed_cells"] > 3 * THRESHOLDS["crossed_cells"][1], q
+
+
+def test_segmentation_support_abstains_where_it_cannot_measure():
+    from cvtinfer.front.plausibility import segmentation_support
+
+    image, labels = _clean_render(d=11, blur_px=2.5)  # junctions too wide for the cells to have an interior
+    assert segmentation_support(image, labels)["crossed_cells"] is None
+    bad = image.astype(float)
+    bad[0, 0] = np.nan
+    assert segmentation_support(bad, labels) == {"dark_boundaries": None, "crossed_cells": None}
+    assert segmentation_support(np.zeros((64, 64)), np.ones((64, 64), int)) == {"dark_boundaries": None,
+                                                                               "crossed_cells": None}
+
+
 def _real_data():
     for c in (os.environ.get("CVTINFER_REAL_DATA"), ROOT / ".." / "shared" / "data" / "real",
               Path("/work/shared/data/real")):
@@ -703,4 +781,9 @@ def test_every_real_image_is_plausible():
     assert len(files) >= 10
     for f in files:
         q = _assessed(f)
+        if "skeletor_pupal_abdomen/Images" in f.as_posix():
+            # histoblasts among larval cells, segmented raw with one cell diameter: the stain
+            # does not support the segmentation (benchmarks/results/plausibility/summary.md)
+            assert not q["plausible"] and any("junction runs through" in x for x in q["reasons"]), (f.name, q)
+            continue
         assert q["plausible"], (f.name, q)

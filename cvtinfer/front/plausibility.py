@@ -18,6 +18,11 @@ artefacts and says whether the result can be trusted, and why not:
     Spread of cell areas (std / mean).
 ``border_fraction``
     Fraction of all segmented cells that touch the image edge or background.
+``dark_boundaries``, ``crossed_cells`` (raw stains only; :func:`segmentation_support`)
+    Whether the stain supports the segmentation: boundaries drawn on dark pixels (cells split
+    where no junction is) and junctions running through cells (cells merged). A tissue of two
+    very different cell sizes, segmented with one cell diameter, looks like an ordinary
+    epithelium after either mistake.
 
 The thresholds come from ``benchmarks/plausibility.py`` (results in
 ``benchmarks/results/plausibility/``), which measures every real image of
@@ -33,10 +38,16 @@ frac_4fold             > 0.2      ≤ 0.034 / ≤ 0.092           up to 1 (speck
 mean_sides             < 5.3      ≥ 5.65 / ≥ 5.62             4.0 – 6.2
 area_cv                > 3.0      ≤ 2.19 / ≤ 0.46             ≤ 1.19
 border_fraction        > 0.75     ≤ 0.52 / ≤ 0.33             ≤ 0.57
+dark_boundaries        > 0.08     ≤ 0.045 / ≤ 0.049 (*)       0 – 0.61
+crossed_cells          > 0.08     ≤ 0.029 / ≤ 0.076 (*)       0.18 – 1
 =====================  =========  ==========================  ===================================
 
-Measured there: all 13 real images and all 72 rendered images are plausible; of 112 hostile
-inputs, 108 are flagged and the front end refuses the other 4. Rendered images at SNR 3 give a
+(*) except the two raw frames of the Drosophila pupal abdomen (Skeletor), histoblasts among
+larval cells, which one cell diameter segments wrongly: dark boundaries 0.25 and junctions
+through 16 % of the cells (Frame_1), 9 % (Frame_4); they are flagged.
+
+Measured there: of the 13 real images, all but those two Skeletor frames are plausible, and all
+72 rendered images; of 112 hostile inputs, 106 are flagged and the front end refuses the other 6. Rendered images at SNR 3 give a
 contrast of 2.4 – 2.7 (the library's views, SNR 6 – 15, give 4.6 – 17); the noise images reach
 1.98 at most (blurred Gaussian noise, σ ≈ 1 px), so the margin on that side is small.
 
@@ -63,7 +74,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-__all__ = ["assess", "THRESHOLDS", "junction_contrast", "MAX_CONTRAST"]
+__all__ = ["assess", "THRESHOLDS", "junction_contrast", "segmentation_support", "MAX_CONTRAST"]
 
 #: Largest junction contrast reported (a noise-free synthetic image has an infinite one).
 MAX_CONTRAST = 1000.0
@@ -76,6 +87,8 @@ THRESHOLDS: dict[str, tuple[str, float]] = {
     "mean_sides": (">=", 5.3),
     "area_cv": ("<=", 3.0),
     "border_fraction": ("<=", 0.75),
+    "dark_boundaries": ("<=", 0.08),
+    "crossed_cells": ("<=", 0.08),
 }
 
 _REASONS = {
@@ -86,6 +99,11 @@ _REASONS = {
     "mean_sides": "cells have {v:.2f} sides on average (fewer than {t:g}; an epithelium has close to 6)",
     "area_cv": "cell areas vary by {v:.2f} x their mean (more than {t:g})",
     "border_fraction": "{v:.0%} of the cells touch the image edge or background (more than {t:.0%})",
+    "dark_boundaries": "{v:.0%} of the boundaries between cells run where the stain is dark (more than {t:.0%}: "
+                       "cells split where no junction is, e.g. cells of very different sizes segmented with one "
+                       "cell diameter; give --cell-diameter or a label image)",
+    "crossed_cells": "a junction runs through {v:.0%} of the cells (more than {t:.0%}: cells merged across a "
+                     "junction, e.g. small cells among large ones; give --cell-diameter or a label image)",
 }
 
 
@@ -146,6 +164,84 @@ def junction_contrast(image: np.ndarray, labels: np.ndarray) -> float:
     return float(np.clip(gap / spread, -MAX_CONTRAST, MAX_CONTRAST))
 
 
+def segmentation_support(image: np.ndarray, labels: np.ndarray) -> dict[str, float | None]:
+    """Does the stain support the segmentation? Boundaries on dark pixels, junctions inside cells.
+
+    A watershed run with one cell diameter on a tissue of two very different cell sizes splits
+    the large cells where no junction is, or merges the small ones across a junction; either
+    way the result can look like an ordinary epithelium. Both are measured against the image
+    smoothed at the junctions' own width (:func:`cvtinfer.front.segmentation.junction_sigma`),
+    on the contrast scale ``c = median(boundary) − median(interior)``:
+
+    ``dark_boundaries``
+        Fraction of the pixels on boundaries between two cells that are darker than
+        ``median(interior) + 0.2 c``. A junction stain puts almost every boundary on a bright
+        line (faint junctions included: 0–4 % of boundary pixels on rendered tissues with
+        junction brightness varying by up to 65 %), a split cell's boundary on dark cytoplasm.
+    ``crossed_cells``
+        Fraction of cells (with an interior) of which more than 5 % of the interior pixels,
+        deeper than ``max(2, 3 σ_junction, d/6)`` px from the boundary, are brighter than
+        ``median(interior) + 0.5 c``: a junction crossing the cell. ``None`` where the junctions
+        are too wide for the cells to have such an interior (depth above a quarter of the cell
+        diameter ``d``).
+
+    Parameters
+    ----------
+    image : (H, W) ndarray of real
+        The raw plane that was segmented (bright junctions).
+    labels : (H, W) ndarray of int
+        Its segmentation (0 = background, left out).
+
+    Returns
+    -------
+    dict
+        ``{"dark_boundaries": float or None, "crossed_cells": float or None}``.
+    """
+    from scipy import ndimage as ndi
+
+    from cvtinfer.front.segmentation import junction_sigma
+
+    none = {"dark_boundaries": None, "crossed_cells": None}
+    img = np.asarray(image, dtype=np.float64)
+    labels = np.asarray(labels)
+    if img.shape != labels.shape or img.ndim != 2 or not np.all(np.isfinite(img)):
+        return none
+    fg = labels > 0
+    boundary = _boundary_mask(labels) & fg
+    if not boundary.any() or not fg.any():
+        return none
+    if labels.min() == 0:  # boundaries with the background are not junctions the watershed drew
+        near_bg = ndi.binary_dilation(~fg)
+        boundary &= ~near_bg
+    sizes = np.bincount(labels[fg].ravel().astype(np.int64))
+    sizes = sizes[sizes > 0]
+    diameter = math.sqrt(float(np.median(sizes)))
+    scale = float(np.max(np.abs(img))) or 1.0
+    img = img / scale
+    sigma = junction_sigma(img)
+    depth = max(2.0, 3.0 * sigma, diameter / 6.0)
+    dist = ndi.distance_transform_edt(~_boundary_mask(labels))
+    interior = fg & (dist >= depth)
+    if not boundary.any() or interior.sum() < 10:
+        return none
+    smooth = ndi.gaussian_filter(img, sigma)
+    mid = float(np.median(img[interior]))
+    c = float(np.median(img[boundary])) - mid
+    if not c > 0:
+        return none
+    out: dict[str, float | None] = {"dark_boundaries": float(np.mean(smooth[boundary] < mid + 0.2 * c))}
+    if depth > diameter / 4.0:
+        out["crossed_cells"] = None
+        return out
+    lab = labels.ravel().astype(np.int64)
+    bright = (interior & (smooth > mid + 0.5 * c)).ravel()
+    n_in = np.bincount(lab, weights=interior.ravel(), minlength=lab.max() + 1)[1:]
+    n_bright = np.bincount(lab, weights=bright, minlength=lab.max() + 1)[1:]
+    has = n_in >= 10
+    out["crossed_cells"] = float(np.mean(n_bright[has] > 0.05 * n_in[has])) if has.any() else None
+    return out
+
+
 def _plain(v: Any) -> float | None:
     v = float(v)
     return v if math.isfinite(v) else None
@@ -184,9 +280,12 @@ def assess(network: Any, observables: Mapping[str, Any], *, image: np.ndarray | 
         "area_cv": obs.get("area_cv"),
         "border_fraction": float(border.mean()) if border.size else None,
         "junction_contrast": None,
+        "dark_boundaries": None,
+        "crossed_cells": None,
     }
     if image is not None and labels is not None:
         metrics["junction_contrast"] = junction_contrast(image, labels)
+        metrics.update(segmentation_support(image, labels))
     metrics = {k: (None if v is None else (int(v) if k == "n_cells" else _plain(v))) for k, v in metrics.items()}
     reasons = []
     for name, (op, threshold) in THRESHOLDS.items():
