@@ -67,8 +67,8 @@ def main(argv=None) -> None:
         t = table[(table["input"] == inp) & table["shear_modulus"].notna()].reset_index(drop=True)
         feats = list(model["features"]) if "features" in model else list(inf["features"])
         for name, fs in (("with", feats), ("without", [f for f in feats if f not in NEW])):
-            oof = cross_validate(t, method=inf["method"], features=fs, targets=("e", "p0_eff"), k=inf["k"],
-                                 phase_by=inf.get("phase_by", "p0_eff"))
+            oof = cross_validate(t, method=model.get("method", inf["method"]), features=fs, targets=("e", "p0_eff"),
+                                 k=model.get("k", inf["k"]), phase_by=model.get("phase_by", inf.get("phase_by", "p0_eff")))
             rows.append({"input": inp, "features": name, **_score(oof, t)})
             print(rows[-1], flush=True)
     res = pd.DataFrame(rows)
@@ -80,7 +80,7 @@ def main(argv=None) -> None:
 
     lines += ["", "Spearman rank correlation with e among varied solids (sigma_area >= 0.15, G > FLUID_G):", "",
               "| feature | raw | labels |", "|---|---|---|"]
-    for f in (*NEW, "angle_dev"):
+    for f in (c for c in (*NEW, "angle_dev") if c in table):
         rho = []
         for inp in ("raw", "labels"):
             t = table[(table["input"] == inp) & (table["shear_modulus"] > sim.rigidity.FLUID_G) & (table["sigma_area"] >= 0.15)]

@@ -79,10 +79,24 @@ def test_open_network_uses_only_junctions_between_used_cells():
     assert obs["angle_dev"] == pytest.approx(np.median(ref), abs=1e-9)
 
 
+def test_couplings_of_an_open_network_use_its_used_cells_only():
+    net = flower(7, rings=3)
+    obs = measure(net, extended=False)
+    t = cell_table(net)
+    u = t[t.used]
+    la, n = np.log(u.area.to_numpy()), u.n_sides.to_numpy().astype(float)
+    assert obs["area_n_corr"] == pytest.approx(np.corrcoef(la, n)[0, 1], abs=1e-9)
+    assert obs["lewis_slope"] == pytest.approx(np.polyfit(n, u.area / u.area.mean(), 1)[0], abs=1e-9)
+    excess = u.shape_index.to_numpy() - np.sqrt(4 * n * np.tan(np.pi / n))
+    assert obs["area_excess_corr"] == pytest.approx(np.corrcoef(la, excess)[0, 1], abs=1e-9)
+
+
 def test_regular_shape_index():
     assert regular_shape_index(6) == pytest.approx(np.sqrt(8 * np.sqrt(3)), rel=1e-14)
     assert regular_shape_index(4) == pytest.approx(4.0, rel=1e-14)
     assert regular_shape_index(3) == pytest.approx(np.sqrt(12 * np.sqrt(3)), rel=1e-14)
+    with pytest.raises(ValueError, match="at least 3 sides"):
+        regular_shape_index(2)
 
 
 def test_stretch_couples_size_to_topology_in_a_polydisperse_solid():

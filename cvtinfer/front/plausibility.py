@@ -33,18 +33,20 @@ log-normal and blurred noise; float noise of amplitude 10³⁰ and 10³⁰⁰; s
 metric                 flagged    real images / rendered      hostile inputs
 =====================  =========  ==========================  ===================================
 junction_contrast      < 2.2      5.3 – 24 / 2.4 – 17         0.13 – 1.98 (every noise image)
-frac_3_sided           > 0.12     ≤ 0.041 / ≤ 0.011           up to 0.33 (speckle)
-frac_4fold             > 0.2      ≤ 0.034 / ≤ 0.092           up to 1 (speckle, grids)
+frac_3_sided           > 0.12     ≤ 0.041 / ≤ 0.011           up to 0.24 (speckle)
+frac_4fold             > 0.2      ≤ 0.037 / ≤ 0.092           up to 1 (speckle, grids)
 mean_sides             < 5.3      ≥ 5.65 / ≥ 5.62             4.0 – 6.2
-area_cv                > 3.0      ≤ 2.19 / ≤ 0.46             ≤ 1.19
-border_fraction        > 0.75     ≤ 0.52 / ≤ 0.33             ≤ 0.57
+area_cv                > 3.0      ≤ 2.19 / ≤ 0.46             ≤ 1.51
+border_fraction        > 0.75     ≤ 0.52 / ≤ 0.33             ≤ 0.56
 dark_boundaries        > 0.08     ≤ 0.045 / ≤ 0.049 (*)       0 – 0.61
-crossed_cells          > 0.08     ≤ 0.029 / ≤ 0.076 (*)       0.18 – 1
+crossed_cells          > 0.08     ≤ 0.029 / ≤ 0.076 (*)       0.18 – 1 (4 images; mostly None)
 =====================  =========  ==========================  ===================================
 
 (*) except the two raw frames of the Drosophila pupal abdomen (Skeletor), histoblasts among
 larval cells, which one cell diameter segments wrongly: dark boundaries 0.25 and junctions
-through 16 % of the cells (Frame_1), 9 % (Frame_4); they are flagged.
+through 16 % of the cells (Frame_1), 9 % (Frame_4); they are flagged. The margins of
+``crossed_cells`` are thin on both sides (rendered up to 0.076, Frame_4 0.085): it is a check
+that catches gross merging, not a measurement.
 
 Measured there: of the 13 real images, all but those two Skeletor frames are plausible, and all
 72 rendered images; of 112 hostile inputs, 106 are flagged and the front end refuses the other 6. Rendered images at SNR 3 give a
@@ -174,13 +176,14 @@ def segmentation_support(image: np.ndarray, labels: np.ndarray) -> dict[str, flo
     on the contrast scale ``c = median(boundary) − median(interior)``:
 
     ``dark_boundaries``
-        Fraction of the pixels on boundaries between two cells that are darker than
+        Fraction of the pixels on boundaries between two cells (not next to the background) whose
+        smoothed intensity is darker than
         ``median(interior) + 0.2 c``. A junction stain puts almost every boundary on a bright
         line (faint junctions included: 0–4 % of boundary pixels on rendered tissues with
         junction brightness varying by up to 65 %), a split cell's boundary on dark cytoplasm.
     ``crossed_cells``
         Fraction of cells (with an interior) of which more than 5 % of the interior pixels,
-        deeper than ``max(2, 3 σ_junction, d/6)`` px from the boundary, are brighter than
+        deeper than ``max(2, 3 σ_junction, d/6)`` px from the boundary, are, smoothed, brighter than
         ``median(interior) + 0.5 c``: a junction crossing the cell. ``None`` where the junctions
         are too wide for the cells to have such an interior (depth above a quarter of the cell
         diameter ``d``).
@@ -206,24 +209,26 @@ def segmentation_support(image: np.ndarray, labels: np.ndarray) -> dict[str, flo
     labels = np.asarray(labels)
     if img.shape != labels.shape or img.ndim != 2 or not np.all(np.isfinite(img)):
         return none
-    fg = labels > 0
-    boundary = _boundary_mask(labels) & fg
-    if not boundary.any() or not fg.any():
+    fg = labels > 0  # 0 and negative labels are background, as in junction_contrast
+    if not fg.any():
         return none
-    if labels.min() == 0:  # boundaries with the background are not junctions the watershed drew
-        near_bg = ndi.binary_dilation(~fg)
-        boundary &= ~near_bg
-    sizes = np.bincount(labels[fg].ravel().astype(np.int64))
-    sizes = sizes[sizes > 0]
+    # dense cell ids 1..n (label ids may be sparse or huge)
+    ids = np.zeros(labels.shape, dtype=np.int64)
+    ids[fg] = np.unique(labels[fg], return_inverse=True)[1].ravel() + 1
+    edges = _boundary_mask(ids)
+    boundary = edges & fg
+    if not fg.all():  # boundaries with the background are not junctions the watershed drew
+        boundary &= ~ndi.binary_dilation(~fg)
+    sizes = np.bincount(ids[fg])[1:]
     diameter = math.sqrt(float(np.median(sizes)))
-    scale = float(np.max(np.abs(img))) or 1.0
-    img = img / scale
+    img = img / (float(np.max(np.abs(img))) or 1.0)
     sigma = junction_sigma(img)
     depth = max(2.0, 3.0 * sigma, diameter / 6.0)
-    dist = ndi.distance_transform_edt(~_boundary_mask(labels))
-    interior = fg & (dist >= depth)
+    interior = fg & (ndi.distance_transform_edt(~edges) >= depth)
     if not boundary.any() or interior.sum() < 10:
         return none
+    # the contrast scale from the raw pixels, the comparisons on the image smoothed at the
+    # junctions' width (a junction's centre line, not single noisy pixels)
     smooth = ndi.gaussian_filter(img, sigma)
     mid = float(np.median(img[interior]))
     c = float(np.median(img[boundary])) - mid
@@ -233,10 +238,9 @@ def segmentation_support(image: np.ndarray, labels: np.ndarray) -> dict[str, flo
     if depth > diameter / 4.0:
         out["crossed_cells"] = None
         return out
-    lab = labels.ravel().astype(np.int64)
-    bright = (interior & (smooth > mid + 0.5 * c)).ravel()
-    n_in = np.bincount(lab, weights=interior.ravel(), minlength=lab.max() + 1)[1:]
-    n_bright = np.bincount(lab, weights=bright, minlength=lab.max() + 1)[1:]
+    n = int(sizes.size) + 1
+    n_in = np.bincount(ids.ravel(), weights=interior.ravel(), minlength=n)[1:]
+    n_bright = np.bincount(ids.ravel(), weights=(interior & (smooth > mid + 0.5 * c)).ravel(), minlength=n)[1:]
     has = n_in >= 10
     out["crossed_cells"] = float(np.mean(n_bright[has] > 0.05 * n_in[has])) if has.any() else None
     return out

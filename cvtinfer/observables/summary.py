@@ -50,7 +50,8 @@ from cvtinfer.errors import InputError
 from cvtinfer.geometry.polygon import (polygon_inertia, polygon_is_simple, polygon_moments, polygon_perimeter,
                                        ring_coordinates)
 
-__all__ = ["measure", "measure_network", "cell_table", "vertex_table", "edge_table", "OBSERVABLES", "as_network"]
+__all__ = ["measure", "measure_network", "cell_table", "vertex_table", "edge_table", "OBSERVABLES", "as_network",
+           "regular_shape_index"]
 
 _QP = (10, 25, 50, 75, 90)
 _QD = (25, 50, 75)
@@ -426,9 +427,27 @@ def _neighbour_correlations(net: Any, cells: _Cells) -> dict:
     return {"p_nn_corr": _corr(pc[si], pc[sj]), "n_nn_corr": _corr(nn[si], nn[sj]), "aw_a": aw}
 
 
-def regular_shape_index(n: np.ndarray) -> np.ndarray:
-    """Shape index ``sqrt(4 n tan(pi / n))`` of the regular n-gon (3.7224 for n = 6)."""
+def regular_shape_index(n: Any) -> np.ndarray:
+    """Shape index ``P / sqrt(A)`` of the regular n-gon, ``sqrt(4 n tan(pi / n))``.
+
+    Parameters
+    ----------
+    n : int or array_like of int
+        Numbers of sides, each at least 3.
+
+    Returns
+    -------
+    ndarray of float
+        4.559 for n = 3, 4 for n = 4, 3.7224 for n = 6; tends to ``2 sqrt(pi)`` (the circle).
+
+    Examples
+    --------
+    >>> [round(float(v), 4) for v in regular_shape_index([3, 4, 6])]
+    [4.559, 4.0, 3.7224]
+    """
     n = np.asarray(n, dtype=np.float64)
+    if np.any(n < 3):
+        raise ValueError(f"a polygon has at least 3 sides, got {n.min():g}")
     return np.sqrt(4.0 * n * np.tan(np.pi / n))
 
 
