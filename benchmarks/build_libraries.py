@@ -80,8 +80,8 @@ SPECS = {
         "limitations": "A reference area does not pin e (a quench does not change areas). A quench and a static "
                        "stretch of the same depth give nearly the same shapes: the image does not tell them apart. "
                        "On 24 held-out raw quench images in the paper's world (benchmarks/bench_inference_e2e.py "
-                       "--library quench --scene quench --n 24): MAE(e) 0.058, MAE(p0_eff) 0.040, phase 24 of 24 (by "
-                       "p0_eff), intervals covering 1.00, against 0.036, 0.028 and 96 % for cvtinfer 0.1's paper-world grid "
+                       "--library quench --scene quench --n 24): MAE(e) 0.051, MAE(p0_eff) 0.042, phase 24 of 24 (by "
+                       "p0_eff), intervals covering e and p0_eff in 1.00, against 0.036, 0.028 and 96 % for cvtinfer 0.1's paper-world grid "
                        "library. 23 tissues (random starts at high p0 with strong motility) could not be prepared and "
                        "are absent.",
     },
