@@ -66,11 +66,12 @@ SPECS = {
                     "unstretched at the end of a cycle; p0_eff = p0 / sqrt(1 + e). ",
         "limitations": "e is weakly identified (the tissue is imaged unstretched); a reference area does not pin it. "
                        "On 64 held-out raw images of cyclic runs in the paper's world "
-                       "(benchmarks/results/library/cyclic_scene_vs_surrogate.md): solid MAE(e) 0.078, fluid "
-                       "MAE(p0_eff) 0.044, phase 95 % by the p0_eff label (the misses: p0_eff 3.815-3.85, "
-                       "called solid; two of them are rigid by their measured G: benchmarks/cyclic_rigidity_check.py), intervals covering 0.90-1.00; the paper-world grid library "
+                       "(benchmarks/results/library/cyclic_scene_vs_surrogate.md): solid MAE(e) 0.052, fluid "
+                       "MAE(p0_eff) 0.046, phase 95 % by the p0_eff label (the misses: p0_eff 3.815-3.85, "
+                       "called solid; two of them are rigid by their measured G: benchmarks/cyclic_rigidity_check.py), "
+                       "intervals covering 0.87-0.97; the paper-world grid library "
                        "benchmarks/results/library/cyclic_scene.csv (--library) reads them with solid MAE(e) 0.055 "
-                       "and fluid MAE(p0_eff) 0.035: sharper where the preparation is known.",
+                       "and fluid MAE(p0_eff) 0.035: sharper in p0_eff where the preparation is known.",
     },
     "quench": {
         "scene": "quench", "n": 1024, "seed": 23, "p0": (3.7, 5.8), "e": (0.0, 0.5), "method": "gbr", "k": 10,
