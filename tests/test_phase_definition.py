@@ -108,3 +108,25 @@ def test_a_shear_modulus_interval_never_reaches_below_zero():
     pred = m.predict(t.head(50)).dropna(subset=["shear_modulus_low"])  # NaN: no neighbour measured G
     assert len(pred) >= 45
     assert (pred["shear_modulus_low"] >= 0).all() and (pred["shear_modulus"] >= 0).all()
+
+
+@pytest.mark.parametrize("phase, p_solid, g, settled", [
+    ("fluid", 0.04, (0.033, 0.103), False),   # MDCK Image53's raw stack: G says rigid, the classifier fluid
+    ("solid", 0.99, (0.0, 5e-5), False),      # the other way round
+    ("solid", 0.99, (0.02, 0.40), True),      # they agree
+    ("fluid", 0.02, (0.0, 5e-5), True),
+])
+def test_a_classifier_and_a_shear_modulus_that_disagree_identify_neither(phase, p_solid, g, settled):
+    from types import SimpleNamespace
+
+    from cvtinfer.inference.answer import _identifiable
+
+    model = SimpleNamespace(targets=("p0_eff", "shear_modulus"), ranges={"p0_eff": (3.0, 5.0), "shear_modulus": (0.0, 2.0)},
+                            phase_by="shear_modulus")
+    res = {"confident": True, "phase": phase, "p_solid": p_solid, "why_out_of_distribution": None,
+           "adequacy": {"verdict": "the model reproduces this tissue"},
+           "p0_eff": {"value": 3.9, "low": 3.85, "high": 3.95},
+           "shear_modulus": {"value": sum(g) / 2, "low": g[0], "high": g[1]}}
+    out = _identifiable(res, model, pinned=False)
+    assert out["phase"] is settled and out["shear_modulus"] is settled
+    assert ("neither is identified" in out["note"]) is not settled

@@ -198,10 +198,14 @@ def _identifiable(res: dict, model, *, pinned: bool) -> dict:
         g = res["shear_modulus"]
         solid = res["phase"] == "solid"
         disagrees = g["high"] < G_SOLID if solid else g["low"] >= G_SOLID
-        if out["phase"] and disagrees:
+        if res["confident"] and disagrees:
+            # neither the classifier nor the regression settles the phase, and a narrow interval
+            # of G on the other side of it must not read as a measurement
             out["phase"] = False
-            notes.append(f"phase: the shear modulus [{g['low']:.3g}, {g['high']:.3g}] says "
-                         f"{'fluid' if solid else 'rigid'} (rigid at G >= {G_SOLID:g}), the classifier {res['phase']}")
+            out["shear_modulus"] = False
+            notes.append(f"phase and shear_modulus: the shear modulus [{g['low']:.3g}, {g['high']:.3g}] says "
+                         f"{'fluid' if solid else 'rigid'} (rigid at G >= {G_SOLID:g}), the classifier {res['phase']} "
+                         f"(p_solid {res['p_solid']:.2f}): neither is identified")
     else:
         pe = res["p0_eff"]
         straddles = pe["low"] < P_RIGIDITY < pe["high"]
