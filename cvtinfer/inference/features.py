@@ -2,11 +2,13 @@
 
 Features are dimensionless, scale-free observables only: the mean, variance and quantiles of the
 shape index, the full side-number distribution P(n), Δ_CVT and its quantiles, E_q and its
-steepness, area dispersion, neighbour correlations; and how many cells the statistics rest on
-(``cells_in_view``, log of the count capped at :data:`CELLS_CAP`), which tells the model how much
-sampling noise to expect. Anything that carries a length (a mean area in pixels) or describes how
+steepness, area dispersion, neighbour correlations, how cell size goes with side number and
+shape (Lewis's law and its kin: ``area_n_corr``, ``lewis_slope``, ``area_excess_corr``); and how
+many cells the statistics rest on (``cells_in_view``, log of the count capped at
+:data:`CELLS_CAP`), which tells the model how much sampling noise to expect. Anything that carries a length (a mean area in pixels) or describes how
 the tissue was made or imaged (truth, nuisance, microscope settings) is excluded, because an
-image does not know it.
+image does not know it. ``angle_dev`` (junction angles) is measured but not a feature: it reads
+junction-tension fluctuations as much as stretch (``benchmarks/feature_ablation.py``).
 """
 
 from __future__ import annotations
