@@ -191,9 +191,9 @@ def segmentation_support(image: np.ndarray, labels: np.ndarray) -> dict[str, flo
     Parameters
     ----------
     image : (H, W) ndarray of real
-        The raw plane that was segmented (bright junctions).
+        The raw junction plane the labels segment; non-finite pixels give ``None`` for both.
     labels : (H, W) ndarray of int
-        Its segmentation (0 = background, left out).
+        Cell ids of any size or spacing; 0 and negative ids are background.
 
     Returns
     -------
