@@ -114,16 +114,19 @@ def main(argv=None):
     ap.add_argument("--library", default="static", help="shipped name or library CSV")
     ap.add_argument("--scene", default="static")
     ap.add_argument("--n", type=int, default=120)
-    ap.add_argument("--p0-max", type=float, default=5.8)
+    ap.add_argument("--p0-max", type=float, default=None,
+                    help="largest held-out p0 (default: the top of the library's own p0 range, else 5.8)")
     ap.add_argument("--workers", type=int, default=2)
     a = ap.parse_args(argv)
 
     from cvtinfer.inference.library import Library
 
-    t0 = time.perf_counter()
-    hold = holdout_set(a.scene, a.n, p0_range=(3.7, a.p0_max), workers=a.workers)
-    print(f"held-out images: {len(hold)} ({time.perf_counter() - t0:.0f} s)")
     lib = Library.load(a.library)
+    # truths outside the library's prior cannot be covered: by default hold out only what it spans
+    p0_max = a.p0_max if a.p0_max is not None else float((lib.card.get("grid", {}).get("p0") or [3.7, 5.8])[1])
+    t0 = time.perf_counter()
+    hold = holdout_set(a.scene, a.n, p0_range=(3.7, p0_max), workers=a.workers)
+    print(f"held-out images: {len(hold)} with p0 3.7-{p0_max:g} ({time.perf_counter() - t0:.0f} s)")
     name = Path(a.library).stem if a.scene == "static" or Path(a.library).stem == a.scene else f"{Path(a.library).stem}_on_{a.scene}"
     pred = evaluate(lib, hold)
     RESULTS.mkdir(parents=True, exist_ok=True)
