@@ -71,11 +71,10 @@ def answers(lib, held: pd.DataFrame) -> pd.DataFrame:
 
 
 def _cover(df, t, model=False):
+    from cvtinfer.inference.validation import coverage
+
     lo, hi = (f"{t}_mlow", f"{t}_mhigh") if model else (f"{t}_low", f"{t}_high")
-    if lo not in df or df[t].isna().all():
-        return math.nan
-    ok = df[t].notna()
-    return float(((df.loc[ok, t] >= df.loc[ok, lo] - 1e-9) & (df.loc[ok, t] <= df.loc[ok, hi] + 1e-9)).mean())
+    return coverage(df[t], df[lo], df[hi], target=t) if lo in df else math.nan
 
 
 def summary(ans: pd.DataFrame) -> pd.DataFrame:

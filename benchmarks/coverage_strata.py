@@ -41,8 +41,7 @@ def strata(table: pd.DataFrame, p_solid: np.ndarray) -> pd.DataFrame:
 def coverage_table(lib, targets, *, grouped: bool = True) -> pd.DataFrame:
     """Per stratum (and overall): n and the out-of-fold coverage of each target's interval
     (``grouped=False``: with one conformal quantile over the whole prior)."""
-    from cvtinfer.inference.validation import cross_validate
-    from cvtinfer.inference.model import NONNEGATIVE_TARGETS
+    from cvtinfer.inference.validation import coverage, cross_validate
 
     inf = lib.card["inference"]
     table = lib.training_table
@@ -59,11 +58,7 @@ def coverage_table(lib, targets, *, grouped: bool = True) -> pd.DataFrame:
         d = cv.loc[idx]
         rec = {"stratum": " ".join(keys), "n": len(d)}
         for t in targets:
-            y, lo, hi = d[t].to_numpy(float), d[f"{t}_low"].to_numpy(float), d[f"{t}_high"].to_numpy(float)
-            if t in NONNEGATIVE_TARGETS:  # a measured -1e-6 of a fluid is the zero its interval starts at
-                y = np.maximum(y, 0.0)
-            ok = np.isfinite(y)
-            rec[f"cover_{t}"] = float(((y[ok] >= lo[ok] - 1e-9) & (y[ok] <= hi[ok] + 1e-9)).mean()) if ok.any() else np.nan
+            rec[f"cover_{t}"] = coverage(d[t], d[f"{t}_low"], d[f"{t}_high"], target=t)
         rows.append(rec)
     return pd.DataFrame(rows)
 

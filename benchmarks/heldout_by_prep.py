@@ -18,13 +18,13 @@ from pathlib import Path
 import pandas as pd
 
 from cvtinfer.inference.model import G_SOLID
+from cvtinfer.inference.validation import coverage
 
 SETS = ("heterogeneous", "histories")
 
 
 def _cover(d: pd.DataFrame, t: str) -> float:
-    d = d[d[t].notna()]
-    return float(((d[t] >= d[f"{t}_low"] - 1e-9) & (d[t] <= d[f"{t}_high"] + 1e-9)).mean()) if len(d) else float("nan")
+    return coverage(d[t], d[f"{t}_low"], d[f"{t}_high"], target=t)
 
 
 def by_prep(ans: pd.DataFrame) -> pd.DataFrame:

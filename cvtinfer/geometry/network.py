@@ -336,6 +336,13 @@ class Network:
         idx[ends] = self.cell_offsets[:-1]
         return idx
 
+    @cached_property
+    def prev_entry(self) -> np.ndarray:
+        """(M,) int: index in ``cell_vertices`` of the previous vertex of the same cell (cyclic)."""
+        prev = np.empty_like(self.next_entry)
+        prev[self.next_entry] = np.arange(prev.size)
+        return prev
+
     def cell(self, c: int) -> np.ndarray:
         """Vertex indices of cell ``c``."""
         return self.cell_vertices[self.cell_offsets[c] : self.cell_offsets[c + 1]]

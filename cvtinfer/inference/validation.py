@@ -19,7 +19,7 @@ from cvtinfer.inference.model import (COVERAGE, MIN_GROUP, NONNEGATIVE_TARGETS, 
                                       interval_groups, neighbours, solid_labels)
 
 __all__ = ["cross_validate", "calibrate_intervals", "conformal_quantile", "summarize_errors", "fold_groups",
-           "group_folds"]
+           "group_folds", "coverage"]
 
 
 def fold_groups(table: pd.DataFrame) -> np.ndarray:
@@ -47,6 +47,29 @@ def group_folds(groups: np.ndarray, n_folds: int, *, seed: int = 0) -> list[tupl
     fold = fold_of[inv]
     rows = np.arange(len(groups))
     return [(rows[fold != k], rows[fold == k]) for k in range(int(n_folds))]
+
+
+def coverage(truth: Any, low: Any, high: Any, *, target: str | None = None) -> float:
+    """Share of finite truths inside their intervals ``[low, high]`` (1e-9 of slack for rounding).
+
+    A nonnegative target's truth (:data:`~cvtinfer.inference.model.NONNEGATIVE_TARGETS`) is
+    clipped at 0 first: a fluid's measured shear modulus of -1e-6 is the numerical zero its
+    interval starts at. NaN when no truth is finite.
+
+    Examples
+    --------
+    >>> coverage([0.1, 0.5, float("nan")], [0.0, 0.0, 0.0], [0.2, 0.2, 0.2])
+    0.5
+    >>> coverage([-1e-6], [0.0], [0.1], target="shear_modulus")
+    1.0
+    """
+    y, lo, hi = (np.asarray(v, dtype=float) for v in (truth, low, high))
+    if target in NONNEGATIVE_TARGETS:
+        y = np.maximum(y, 0.0)
+    ok = np.isfinite(y)
+    if not ok.any():
+        return math.nan
+    return float(((y[ok] >= lo[ok] - 1e-9) & (y[ok] <= hi[ok] + 1e-9)).mean())
 
 
 def cross_validate(
@@ -210,12 +233,8 @@ def summarize_errors(pred: pd.DataFrame, *, truth: pd.DataFrame | None = None,
             err = np.abs(pred[col].to_numpy(float) - truth[t].to_numpy(float))[known]
             r[f"mae_{t}"] = float(err.mean()) if known.any() else math.nan
             if f"{t}_low" in pred:
-                y = truth[t].to_numpy(float)[known]
-                if t in NONNEGATIVE_TARGETS:  # a fluid's measured G of -1e-6 is a numerical zero: its truth is 0
-                    y = np.maximum(y, 0.0)
-                lo = pred[f"{t}_low"].to_numpy(float)[known] - 1e-9
-                hi = pred[f"{t}_high"].to_numpy(float)[known] + 1e-9
-                r[f"cover_{t}"] = float(((y >= lo) & (y <= hi)).mean()) if known.any() else math.nan
+                lo, hi = pred[f"{t}_low"].to_numpy(float)[known], pred[f"{t}_high"].to_numpy(float)[known]
+                r[f"cover_{t}"] = coverage(truth[t].to_numpy(float)[known], lo, hi, target=t)
                 r[f"width_{t}"] = float((hi - lo).mean()) if known.any() else math.nan
         known = mask & np.isfinite(phase_truth)
         ps = pred["p_solid"].to_numpy(float)[known]

@@ -190,9 +190,7 @@ def _cells(net: Any) -> _Cells:
     simple |= degenerate  # zero area (points, slivers) counts as degenerate, not as self-intersecting
     nb = _entry_neighbours(net)
     # corner = the neighbour across the edge changes at this vertex
-    prev = np.empty_like(net.next_entry)
-    prev[net.next_entry] = np.arange(prev.size)
-    corner = nb[prev] != nb
+    corner = nb[net.prev_entry] != nb
     n_sides = np.add.reduceat(corner.astype(np.int64), offsets[:-1])
     n_sides = np.where(n_sides == 0, np.diff(offsets), n_sides)
     border = np.asarray(net.border).copy()
@@ -480,9 +478,7 @@ def _junction_angles(net: Any, cells: _Cells) -> dict:
     cv = np.asarray(net.cell_vertices)
     coe = np.asarray(net.cell_of_entry)
     d = np.asarray(net.edge_vectors, dtype=np.float64)  # entry k -> next entry
-    prev = np.empty_like(net.next_entry)
-    prev[net.next_entry] = np.arange(prev.size)
-    a, b = d[prev], d
+    a, b = d[net.prev_entry], d
     # cells are counter-clockwise: the corner angle is pi minus the signed turn at the vertex
     turn = np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], np.einsum("ij,ij->i", a, b))
     corner = np.degrees(np.pi - turn)
