@@ -8,7 +8,8 @@ with. ``area_n_corr``, ``lewis_slope`` and ``area_excess_corr`` (``docs/observab
 measure those couplings. (``angle_dev``, the junction angles' deviation from 120°, is measured
 but not a feature: it reads the junction-tension fluctuations as much as the stretch, and with it
 the held-out heterogeneous tissues' intervals covered e in 0.83 / 0.78 (raw / labels) against
-0.87 / 0.84 without.) This script fits the library's model (its
+0.87 / 0.84 without: ``benchmarks/results/realtissue/summary_static_with_angle_dev.csv``, from
+``bench_real_tissue.py static`` with ``angle_dev`` added to the features and the library refitted.) This script fits the library's model (its
 card's method and features) with and without them, grouped cross-validation exactly as the
 card's (:func:`cvtinfer.inference.validation.cross_validate`, same folds), per input (raw images,
 exact labels), and reports MAE(e) in the solid and MAE(p0_eff) in the fluid (phase by the

@@ -33,7 +33,7 @@ from scipy import ndimage as ndi
 
 from cvtinfer.errors import InputError
 from cvtinfer.front.measurement import measure_image
-from cvtinfer.front.plausibility import THRESHOLDS, assess
+from cvtinfer.front.plausibility import THRESHOLDS, assess, segmentation_support
 from cvtinfer.front.render import render_network, voronoi_network
 
 HERE = Path(__file__).resolve().parent
@@ -56,10 +56,16 @@ def one(set_name: str, name: str, src, **kw) -> dict:
     t = time.perf_counter()
     row = {"set": set_name, "name": name}
     try:
+        c = time.process_time()
         m = measure_image(src, **kw)
+        row["measure_cpu_s"] = time.process_time() - c
     except InputError as exc:
         row.update(kind="", outcome="refused", reasons=str(exc).split(": ", 1)[-1][:120])
         return row
+    if m.kind == "raw":  # what the stain-support check adds to measuring a raw image
+        c = time.process_time()
+        segmentation_support(m.image, m.labels)
+        row["support_cpu_s"] = time.process_time() - c
     q = assess(m.network, m.observables, image=m.image if m.kind == "raw" else None, labels=m.labels)
     row.update(kind=m.kind, outcome="plausible" if q["plausible"] else "flagged", reasons=" | ".join(q["reasons"]))
     row.update({k: q["metrics"].get(k) for k in METRICS})
@@ -161,6 +167,13 @@ def summarise(rows: list[dict]) -> str:
 
     wrong = [r for r in rows if (not should_flag(r) and r["outcome"] != "plausible")
              or (should_flag(r) and r["outcome"] == "plausible")]
+    raw = [r for r in rows if r["set"] != "hostile" and r.get("support_cpu_s") is not None and r.get("measure_cpu_s")]
+    if raw:
+        share = np.median([r["support_cpu_s"] / r["measure_cpu_s"] for r in raw])
+        lines += ["", f"Cost of the stain-support check (`segmentation_support`) on the {len(raw)} real and rendered "
+                  "raw images: median "
+                  f"{np.median([r['support_cpu_s'] for r in raw]):.3f} CPU-s, {share:.2f}x the CPU of measuring the "
+                  "image (`measure_image`), each timed in the same process."]
     lines += ["", "Expected: real and rendered plausible, except the real raw frames of two cell sizes "
               f"({', '.join(TWO_SIZES)}), which should be flagged like the hostile inputs.", "",
               f"Misjudged: {len(wrong)}" + (":" if wrong else "."), ""]
