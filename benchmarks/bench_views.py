@@ -392,8 +392,8 @@ def write_markdown(views: dict | None, rg: dict | None, profs: tuple = ()) -> st
              "development machine, its 1-min load average is given: quote the ratios, not the seconds).", ""]
     lines += [
         "## What was made cheaper, and what was left", "",
-        "Every change keeps every result bit for bit (the rows below; `tests/test_fast_kernels.py` runs the "
-        "sample images and library views both ways):", "",
+        "Every change keeps every result bit for bit but the E_q steepness, which moves to round-off (the rows "
+        "below; `tests/test_fast_kernels.py` runs the sample images and library views both ways):", "",
         "* **junction blur** (`_render_kernels.junction_field`): a pixel is within reach of ~9 pieces of a "
         "curved junction and only the brightest value counts; the nearest piece's value starts the maximum and "
         "another piece is evaluated (two `erf`) only where a rigorous tail bound of its value exceeds it: 1 in 4 "
@@ -401,16 +401,20 @@ def write_markdown(views: dict | None, rg: dict | None, profs: tuple = ()) -> st
         "* **cell fill** (`fill_polygons`): the even-odd rule by scanline (each row's crossings once, sorted) "
         "instead of a crossing test of every outline edge at every pixel: ~10x;",
         "* **E_q steepness** (`voronoi.perturbed_polar`, 8–32 perturbed Voronoi diagrams per measurement): "
-        "orientation, circumcentres and polar moments in a compiled kernel that repeats numpy's operations in "
-        "order; Qhull's triangulation is what is left (~0.5x);",
+        "orientation, circumcentres and polar moments in a compiled kernel; since commit 96b184f no Qhull per "
+        "sample either: the generators' Delaunay triangulation, inside a fixed ring of ghost points, is moved "
+        "with them and made Delaunay again by Lawson edge flips (in 2 or 4 steps where a triangle would turn "
+        "over), certified (periodic: every circumcircle inside the tiled margin; open: only strict hull vertices "
+        "next to a ghost) and rebuilt by Qhull where the certificate fails. The regions are summed over the "
+        "triangles in another order, so the values move in the last bits (relative 1e-15), and the steepness "
+        "costs ~0.4x what it did (0.07 → 0.03 CPU s per grid tissue, table below);",
         "* **library rows** (`front.measurement.image_observables`): `measure_image`'s observables without the "
         "per-cell table, label IDs and provenance a row does not keep; nuclei drawn without full-image index grids.",
         "",
         "Since this table: the raw segmentation's cell-diameter estimate (an FFT autocorrelation of awkward "
         "sizes) pads on to a fast FFT size (commit b744c50): no lag of the autocorrelation changes, its profile "
         "may in the last bits, and so, rarely, the integer diameter; it was the same on 160 of 160 varied renders "
-        "and on every sample image, at 0.46x the CPU (`benchmarks/bench_diameter_fft.py`). Left as they are, because they would change results: Qhull in the E_q "
-        "steepness (another triangulator orders triangles differently, so the sums differ in the last bit); "
+        "and on every sample image, at 0.46x the CPU (`benchmarks/bench_diameter_fft.py`). Left as they are, because they would change results: "
         "rendering once at the finest resolution and deriving coarser views (a shipped-library tissue's two "
         "renders draw independent microscopes, and a downsampled image is not the image rendered at that "
         "scale); float32 fields (not identical).", ""]

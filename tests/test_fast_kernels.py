@@ -1,10 +1,12 @@
-"""The faster kernels of the library's views give bit for bit what the plain ones gave.
+"""The faster kernels of the library's views give what the plain ones gave.
 
-``junction_field`` and ``fill_polygons`` (rendering) and ``perturbed_polar`` (``eq_steepness``)
-were made cheaper without changing a result: each is compared here with its definition (the
-per-pair / per-pixel kernels kept as ``*_reference``, the numpy form of the Voronoi moments) on
-hard inputs, and the whole front end is run both ways on the shipped sample images and on
-rendered tissues (the same observables, the same rendered images and rows).
+``junction_field`` and ``fill_polygons`` (rendering) were made cheaper without changing a bit,
+``perturbed_polar`` (``eq_steepness``) by moving a triangulation with edge flips instead of a new
+Qhull triangulation per sample, which sums the same regions in another order (round-off, 1e-15
+relative). Each is compared here with its definition (the per-pair / per-pixel kernels kept as
+``*_reference``, a fresh Qhull diagram in numpy) on hard inputs, and the whole front end is run
+both ways on the shipped sample images and on rendered tissues (the same observables, the same
+rendered images and rows; ``eq_steepness`` to round-off).
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from cvtinfer.geometry import voronoi as V
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_data"
 
 
-def _perturbed_polar_numpy(vor, delta):
+def _perturbed_polar_numpy(vor, delta, need=None):
     """perturbed_polar as it was written in numpy (cvtinfer before the kernels)."""
     n = vor.n_points
     if not vor.space.periodic:
@@ -39,6 +41,22 @@ def _perturbed_polar_numpy(vor, delta):
     missing = np.ones(n, bool)
     missing[simp[simp < n]] = False
     return V.region_moments(tiled, simp, cc, n, missing)[2]
+
+
+def assert_same_polar(a, b):
+    """Identical unbounded (NaN) regions, the same moments to round-off."""
+    np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
+    np.testing.assert_allclose(a[np.isfinite(a)], b[np.isfinite(b)], rtol=1e-12, atol=0)
+
+
+def assert_same_row(fast, ref):
+    """The same observables, ``eq_steepness`` (summed over flipped triangulations) to round-off."""
+    assert list(fast) == list(ref)
+    for key in fast:
+        if key == "eq_steepness":
+            assert fast[key] == pytest.approx(ref[key], rel=1e-9, abs=1e-13), key
+        else:
+            assert fast[key] == ref[key] or (fast[key] != fast[key] and ref[key] != ref[key]), key
 
 
 @pytest.fixture
@@ -139,7 +157,7 @@ def test_perturbed_polar_is_the_numpy_form(box):
     vor = V.voronoi_of_centroids(pts, box=box)
     for k in range(12):
         delta = rng.standard_normal(pts.shape) * 0.05 * (1 + k % 4)
-        np.testing.assert_array_equal(V.perturbed_polar(vor, delta), _perturbed_polar_numpy(vor, delta))
+        assert_same_polar(V.perturbed_polar(vor, delta), _perturbed_polar_numpy(vor, delta))
 
 
 def test_perturbed_polar_is_the_numpy_form_on_a_lattice():
@@ -147,9 +165,123 @@ def test_perturbed_polar_is_the_numpy_form_on_a_lattice():
     g = np.stack(np.meshgrid(np.arange(7.0) + 0.5, np.arange(6.0) + 0.5), -1).reshape(-1, 2)
     vor = V.voronoi_of_centroids(g)
     for delta in (np.zeros_like(g), 1e-3 * np.random.default_rng(1).standard_normal(g.shape)):
-        a, b = V.perturbed_polar(vor, delta), _perturbed_polar_numpy(vor, delta)
-        np.testing.assert_array_equal(a, b)
+        assert_same_polar(V.perturbed_polar(vor, delta), _perturbed_polar_numpy(vor, delta))
     assert np.isnan(V.perturbed_polar(vor, np.zeros_like(g))).any()
+
+
+def _tissue_like(n=196, seed=0, box=True):
+    rng = np.random.default_rng(seed)
+    side = np.sqrt(n)
+    pts = rng.random((n, 2)) * side
+    for _ in range(8):  # a few Lloyd steps: centroids of a tissue, not a Poisson cloud
+        pts = V.voronoi_of_centroids(pts, box=[side, side]).region_moments()[1] % side
+    return pts, ([side, side] if box else None)
+
+
+@pytest.mark.parametrize("periodic", [True, False])
+def test_lawson_flips_end_at_the_delaunay_triangulation(periodic):
+    from scipy.spatial import Delaunay
+
+    from cvtinfer.geometry import _voronoi_kernels as VK
+
+    pts, box = _tissue_like(box=periodic)
+    vor = V.voronoi_of_centroids(pts, box=box)
+    ext, simp0, nbr0 = V._flip_base(vor)
+    moved = ext.copy()
+    moved[: len(vor.tiled)] += 0.08 * np.random.default_rng(1).standard_normal((vor.n_points, 2))[vor.tiled_id]
+    status, simp, nbr = VK.lawson_flips(moved, simp0, nbr0, 10 * len(simp0))
+    assert status == 0
+    assert not np.array_equal(np.sort(simp, axis=1), np.sort(simp0, axis=1))  # it did flip
+    # every triangle counter-clockwise, its circumcircle empty of every other point (brute force)
+    a, b, c = (moved[simp[:, k]] for k in range(3))
+    assert np.all((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]) > 0)
+    cc = V._circumcentres(moved[simp])
+    r2 = ((cc - a) ** 2).sum(1)
+    d2 = ((moved[None, :, :] - cc[:, None, :]) ** 2).sum(-1)
+    d2[np.arange(len(simp))[:, None], simp] = np.inf
+    assert np.all(d2 >= r2[:, None] * (1 - 1e-9))
+    # the same triangles as Qhull's
+    ref = Delaunay(moved).simplices
+    assert {tuple(sorted(t)) for t in simp} == {tuple(sorted(t)) for t in ref}
+    # neighbours consistent: the triangle opposite corner k shares the other two corners
+    for t in range(len(simp)):
+        for k in range(3):
+            u = nbr[t, k]
+            if u >= 0:
+                assert {simp[t, (k + 1) % 3], simp[t, (k + 2) % 3]} <= set(simp[u])
+
+
+def test_strict_hull_is_scipys_and_leaves_collinear_points_out():
+    from scipy.spatial import ConvexHull
+
+    from cvtinfer.geometry import _voronoi_kernels as VK
+
+    rng = np.random.default_rng(2)
+    for n in (3, 10, 200):
+        p = rng.random((n, 2))
+        mask = VK.strict_hull(p, np.lexsort((p[:, 1], p[:, 0])))
+        assert set(np.flatnonzero(mask)) == set(ConvexHull(p).vertices)
+    sq = np.array([[0, 0], [1, 0], [2, 0], [2, 2], [0, 2], [1, 1]], float)  # (1, 0) on an edge
+    assert np.flatnonzero(VK.strict_hull(sq, np.lexsort((sq[:, 1], sq[:, 0])))).tolist() == [0, 2, 3, 4]
+
+
+@pytest.mark.parametrize("box", [True, False])
+def test_eq_steepness_needs_no_qhull_per_sample_on_a_tissue(box, monkeypatch):
+    from cvtinfer.observables import quantizer as Q
+
+    pts, b = _tissue_like(box=box)
+    vor = V.voronoi_of_centroids(pts, box=b)
+    calls = []
+    real = V.triangulate
+    monkeypatch.setattr(V, "triangulate", lambda p, what: calls.append(len(p)) or real(p, what))
+    side = np.sqrt(len(pts))
+    inner = np.all((pts > 1.5) & (pts < side - 1.5), axis=1)  # open: the cells an image would use
+    which = None if box else inner
+    fast = Q.eq_steepness(pts, box=b, vor=vor, pairs=4, which=which)
+    assert len(calls) == 1  # the ghost-ringed base triangulation, then 8 samples by flips alone
+    monkeypatch.setattr(Q, "perturbed_polar", _perturbed_polar_numpy)
+    ref = Q.eq_steepness(pts, box=b, vor=vor, pairs=4, which=which)
+    assert fast[0] == pytest.approx(ref[0], rel=1e-10) and fast[1:] == ref[1:]
+
+
+def test_regions_not_needed_may_be_left_unknown_the_needed_ones_are_exact():
+    pts, _ = _tissue_like(box=False)
+    vor = V.voronoi_of_centroids(pts)
+    side = np.sqrt(len(pts))
+    inner = np.all((pts > 1.5) & (pts < side - 1.5), axis=1)
+    d = 0.05 * np.random.default_rng(6).standard_normal(pts.shape)
+    ref = _perturbed_polar_numpy(vor, d)
+    part = V.perturbed_polar(vor, d, need=inner)
+    assert_same_polar(part[inner], ref[inner])
+    assert np.all(np.isnan(part[np.isnan(ref)]))  # unbounded stays unbounded
+    assert_same_polar(V.perturbed_polar(vor, d), ref)  # everything needed: rebuilt where unsure
+
+
+def test_perturbed_polar_rebuilds_where_flips_cannot_be_trusted():
+    rng = np.random.default_rng(4)
+    pts, box = _tissue_like(n=64, box=False)
+    vor = V.voronoi_of_centroids(pts)
+    big = rng.standard_normal(pts.shape) * 0.6  # moves of half a cell: triangles turn over
+    assert_same_polar(V.perturbed_polar(vor, big), _perturbed_polar_numpy(vor, big))
+    # exact duplicates: Qhull leaves one out, so there is no base to flip from
+    dup = np.concatenate([pts, pts[:3]])
+    vd = V.voronoi_of_centroids(dup)
+    assert V._flip_base(vd) is None
+    d = 0.01 * rng.standard_normal(dup.shape)
+    assert_same_polar(V.perturbed_polar(vd, d), _perturbed_polar_numpy(vd, d))
+    # a move that turns a triangle over in one go is made in steps
+    from cvtinfer.geometry import _voronoi_kernels as VK
+
+    ext, simp0, nbr0 = V._flip_base(vor)
+    stepped = 0
+    for seed in range(40):
+        d = np.random.default_rng(seed).standard_normal(pts.shape) * 0.25
+        moved = ext.copy()
+        moved[:64] += d
+        if VK.lawson_flips(moved, simp0, nbr0, 4 * len(simp0))[0] == 1 and V._flipped(vor, d) is not None:
+            stepped += 1
+            assert_same_polar(V.perturbed_polar(vor, d), _perturbed_polar_numpy(vor, d))
+    assert stepped > 0
 
 
 # ---------------------------------------------------------------------------- front end, both ways
@@ -161,7 +293,7 @@ def test_sample_images_measure_the_same(name, kind, reference_kernels):
     fast = measure_image(SAMPLES / name, kind=kind)
     reference_kernels()
     ref = measure_image(SAMPLES / name, kind=kind)
-    assert fast.observables == ref.observables
+    assert_same_row(fast.observables, ref.observables)
     assert fast.cells.equals(ref.cells)
 
 
@@ -180,7 +312,9 @@ def test_library_views_measure_the_same(reference_kernels):
     reference_kernels()
     ref = measure_views(net, views, 17)
     assert [r["input"] for r in fast] == ["network", "raw", "labels", "raw", "labels"]
-    assert fast == ref
+    assert len(fast) == len(ref)
+    for a, b in zip(fast, ref):
+        assert_same_row(a, b)
     assert all(math.isfinite(r["eq_steepness"]) for r in fast)
 
 

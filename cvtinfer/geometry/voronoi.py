@@ -387,18 +387,112 @@ def _ccw(p: np.ndarray, simp: np.ndarray) -> np.ndarray:
     return simp
 
 
-def perturbed_polar(vor: CentroidVoronoi, delta: np.ndarray) -> np.ndarray:
+def _ghost_ring(points: np.ndarray) -> np.ndarray:
+    """Fixed points about two spacings around ``points``, strictly convex (a bulged rectangle).
+
+    With them as the triangulated domain's boundary, the generators' Delaunay triangles near
+    the hull stay well shaped (an empty circumcircle cannot reach past the ring), so a small
+    move does not turn a sliver over.
+    """
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    span = np.maximum(hi - lo, 1e-300)
+    s = max(float(np.sqrt(span.prod() / len(points))), float(span.max()) / len(points))
+    lo, hi = lo - 2.0 * s, hi + 2.0 * s
+    ring = []
+    for axis in (0, 1):
+        m = max(int(np.ceil((hi[axis] - lo[axis]) / s)), 2)
+        u = np.linspace(-1.0, 1.0, m + 1)[:-1]  # each side without its last corner
+        for side in (0, 1):
+            w = u if side != axis else -u  # counter-clockwise: each corner once
+            along = 0.5 * (lo[axis] + hi[axis]) + 0.5 * (hi[axis] - lo[axis]) * w
+            across = (lo if side == 0 else hi)[1 - axis] + (-1.0 if side == 0 else 1.0) * 0.5 * s * (1.0 - w**2)
+            ring.append(np.stack([along, across], 1) if axis == 0 else np.stack([across, along], 1))
+    return np.concatenate(ring)
+
+
+def _flip_base(vor: CentroidVoronoi) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The Delaunay triangulation of the diagram's points inside a ring of ghosts, to move by flips.
+
+    Returns ``(points with the ghosts last, ccw triangles, neighbours)``, cached on ``vor``; None
+    where Qhull left a point out (exact duplicates), which :func:`perturbed_polar` then rebuilds.
+    The ghosts (:func:`_ghost_ring`) do not move, so every generator is interior to a fixed
+    domain and a small move of the generators changes the triangulation by edge flips alone.
+    """
+    if "_flips" in vor.__dict__:
+        return vor.__dict__["_flips"]
+    ext = np.ascontiguousarray(np.concatenate([vor.tiled, _ghost_ring(vor.tiled)]))
+    tri = triangulate(ext, "eq_steepness")
+    simp = np.ascontiguousarray(tri.simplices, dtype=np.int64)
+    nbr = np.ascontiguousarray(tri.neighbors, dtype=np.int64)
+    base = None
+    if np.unique(simp).size == len(ext):
+        cw = _ccw(ext, simp)[:, 1] != simp[:, 1]
+        simp[cw, 1], simp[cw, 2] = simp[cw, 2], simp[cw, 1].copy()
+        nbr[cw, 1], nbr[cw, 2] = nbr[cw, 2], nbr[cw, 1].copy()
+        base = (ext, simp, nbr)
+    object.__setattr__(vor, "_flips", base)
+    return base
+
+
+def _flipped(vor: CentroidVoronoi, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Moved points (ghosts last) and their Delaunay triangles by Lawson flips, or None to rebuild.
+
+    A move that turns a triangle over is retried in 2, then 4 steps, flipping after each: a
+    triangle can only turn over after it has gone flat, and a flat triangle is no longer Delaunay.
+    """
+    from cvtinfer.geometry import _voronoi_kernels as K
+
+    base = _flip_base(vor)
+    if base is None:
+        return None
+    ext, simp0, nbr0 = base
+    p = len(vor.tiled)
+    step = delta[vor.tiled_id]
+    for parts in (1, 2, 4):
+        simp, nbr = simp0, nbr0
+        moved = ext.copy()
+        for k in range(1, parts + 1):
+            moved[:p] = ext[:p] + step * (k / parts)
+            status, simp, nbr = K.lawson_flips(moved, simp, nbr, 4 * len(simp))
+            if status:
+                break
+        if status == 0:
+            return moved, simp
+    return None
+
+
+def perturbed_polar(vor: CentroidVoronoi, delta: np.ndarray, need: np.ndarray | None = None) -> np.ndarray:
     """Polar moments of the Voronoi regions of ``vor.points + delta`` (NaN where unbounded).
 
-    Periodic: the same tiling is moved with its generators and re-certified, which saves
-    re-tiling; if the certificate fails the diagram is rebuilt from scratch. The orientation,
-    circumcentres and moments run in compiled kernels (:mod:`cvtinfer.geometry._voronoi_kernels`)
-    that give bit for bit what :meth:`CentroidVoronoi.region_moments` gives.
+    ``need`` (n,) bool marks the regions the caller uses (default all); of an open diagram, a
+    region outside it may come out NaN where its flipped star cannot be certified (a generator
+    just inside the hull next to a ghost), instead of rebuilding the diagram for it.
+
+    The diagram's triangulation (inside a fixed ring of ghost points, see :func:`_flip_base`)
+    is moved with its generators and made Delaunay again by edge flips, which costs a few
+    percent of a new Qhull triangulation. The result is certified and the diagram rebuilt from
+    scratch where it is not: periodic, every triangle around an original generator must have
+    its circumcircle inside the tiled margin; open, every generator next to a ghost must be a
+    strict convex-hull vertex (the hull's regions are the unbounded ones). The circumcentres and
+    moments run in compiled kernels (:mod:`cvtinfer.geometry._voronoi_kernels`).
     """
     from cvtinfer.geometry import _voronoi_kernels as K
 
     n = vor.n_points
+    flipped = _flipped(vor, np.asarray(delta, dtype=np.float64)) if np.all(np.isfinite(delta)) else None
     if not vor.space.periodic:
+        if flipped is not None:
+            moved, simp = flipped
+            ghost = (simp >= n).any(axis=1)
+            near = np.zeros(n, bool)
+            corners = simp[ghost]
+            near[corners[corners < n]] = True
+            pts = moved[:n]
+            hull = K.strict_hull(pts, np.lexsort((pts[:, 1], pts[:, 0])))
+            unsure = near & ~hull  # a region that may reach past the ring: its star is not certified
+            if not (unsure if need is None else unsure & need).any():
+                simp, cc = K.ccw_circumcentres(moved, np.ascontiguousarray(simp[~ghost]))
+                return K.region_polar(moved, simp, cc, n, hull | unsure)
         pts = np.ascontiguousarray(vor.points + delta, dtype=np.float64)
         if not np.all(np.isfinite(pts)):
             raise InputError("network: generators must be finite")
@@ -408,10 +502,19 @@ def perturbed_polar(vor: CentroidVoronoi, delta: np.ndarray) -> np.ndarray:
         bad[simp.ravel()] = False
         bad[tri.convex_hull.ravel()] = True
         return K.region_polar(pts, simp, cc, n, bad)
-    tiled = np.ascontiguousarray(vor.tiled + delta[vor.tiled_id])
-    tri = triangulate(tiled, "eq_steepness")
-    simp = np.ascontiguousarray(tri.simplices, dtype=np.int64)
-    simp, cc = K.ccw_circumcentres(tiled, np.ascontiguousarray(simp[(simp < n).any(axis=1)]))
+    if flipped is not None:
+        tiled, simp = flipped
+        simp = simp[(simp < n).any(axis=1)]
+        if (simp >= len(vor.tiled)).any():  # a ghost next to a generator: rebuild
+            tiled = None
+    else:
+        tiled = None
+    if tiled is None:
+        tiled = np.ascontiguousarray(vor.tiled + delta[vor.tiled_id])
+        tri = triangulate(tiled, "eq_steepness")
+        simp = np.ascontiguousarray(tri.simplices, dtype=np.int64)
+        simp = simp[(simp < n).any(axis=1)]
+    simp, cc = K.ccw_circumcentres(tiled, np.ascontiguousarray(simp))
     rad = np.hypot(*(cc - tiled[simp[:, 0]]).T)
     m = vor._margin - np.abs(delta).max()  # images of points moved by delta are all present within m
     if not (np.all(np.isfinite(cc)) and np.all(cc - rad[:, None] >= -m) and np.all(cc + rad[:, None] <= np.array([vor.space.lx, vor.space.ly]) + m)):

@@ -172,7 +172,7 @@ def eq_steepness(
     for _ in range(int(pairs)):
         xi = rng.standard_normal((n, 2)) * s
         for sign in (1.0, -1.0):
-            pol = perturbed_polar(vor, sign * xi)
+            pol = perturbed_polar(vor, sign * xi, need=sel)
             ok = sel & np.isfinite(pol)
             fr.append(pol[ok].sum() / polar0[ok].sum() - 1.0)
     steep = float(np.mean(fr)) if fr else float("nan")
