@@ -203,12 +203,54 @@ def test_lawson_flips_end_at_the_delaunay_triangulation(periodic):
     # the same triangles as Qhull's
     ref = Delaunay(moved).simplices
     assert {tuple(sorted(t)) for t in simp} == {tuple(sorted(t)) for t in ref}
-    # neighbours consistent: the triangle opposite corner k shares the other two corners
+    # neighbours consistent: the triangle opposite corner k shares the other two corners and points
+    # back; the only edges without one are the ring's own
+    p = len(vor.tiled)
     for t in range(len(simp)):
         for k in range(3):
             u = nbr[t, k]
+            edge = {simp[t, (k + 1) % 3], simp[t, (k + 2) % 3]}
             if u >= 0:
-                assert {simp[t, (k + 1) % 3], simp[t, (k + 2) % 3]} <= set(simp[u])
+                assert edge <= set(simp[u]) and t in nbr[u]
+            else:
+                assert min(edge) >= p
+    assert (nbr < 0).sum() == len(moved) - p  # one boundary edge per ring point
+
+
+def test_lawson_flips_give_up_after_max_flips():
+    from cvtinfer.geometry import _voronoi_kernels as VK
+
+    pts, _ = _tissue_like(n=64, box=False)
+    vor = V.voronoi_of_centroids(pts)
+    ext, simp0, nbr0 = V._flip_base(vor)
+    moved = ext.copy()
+    moved[:64] += 0.1 * np.random.default_rng(3).standard_normal((64, 2))
+    assert VK.lawson_flips(moved, simp0, nbr0, 10_000)[0] == 0
+    assert VK.lawson_flips(moved, simp0, nbr0, 0)[0] == 2  # it needed flips, and was allowed none
+
+
+@pytest.mark.parametrize("offset,scale", [(1e7, 1.0), (0.0, 1e-3), (-3e4, 50.0)])
+def test_flips_hold_far_from_the_origin_and_at_any_scale(offset, scale):
+    pts, box = _tissue_like(n=100, box=False)
+    pts = offset + scale * pts
+    vor = V.voronoi_of_centroids(pts)
+    for seed in range(3):
+        d = 0.05 * scale * np.random.default_rng(seed).standard_normal(pts.shape)
+        assert V._flipped(vor, d) is not None
+        assert_same_polar(V.perturbed_polar(vor, d), _perturbed_polar_numpy(vor, d))
+    pb, bb = _tissue_like(n=100, box=True)
+    vb = V.voronoi_of_centroids(scale * pb, box=[scale * bb[0], scale * bb[1]])
+    d = 0.05 * scale * np.random.default_rng(9).standard_normal(pb.shape)
+    assert_same_polar(V.perturbed_polar(vb, d), _perturbed_polar_numpy(vb, d))
+
+
+def test_need_is_a_mask_of_the_generators():
+    from cvtinfer.errors import InputError
+
+    pts, _ = _tissue_like(n=64, box=False)
+    vor = V.voronoi_of_centroids(pts)
+    with pytest.raises(InputError, match="need must be"):
+        V.perturbed_polar(vor, np.zeros_like(pts), need=np.ones(3, bool))
 
 
 def test_strict_hull_is_scipys_and_leaves_collinear_points_out():
@@ -262,6 +304,7 @@ def test_perturbed_polar_rebuilds_where_flips_cannot_be_trusted():
     pts, box = _tissue_like(n=64, box=False)
     vor = V.voronoi_of_centroids(pts)
     big = rng.standard_normal(pts.shape) * 0.6  # moves of half a cell: triangles turn over
+    assert V._flipped(vor, big) is None  # even in 4 steps: Qhull rebuilds it
     assert_same_polar(V.perturbed_polar(vor, big), _perturbed_polar_numpy(vor, big))
     # exact duplicates: Qhull leaves one out, so there is no base to flip from
     dup = np.concatenate([pts, pts[:3]])

@@ -90,6 +90,14 @@ def _orient(p, i, j, k):  # pragma: no cover - numba
 
 
 @njit(cache=True, error_model="numpy")
+def _ccw(p, i, j, k):  # pragma: no cover - numba
+    """True where ``i, j, k`` turn counter-clockwise beyond round-off (flat or inverted: False)."""
+    a = (p[j, 0] - p[i, 0]) * (p[k, 1] - p[i, 1])
+    b = (p[j, 1] - p[i, 1]) * (p[k, 0] - p[i, 0])
+    return a - b > 1e-14 * (abs(a) + abs(b))
+
+
+@njit(cache=True, error_model="numpy")
 def _inside(p, a, b, c, d):  # pragma: no cover - numba
     """True where ``d`` lies inside the circumcircle of the ccw triangle ``abc`` beyond round-off."""
     adx, ady = p[a, 0] - p[d, 0], p[a, 1] - p[d, 1]
@@ -118,7 +126,7 @@ def lawson_flips(points, simp, nbr, max_flips):  # pragma: no cover - numba
     tri = simp.copy()
     nb = nbr.copy()
     for t in range(t_n):
-        if not _orient(points, tri[t, 0], tri[t, 1], tri[t, 2]) > 0.0:
+        if not _ccw(points, tri[t, 0], tri[t, 1], tri[t, 2]):
             return 1, tri, nb
     stack = np.empty(3 * t_n + 4 * max_flips + 4, np.int64)
     top = 0
@@ -151,7 +159,7 @@ def lawson_flips(points, simp, nbr, max_flips):  # pragma: no cover - numba
         nb[t, 0], nb[t, 1], nb[t, 2] = n_bd, u, n_ab
         tri[u, 0], tri[u, 1], tri[u, 2] = a, d, c
         nb[u, 0], nb[u, 1], nb[u, 2] = n_dc, n_ca, t
-        if not (_orient(points, a, b, d) > 0.0 and _orient(points, a, d, c) > 0.0):
+        if not (_ccw(points, a, b, d) and _ccw(points, a, d, c)):
             return 1, tri, nb
         if n_bd >= 0:
             for m in range(3):
@@ -171,7 +179,7 @@ def lawson_flips(points, simp, nbr, max_flips):  # pragma: no cover - numba
 
 @njit(cache=True, error_model="numpy")
 def strict_hull(points, order):  # pragma: no cover - numba
-    """Mask of the strict convex-hull vertices of ``points`` (collinear ones excluded).
+    """Mask of the strict convex-hull vertices of ``points`` (collinear ones, to round-off, excluded).
 
     ``order`` sorts the points by x, then y (Andrew's monotone chain).
     """
@@ -183,7 +191,7 @@ def strict_hull(points, order):  # pragma: no cover - numba
         start = top
         for s in range(m):
             i = order[s] if sweep == 0 else order[m - 1 - s]
-            while top - start >= 2 and _orient(points, chain[top - 2], chain[top - 1], i) <= 0.0:
+            while top - start >= 2 and not _ccw(points, chain[top - 2], chain[top - 1], i):
                 top -= 1
             chain[top] = i
             top += 1

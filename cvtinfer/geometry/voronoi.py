@@ -434,6 +434,25 @@ def _flip_base(vor: CentroidVoronoi) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return base
 
 
+def _unsure(vor: CentroidVoronoi, pts: np.ndarray, simp: np.ndarray) -> np.ndarray:
+    """Generators of an open diagram that touch a ghost without being strict hull vertices."""
+    from cvtinfer.geometry import _voronoi_kernels as K
+
+    n = vor.n_points
+    corners = simp[(simp >= n).any(axis=1)]
+    near = np.zeros(n, bool)
+    near[corners[corners < n]] = True
+    return near & ~K.strict_hull(pts, np.lexsort((pts[:, 1], pts[:, 0])))
+
+
+def _unsure_at_rest(vor: CentroidVoronoi) -> np.ndarray | None:
+    """:func:`_unsure` of the unmoved diagram (cached): regions flips will almost never certify."""
+    if "_unsure0" not in vor.__dict__:
+        base = _flip_base(vor)
+        object.__setattr__(vor, "_unsure0", None if base is None else _unsure(vor, vor.points, base[1]))
+    return vor.__dict__["_unsure0"]
+
+
 def _flipped(vor: CentroidVoronoi, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """Moved points (ghosts last) and their Delaunay triangles by Lawson flips, or None to rebuild.
 
@@ -479,20 +498,28 @@ def perturbed_polar(vor: CentroidVoronoi, delta: np.ndarray, need: np.ndarray | 
     from cvtinfer.geometry import _voronoi_kernels as K
 
     n = vor.n_points
-    flipped = _flipped(vor, np.asarray(delta, dtype=np.float64)) if np.all(np.isfinite(delta)) else None
+    if need is not None:
+        need = np.asarray(need, dtype=bool)
+        if need.shape != (n,):
+            raise InputError(f"perturbed_polar: need must be a ({n},) mask, got shape {need.shape}")
+    flipped = None
+    if np.all(np.isfinite(delta)):
+        rest = None if vor.space.periodic else _unsure_at_rest(vor)
+        # open, with every region needed: generators just inside the hull touch the ring in almost
+        # every sample, so the flips would only be thrown away
+        if rest is None or not (rest if need is None else rest & need).any():
+            flipped = _flipped(vor, np.asarray(delta, dtype=np.float64))
     if not vor.space.periodic:
         if flipped is not None:
             moved, simp = flipped
             ghost = (simp >= n).any(axis=1)
-            near = np.zeros(n, bool)
-            corners = simp[ghost]
-            near[corners[corners < n]] = True
-            pts = moved[:n]
-            hull = K.strict_hull(pts, np.lexsort((pts[:, 1], pts[:, 0])))
-            unsure = near & ~hull  # a region that may reach past the ring: its star is not certified
+            unsure = _unsure(vor, moved[:n], simp)  # a region that may reach past the ring: not certified
             if not (unsure if need is None else unsure & need).any():
+                corners = simp[ghost]
+                bad = np.zeros(n, bool)
+                bad[corners[corners < n]] = True  # the hull's (unbounded) regions, and the unsure ones
                 simp, cc = K.ccw_circumcentres(moved, np.ascontiguousarray(simp[~ghost]))
-                return K.region_polar(moved, simp, cc, n, hull | unsure)
+                return K.region_polar(moved, simp, cc, n, bad)
         pts = np.ascontiguousarray(vor.points + delta, dtype=np.float64)
         if not np.all(np.isfinite(pts)):
             raise InputError("network: generators must be finite")
