@@ -4,7 +4,7 @@ For each library given (a shipped name or a CSV) and each held-out set of
 ``benchmarks/heldout_tissues.py``, every tissue's observables are inferred as a user's image
 would be, and the table printed and written to ``benchmarks/results/realtissue/``:
 
-* in-model sets (``homogeneous``, ``heterogeneous``, ``histories``): MAE of e in the solid and of p0_eff in the
+* in-model sets (``homogeneous``, ``heterogeneous``, ``histories``, ``deformed``): MAE of e in the solid and of p0_eff in the
   fluid (solid/fluid by the true p0_eff), phase accuracy, 90 % interval coverage per stratum
   (phase x start x variability x blur x preparation), and the fraction the adequacy test flags (should be
   <= 5 %). The phase is scored against the library's own definition (``phase_acc``; rigid by the
@@ -17,7 +17,7 @@ would be, and the table printed and written to ``benchmarks/results/realtissue/`
 Every figure is given per input: the raw micrograph, and its exact label image (answered by the
 library's labels model where it has one).
 
-Run: ``python benchmarks/bench_real_tissue.py static benchmarks/results/realtissue/static_nuisance.csv``
+Run: ``python benchmarks/bench_real_tissue.py static /tmp/other/static.csv --tags static,other``
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ import pandas as pd
 from cvtinfer.inference.model import G_SOLID, P_RIGIDITY
 
 OUT = Path(__file__).resolve().parent / "results" / "realtissue"
-IN_MODEL = ("homogeneous", "heterogeneous", "histories")
+IN_MODEL = ("homogeneous", "heterogeneous", "histories", "deformed")
 OUT_OF_MODEL = ("mixed_types", "anisotropic", "noise")
 
 
@@ -123,9 +123,14 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("libraries", nargs="+")
     ap.add_argument("--sets", default=",".join(IN_MODEL + OUT_OF_MODEL))
+    ap.add_argument("--tags", default=None,
+                    help="comma-separated names of the output files, one per library (default: each CSV's stem)")
     args = ap.parse_args(argv)
+    tags = args.tags.split(",") if args.tags else [Path(n).stem for n in args.libraries]
+    if len(tags) != len(args.libraries):
+        ap.error("--tags needs one name per library")
     pd.set_option("display.width", 200)
-    for name in args.libraries:
+    for name, tag in zip(args.libraries, tags):
         lib = load_library(name)
         frames = []
         for s in args.sets.split(","):
@@ -135,7 +140,6 @@ def main(argv=None):
                 continue
             frames.append(answers(lib, pd.read_csv(path)))
         ans = pd.concat(frames, ignore_index=True)
-        tag = Path(name).stem
         ans.to_csv(OUT / f"answers_{tag}.csv", index=False)
         s = summary(ans)
         s.to_csv(OUT / f"summary_{tag}.csv", index=False)

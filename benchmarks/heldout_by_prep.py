@@ -4,7 +4,7 @@
         benchmarks/results/realtissue/answers_static_prev.csv
 
 Reads the answers ``benchmarks/bench_real_tissue.py`` wrote (one row per held-out tissue and
-input) and prints, for the heterogeneous and histories sets, per preparation and overall: n, the
+input) and prints, for the heterogeneous, histories and deformed sets, per preparation and overall: n, the
 share not backed, MAE of e in tissues rigid by their true G, of p0_eff in floppy ones, and the
 coverage of e, p0 and p0_eff (and of p0 among the rigid tissues). Writes ``<answers>_by_prep.csv``
 beside each input.
@@ -20,7 +20,7 @@ import pandas as pd
 from cvtinfer.inference.model import G_SOLID
 from cvtinfer.inference.validation import coverage
 
-SETS = ("heterogeneous", "histories")
+SETS = ("heterogeneous", "histories", "deformed")
 
 
 def _cover(d: pd.DataFrame, t: str) -> float:

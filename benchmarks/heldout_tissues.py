@@ -23,7 +23,13 @@ observables with the truth (``benchmarks/results/realtissue/heldout_<set>.csv``,
     the heterogeneous set's variability and microscopes, prepared by histories that no library
     draws, not even one whose prior has thermal-noise preparations: active junction-tension
     fluctuations alone (σ 0.3-0.5, no crawling), thermal noise hotter than any library's
-    (T 0.015-0.03), or no preparation at all (a short relaxation of the start).
+    (T 0.015-0.03), or no preparation at all (a short relaxation of the start);
+``deformed``
+    the heterogeneous set's variability and microscopes, prepared as the libraries prepare, then
+    deformed in a way no library's tissue ever was before its stretch: sheared by γ 0.3-0.8 and
+    sheared back (plastic rearrangements in a fluid, residual stress in a solid), or prepared at
+    a target shape index 0.2-0.6 higher and quenched to its own (``sim.Quench``, as a tissue
+    maturing from a fluid state). Truth: the stretch e, the final p0 and the scene's p0_eff.
 
 Run: ``python benchmarks/heldout_tissues.py [--sets homogeneous,heterogeneous,...] [--n 120]``
 
@@ -51,7 +57,7 @@ import sim
 from sim.effects.base import Effect, check_number
 
 OUT = Path(__file__).resolve().parent / "results" / "realtissue"
-SETS = ("homogeneous", "heterogeneous", "mixed_types", "anisotropic", "noise", "histories")
+SETS = ("homogeneous", "heterogeneous", "mixed_types", "anisotropic", "noise", "histories", "deformed")
 
 
 @sim.effects.register
@@ -87,7 +93,9 @@ def _scene(kind: str, i: int, rng) -> tuple[sim.Scene, dict]:
     truth = {"p0": p0, "e": e, "seed": seed, "sigma_area": 0.0, "sigma_p0": 0.0, "start": "honeycomb",
              "prep": "motility"}
     s = sim.scenes.static(p0=p0, e=e, seed=seed)
-    if kind in ("heterogeneous", "mixed_types", "histories"):
+    if kind == "deformed" and i % 2 == 1:  # prepared as a softer tissue, quenched to its own p0 below
+        s = sim.scenes.static(p0=p0 + float(rng.uniform(0.2, 0.6)), e=e, seed=seed)
+    if kind in ("heterogeneous", "mixed_types", "histories", "deformed"):
         start = "voronoi" if rng.random() < 0.5 else "honeycomb"
         sa = float(rng.uniform(0.15, 0.45))
         sp = float(rng.uniform(0.0, 0.06))
@@ -108,12 +116,23 @@ def _scene(kind: str, i: int, rng) -> tuple[sim.Scene, dict]:
                 prep = (sim.Phase("prep_relax", 500, 1.0),)
             s = s.replace(phases=prep + s.phases[2:])
             truth["prep"] = which
+        elif kind == "deformed":
+            if i % 2 == 0:  # sheared and sheared back
+                g = float(rng.uniform(0.3, 0.8))
+                past = (sim.Phase("shear", 2000, 1.0, (sim.SimpleShear(g, 1500),)),
+                        sim.Phase("unshear", 2000, 1.0, (sim.SimpleShear(-g, 1500),)))
+                truth["prep"] = "sheared"
+            else:  # matured: the target shape index lowered to the tissue's own
+                past = (sim.Phase("quench", 3000, 1.0, (sim.Quench(p0, 2000),)),)
+                truth["prep"] = "quenched"
+            s = s.replace(phases=s.phases[:2] + past + s.phases[2:])
         elif rng.random() < 0.5:  # a preparation the libraries never used before 0.3: thermal noise, no motility
             prep = (sim.Phase("prep_noise", 4000, 1.0, (sim.Noise(0.003),)), sim.Phase("prep_relax", 2000, 1.0))
             s = s.replace(phases=prep + s.phases[2:])
             truth["prep"] = "noise"
     m = s.meaning()
-    truth.update(e_eff=m.e_eff, p0_eff=m.p0_eff)
+    # e_eff against the tissue's final p0 (a quench moves the scene's nominal p0 away from it)
+    truth.update(e_eff=p0 / m.p0_eff - 1.0, p0_eff=m.p0_eff)
     return s, truth
 
 
@@ -157,7 +176,7 @@ def one(args) -> list[dict]:
                 net = _stretched(net, 1.35, 0.8)
             micro = _microscope(rng)
             window = None
-            if kind in ("heterogeneous", "histories"):  # a field of view of 25-100 % of the tissue
+            if kind in ("heterogeneous", "histories", "deformed"):  # a field of view of 25-100 % of the tissue
                 from cvtinfer.calibration.views import field_window
 
                 micro["field"] = float(rng.uniform(0.25, 1.0))
@@ -236,11 +255,11 @@ def main(argv=None):
     ap.add_argument("--n", type=int, default=120)
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--rigidity", action="store_true",
-                    help="add the true shear modulus to the cached homogeneous, heterogeneous and histories sets")
+                    help="add the true shear modulus to the cached in-model sets (homogeneous, heterogeneous, histories, deformed)")
     args = ap.parse_args(argv)
     if args.rigidity:
         for kind in args.sets.split(","):
-            if kind not in ("homogeneous", "heterogeneous", "histories") or not (OUT / f"heldout_{kind}.csv").exists():
+            if kind not in ("homogeneous", "heterogeneous", "histories", "deformed") or not (OUT / f"heldout_{kind}.csv").exists():
                 continue
             t0 = time.time()
             df = add_rigidity(kind, args.workers)

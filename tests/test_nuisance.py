@@ -97,6 +97,31 @@ def test_a_noise_preparation_replaces_the_motility_and_nothing_else():
     assert min(temps) < 0.001 and max(temps) > 0.005
 
 
+def test_a_tension_preparation_pulses_the_junctions_in_place_of_the_crawling():
+    scene = sim.scenes.static(p0=3.9, e=0.1, seed=3)
+    values = {"world": "varied", "prep": "tension", "prep_temperature": 0.004, "prep_tension": 0.4,
+              "prep_tension_tau": 2.5, "prep_scale": 0.5, "tension_sigma": 0.05}
+    out = apply(scene, values)
+    for before, after in zip(scene.phases, out.phases):
+        mot = before.effect("motility")
+        if mot is not None and mot.active:  # the preparation: pulses, no crawling, no weaker fluctuations
+            assert after.effect("motility") is None and after.effect("noise") is None
+            pulses = [e for e in after.effects if e.kind == "tension_fluctuations"]
+            assert len(pulses) == 1 and (pulses[0].sigma, pulses[0].tau) == (0.4, 2.5)
+            assert after.steps == round(0.5 * before.steps)
+        else:  # every other phase gets the tissue's own weak fluctuations
+            assert after.effect("tension_fluctuations").sigma == 0.05
+    # the meaning comes from the effects: the preparation does not change what is measured
+    assert out.meaning() == scene.meaning()
+    assert apply(scene, {k: v for k, v in values.items() if k != "prep_tension_tau"}).phases[0].effects[0].tau == 1.0
+    with pytest.raises(LibraryError, match="needs prep_tension"):
+        apply(scene, {k: v for k, v in values.items() if k != "prep_tension"})
+    with pytest.raises(LibraryError, match="must also draw prep_tension"):
+        NuisancePrior(tissue={"prep": Choice(("motility", "tension")), "prep_temperature": Choice((0.001,))})
+    # the scene simulates
+    assert sim.simulate(apply(scene.replace(n_cells=64), values)).n_cells == 64
+
+
 def test_sobol_design_is_space_filling_deterministic_and_within_ranges():
     a = sobol_design(256, p0=(3.7, 5.4), e=(0.0, 0.5), prior=DEFAULT_PRIOR, seed=4)
     b = sobol_design(256, p0=(3.7, 5.4), e=(0.0, 0.5), prior=DEFAULT_PRIOR, seed=4)

@@ -15,7 +15,8 @@ maps points of the unit cube to values (:meth:`NuisancePrior.values`), so space-
 
 How a tissue's values change its scene is :func:`apply`: it reads only what the scene's effects
 are, never names: the *preparation* is every phase with an active :class:`sim.Motility`; a
-tissue prepared by noise has a :class:`sim.Noise` in its place.
+tissue prepared by noise has a :class:`sim.Noise` in its place, one prepared by junction-tension
+pulses a :class:`sim.TensionFluctuations`.
 
 Examples
 --------
@@ -37,7 +38,7 @@ import numpy as np
 from cvtinfer.calibration.views import View
 from cvtinfer.errors import LibraryError
 
-__all__ = ["Uniform", "LogUniform", "Choice", "NuisancePrior", "DEFAULT_PRIOR", "NO_NUISANCE", "apply"]
+__all__ = ["Uniform", "LogUniform", "Choice", "NuisancePrior", "DEFAULT_PRIOR", "NO_NUISANCE", "PREPARATIONS", "apply"]
 
 
 @dataclass(frozen=True)
@@ -90,10 +91,15 @@ TISSUE_KEYS = {
     "world": "'paper': the scene's own preparation and uniform cells (every other tissue key "
              "ignored: no variability); 'varied': the other keys as drawn",
     "start": "initial network: 'honeycomb' or 'voronoi' (random)",
-    "prep": "what drives the preparation: 'motility' (self-propelled cells, the scene's own) or 'noise' "
-            "(thermal noise on the vertices at prep_temperature, in place of every active Motility)",
+    "prep": "what drives the preparation: 'motility' (self-propelled cells, the scene's own), 'noise' "
+            "(thermal noise on the vertices at prep_temperature, in place of every active Motility) or "
+            "'tension' (pulses of junction tension, TensionFluctuations(prep_tension, prep_tension_tau), in "
+            "place of every active Motility: myosin-like activity without crawling)",
     "prep_temperature": "temperature of a 'noise' preparation (sim.Noise; energy units K_A A0^2); drawn for "
                         "every tissue, used only where prep is 'noise' (motility_v0 only where it is 'motility')",
+    "prep_tension": "s.d. of the junction-tension pulses of a 'tension' preparation (drawn for every tissue, "
+                    "used only where prep is 'tension')",
+    "prep_tension_tau": "correlation time of the pulses of a 'tension' preparation (default 1)",
     "motility_v0": "self-propulsion speed of a 'motility' preparation (replaces every active Motility's v0)",
     "prep_scale": "factor on the length of the preparation (every phase with active motility)",
     "sigma_area": "cell-size polydispersity: CV of the per-cell target areas (AreaPolydispersity)",
@@ -131,6 +137,9 @@ class NuisancePrior:
                                f"{', '.join(TISSUE_KEYS)}; view keys: {', '.join(VIEW_KEYS)}")
         if "prep" in self.tissue and "prep_temperature" not in self.tissue:
             raise LibraryError("a prior that draws prep must also draw prep_temperature (for 'noise' preparations)")
+        preps = getattr(self.tissue.get("prep"), "options", ())
+        if "tension" in preps and "prep_tension" not in self.tissue:
+            raise LibraryError("a prior that draws 'tension' preparations must also draw prep_tension")
         if int(self.n_views) < 1:
             raise LibraryError(f"a tissue needs at least one image view, got n_views={self.n_views}")
 
@@ -212,6 +221,10 @@ DEFAULT_PRIOR = NuisancePrior(
 NO_NUISANCE = NuisancePrior(tissue={}, view={}, n_views=1)
 
 
+#: What can drive a preparation (the tissue key ``prep``).
+PREPARATIONS = ("motility", "noise", "tension")
+
+
 def apply(scene, values: Mapping[str, Any]):
     """The scene with one tissue's nuisance values (see :data:`TISSUE_KEYS`).
 
@@ -224,19 +237,24 @@ def apply(scene, values: Mapping[str, Any]):
     if "start" in values:
         changes["start"] = values["start"]
     phases = list(scene.phases)
-    by_noise = values.get("prep", "motility") == "noise"
-    if values.get("prep", "motility") not in ("motility", "noise"):
-        raise LibraryError(f"prep must be 'motility' or 'noise', got {values['prep']!r}")
+    prep = values.get("prep", "motility")
+    if prep not in PREPARATIONS:
+        raise LibraryError(f"prep must be one of {', '.join(map(repr, PREPARATIONS))}, got {prep!r}")
     for i, ph in enumerate(phases):
         mot = ph.effect("motility")
         if mot is None or not mot.active:
             continue
         effects = ph.effects
-        if by_noise:  # thermal noise drives it: crawling (and any noise the scene had) give way
+        if prep == "noise":  # thermal noise drives it: crawling (and any noise the scene had) give way
             if "prep_temperature" not in values:
                 raise LibraryError("a 'noise' preparation needs prep_temperature")
             effects = tuple(sim.Noise(float(values["prep_temperature"])) if e.kind == "motility" else e
                             for e in effects if e.kind != "noise")
+        elif prep == "tension":  # pulsing junctions drive it: crawling (and any fluctuations) give way
+            if "prep_tension" not in values:
+                raise LibraryError("a 'tension' preparation needs prep_tension")
+            pulses = sim.TensionFluctuations(float(values["prep_tension"]), float(values.get("prep_tension_tau", 1.0)))
+            effects = tuple(pulses if e.kind == "motility" else e for e in effects if e.kind != "tension_fluctuations")
         elif "motility_v0" in values:
             effects = tuple(dataclasses.replace(e, v0=float(values["motility_v0"])) if e.kind == "motility" else e
                             for e in effects)
