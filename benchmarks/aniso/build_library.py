@@ -7,8 +7,8 @@ the ``aniso_static`` scene and measured as its exact network plus two images ren
 angles, each read as the raw micrograph and as its exact label image
 (:mod:`cvtinfer.calibration.aniso`); then fitted, conformally calibrated and cross-validated
 (grouped by tissue) with the tensor targets, one model per input class, with the θ intervals and
-the anisotropy test of each (:mod:`cvtinfer.inference.tensor`). 1024 tissues: 11.5 CPU-minutes of
-simulation and measurement (11.6 min wall with 2 workers on a shared 2-core machine), then about
+the anisotropy test of each (:mod:`cvtinfer.inference.tensor`). 1024 tissues: 8.3 CPU-minutes of
+simulation and measurement (4.3 min wall with 2 workers on the 2-core machine), then about
 3 min to fit and calibrate.
 
 Run (resumable: rerun after a kill)::
@@ -28,7 +28,8 @@ ROOT = Path(__file__).resolve().parents[2]
 MODELS = ROOT / "models"
 
 PROTOCOL = ("aniso_static scene: 256 cells; the shipped preparation (honeycomb or random start, 3000 steps of "
-            "self-propelled cells at a drawn v0 and length, 3000 of relaxation, zeta = 1), then a stretch along the box "
+            "self-propelled cells at a drawn v0 and length or, for a third of the varied tissues, of thermal noise "
+            "on the vertices at T 0.0005-0.01, then 3000 of relaxation, zeta = 1), then a stretch along the box "
             "axes to 1 + e_x = (1 + e)(1 + e_aniso), 1 + e_y = (1 + e)/(1 + e_aniso) over 1000 steps, held to 5000 "
             "steps; junction-tension fluctuations (sigma 0-0.15) in every phase when drawn; dt = 0.01, KA = KP = 1, A0 = 1. "
             "Preparation, variability and microscope from the shipped nuisance prior (a third of the tissues in the "
