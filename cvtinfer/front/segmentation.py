@@ -31,6 +31,7 @@ import numpy as np
 from scipy.fft import irfft2, next_fast_len, rfft2
 
 from cvtinfer.errors import InputError
+from cvtinfer.front._order import percentile, quantile
 from cvtinfer.io.images import ImageInput
 
 __all__ = ["segment", "segment_raw", "labels_from_skeleton", "clean_labels", "estimate_cell_diameter",
@@ -322,25 +323,28 @@ def junction_sigma(image: np.ndarray, *, sigmas: tuple[float, ...] = (1.0, 1.25,
     h, w = img.shape
     ch, cw = min(h, 512), min(w, 512)
     crop = np.ascontiguousarray(img[(h - ch) // 2:(h - ch) // 2 + ch, (w - cw) // 2:(w - cw) // 2 + cw])
-    resp = {}
-    for s in sigmas:
+    def response(s, where=None):
         g = _blur(crop, s)
         hrr = cv2.Sobel(g, cv2.CV_32F, 0, 2, ksize=3, borderType=cv2.BORDER_REFLECT)
         hcc = cv2.Sobel(g, cv2.CV_32F, 2, 0, ksize=3, borderType=cv2.BORDER_REFLECT)
         hrc = cv2.Sobel(g, cv2.CV_32F, 1, 1, ksize=3, borderType=cv2.BORDER_REFLECT)
+        if where is not None:  # elementwise, so the same values on the pixels scored only
+            hrr, hcc, hrc = hrr[where], hcc[where], hrc[where]
         lam = 0.5 * (hrr + hcc) - np.sqrt(0.25 * (hrr - hcc) ** 2 + hrc * hrc)
-        resp[s] = np.maximum(0.0, -lam) * np.float32(s**1.5)
+        return np.maximum(0.0, -lam) * np.float32(s**1.5)
+
     # score every scale on the same pixels, the junction centre lines found at a middle
     # scale, so that noise (strongest at the smallest scale) does not pick the scale
-    ref = resp[min(sigmas, key=lambda v: abs(v - 2.0))]
-    mask = ref >= np.quantile(ref, 0.98)
-    scores = {s: float(r[mask].mean()) for s, r in resp.items()}
+    s_ref = min(sigmas, key=lambda v: abs(v - 2.0))
+    ref = response(s_ref)
+    mask = ref >= quantile(ref, 0.98)
+    scores = {s: float((ref[mask] if s == s_ref else response(s, mask)).mean()) for s in sigmas}
     best_s = max(scores, key=scores.get)
     return float(best_s)
 
 
 def _normalise(img: np.ndarray) -> np.ndarray:
-    lo, hi = np.percentile(img[:: max(1, img.shape[0] // 512), :: max(1, img.shape[1] // 512)], [0.5, 99.8])
+    lo, hi = percentile(img[:: max(1, img.shape[0] // 512), :: max(1, img.shape[1] // 512)], [0.5, 99.8])
     if hi <= lo:
         hi = lo + 1.0
     return np.clip((img - lo) / (hi - lo), 0.0, 1.0).astype(np.float32)
@@ -421,7 +425,7 @@ def segment_raw(image: np.ndarray, *, cell_diameter: float | None = None, seed_s
     x = x / scale
     sr = junction_sigma(x) if ridge_sigma is None else float(ridge_sigma)
     ridge = _ridge(x, sr)
-    ridge /= max(float(np.percentile(ridge, 99.5)), 1e-6)
+    ridge /= max(float(percentile(ridge, 99.5)), 1e-6)
     np.clip(ridge, 0, 1, out=ridge)
     smooth = _blur(ridge, d * seed_smoothing)
     seeds = _local_minima(smooth, max(2, int(round(d * seed_spacing))))

@@ -91,10 +91,11 @@ def refine_vertices(net: Network, image: Any, *, line_sigma: float = 1.5, radius
     cap = 2.0 * float(line_sigma) + 1.5 if radius is None else float(radius)
     nbr_off, nbr, shortest = _neighbours(net)
     rad = np.minimum(cap, 0.6 * shortest + 1.0)
+    from cvtinfer.front._order import percentile
     from cvtinfer.front._vertex_kernels import fit_vertices
 
     # a contiguous, scale-free copy: the fit's damping and tolerances assume intensities of order 1
-    lo, hi = np.percentile(img, [1.0, 99.5])
+    lo, hi = percentile(img, [1.0, 99.5])
     scaled = np.ascontiguousarray((img - lo) / (hi - lo if hi > lo else 1.0))
     out, ok = fit_vertices(scaled, np.ascontiguousarray(net.vertices, dtype=np.float64), nbr_off, nbr,
                            float(line_sigma), rad, float(max_shift), int(n_iter), float(angle_sd))

@@ -442,7 +442,12 @@ def _unsure(vor: CentroidVoronoi, pts: np.ndarray, simp: np.ndarray) -> np.ndarr
     corners = simp[(simp >= n).any(axis=1)]
     near = np.zeros(n, bool)
     near[corners[corners < n]] = True
-    return near & ~K.strict_hull(pts, np.lexsort((pts[:, 1], pts[:, 0])))
+    # every strict hull vertex touches a ghost, so the hull of those generators is the hull of all
+    idx = np.flatnonzero(near)
+    sub = pts[idx]
+    unsure = near.copy()
+    unsure[idx[K.strict_hull(sub, np.lexsort((sub[:, 1], sub[:, 0])))]] = False
+    return unsure
 
 
 def _unsure_at_rest(vor: CentroidVoronoi) -> np.ndarray | None:
