@@ -351,17 +351,20 @@ def bench(ref: str, n_tissues: int, rounds: int) -> dict:
             "timing": "CPU (process_time) per tissue; the baseline's cvtinfer from git archive, sim from the working tree"}
 
 
-def regen(workers: int, ref: str | None) -> dict:
+def regen(workers: int, ref: str | None, repeat: int = 1) -> dict:
     """Regenerate cvtinfer 0.1's static grid library with each package; wall time, CPU time, load.
 
     Sides, run one after the other: ``ours`` (the default: a grid shares its preparations),
-    ``ours_straight`` (``--no-branch``: one preparation per tissue, as before) and the baseline.
+    ``ours_straight`` (``--no-branch``: one preparation per tissue, as before), the baseline, and
+    ``repeat - 1`` more runs of ``ours`` (in ``extra_runs``: the spread between runs on a shared
+    machine).
     """
     sides = [("ours", ROOT, []), ("ours_straight", ROOT, ["--no-branch"])]
     sha = None
     if ref:
         pkg, sha = baseline_tree(ref)
         sides.append(("baseline", pkg, []))
+    sides += [(f"ours_repeat{k}", ROOT, []) for k in range(1, repeat)]
     out = {"grid": " ".join(GRID_0_1), "workers": workers, "baseline_commit": sha}
     for side, pkg, extra in sides:
         with tempfile.TemporaryDirectory() as tmp:
@@ -377,11 +380,15 @@ def regen(workers: int, ref: str | None) -> dict:
                             "--no-fit", "--no-progress", "--out", str(lib), *extra], env=env, check=True, cwd=tmp)
             wall = time.perf_counter() - t0
             card = json.loads(lib.with_suffix(".json").read_text())
-            out[side] = {"wall_s": wall, "cpu_s": float(card["cpu_s"]), "n_tissues": int(card["n_tissues"]),
-                         "n_rows": int(card["n_rows"]), "load_before": l0, "load_after": load_average(),
-                         "options": " ".join(extra)}
+            run = {"wall_s": wall, "cpu_s": float(card["cpu_s"]), "n_tissues": int(card["n_tissues"]),
+                   "n_rows": int(card["n_rows"]), "load_before": l0, "load_after": load_average(),
+                   "options": " ".join(extra)}
+            if side.startswith("ours_repeat"):
+                out.setdefault("extra_runs", []).append({"what": "now, run again", **run})
+            else:
+                out[side] = run
             print(f"{side}: {card['n_tissues']} tissues, {card['n_rows']} rows in {wall:.0f} s wall, "
-                  f"{card['cpu_s']:.0f} s CPU (load {l0:.1f} -> {out[side]['load_after']:.1f})", flush=True)
+                  f"{card['cpu_s']:.0f} s CPU (load {l0:.1f} -> {run['load_after']:.1f})", flush=True)
     return out
 
 
@@ -506,8 +513,10 @@ def write_markdown(views: dict | None, rg: dict | None, profs: tuple = ()) -> st
                       "column), so their wall times say more about the load than about the code; the wall time on a "
                       "free machine is about CPU / 2.", ""]
         if "ours" in rg:
-            met = rg["ours"]["wall_s"] <= 90
-            lines += [f"Target ≤ 90 s wall: **{'met' if met else 'not met'}** ({rg['ours']['wall_s']:.0f} s wall, about "
+            walls = [rg["ours"]["wall_s"]] + [r["wall_s"] for r in rg.get("extra_runs", [])]
+            met = max(walls) <= 90
+            lines += [f"Target ≤ 90 s wall: **{'met' if met else 'not met'}** "
+                      f"({' and '.join(f'{w:.0f}' for w in walls)} s wall, about "
                       f"{rg['ours']['cpu_s'] / 2:.0f} s if the cores were free). With shared preparations a tissue's "
                       "simulation is its stretch alone (5 000 of the scene's 11 000 steps) plus a share of one "
                       "preparation, and its seven measurements (three renders) are the larger part of the cost.", ""]
@@ -524,12 +533,13 @@ def main(argv=None) -> int:
     ap.add_argument("--report", action="store_true", help="only rewrite views.md from the JSON files")
     ap.add_argument("--grid", action="store_true", help="with --profile: jobs of 0.1's grid library")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=1, help="with --regen: build ours this many times")
     args = ap.parse_args(argv)
     OUT.mkdir(parents=True, exist_ok=True)
     if args.report:
         pass
     elif args.regen:
-        res = regen(args.workers, args.baseline)
+        res = regen(args.workers, args.baseline, args.repeat)
         (OUT / "regen.json").write_text(json.dumps(res, indent=1))
     elif args.profile:
         res = profile(args.baseline, args.tissues, grid=args.grid)
