@@ -63,3 +63,15 @@ def test_it_does_not_modify_its_input():
     before = x.copy()
     percentile(x, [0.5, 99.8])
     assert np.array_equal(x, before)
+
+
+def test_a_numpy_that_interpolates_otherwise_is_left_to_itself(monkeypatch):
+    import cvtinfer.front._order as O
+
+    monkeypatch.setattr(O, "_agrees_with_numpy", None)
+    assert O._check_against_numpy() is True  # this numpy: the fast path is exact
+    monkeypatch.setattr(O, "_agrees_with_numpy", False)
+    calls = []
+    monkeypatch.setattr(O, "_order_statistics", lambda *a: calls.append(1))
+    x = np.random.default_rng(4).random(50_000)
+    assert _same(O.percentile(x, 99.0), np.percentile(x, 99.0)) and not calls

@@ -5,7 +5,8 @@ fit), and ``np.percentile`` partitions a copy of the whole array for each call: 
 image's measurement. :func:`percentile` finds the same order statistics among the few pixels
 between two thresholds read off a strided sample, then interpolates them exactly as numpy's
 ``"linear"`` method does (the same operations in the same dtypes), so the values are the ones
-``np.percentile`` gives, bit for bit (``tests/test_order.py``). Where the sample's thresholds do
+``np.percentile`` gives, bit for bit (``tests/test_order.py``; each process checks it once against
+the numpy it runs with, and uses numpy alone if they differ). Where the sample's thresholds do
 not bracket an order statistic, or the array is small or not plain floats without NaN, it calls
 ``np.percentile`` itself.
 """
@@ -68,10 +69,31 @@ def quantile(a, q):
     return _quantile(a, q, np.asanyarray(q), np.quantile)
 
 
+_agrees_with_numpy: bool | None = None
+
+
+def _check_against_numpy() -> bool:
+    """Once per process: does this numpy interpolate as :func:`_quantile` does? (else numpy alone)."""
+    global _agrees_with_numpy
+    if _agrees_with_numpy is None:
+        _agrees_with_numpy = True  # the check itself runs the fast path
+        rng = np.random.default_rng(0)
+        ok = True
+        for dtype in (np.float32, np.float64):
+            x = rng.random(MIN_SIZE + 7).astype(dtype)
+            for q in (0.5, 99.8, [1.0, 99.5]):
+                a, b = percentile(x, q), np.percentile(x, q)
+                ok &= bool(np.array_equal(a, b)) and np.asarray(a).dtype == np.asarray(b).dtype and type(a) is type(b)
+        _agrees_with_numpy = ok
+    return _agrees_with_numpy
+
+
 def _quantile(a, q, quantiles, fallback):
     arr = np.asarray(a)
     weak_q = type(q) in (int, float)
     if arr.size < MIN_SIZE or arr.dtype not in (np.float32, np.float64) or np.ndim(q) > 1:
+        return fallback(arr, q)
+    if not _check_against_numpy():  # a numpy whose linear method differs: its own answer
         return fallback(arr, q)
     flat = arr.reshape(-1)
     if not (np.isfinite(flat.max()) and np.isfinite(flat.min())):  # NaN or inf: numpy's own rules
