@@ -117,7 +117,10 @@ def test_a_tension_preparation_pulses_the_junctions_in_place_of_the_crawling():
     with pytest.raises(LibraryError, match="needs prep_tension"):
         apply(scene, {k: v for k, v in values.items() if k != "prep_tension"})
     with pytest.raises(LibraryError, match="must also draw prep_tension"):
-        NuisancePrior(tissue={"prep": Choice(("motility", "tension")), "prep_temperature": Choice((0.001,))})
+        NuisancePrior(tissue={"prep": Choice(("motility", "tension"))})
+    NuisancePrior(tissue={"prep": Choice(("motility", "tension")), "prep_tension": Choice((0.3,))})  # no noise drawn
+    with pytest.raises(LibraryError, match="'Tension' unknown"):
+        NuisancePrior(tissue={"prep": Choice(("motility", "Tension"))})
     # the scene simulates
     assert sim.simulate(apply(scene.replace(n_cells=64), values)).n_cells == 64
 

@@ -58,6 +58,14 @@ def test_what_it_does_not_handle_goes_to_numpy():
         quantile(x, -0.1)
 
 
+def test_integer_and_float16_quantiles_are_numpys():
+    x = np.random.default_rng(5).random(80_000).astype(np.float32)
+    for q in ([0, 1], np.int64(1), 1):
+        assert _same(quantile(x, q), np.quantile(x, q)), q
+    with np.errstate(over="ignore", invalid="ignore"):  # numpy's own float16 index overflows to nan
+        assert _same(percentile(x, np.float16(50)), np.percentile(x, np.float16(50)))
+
+
 def test_it_does_not_modify_its_input():
     x = np.random.default_rng(3).random(40_000).astype(np.float32)
     before = x.copy()

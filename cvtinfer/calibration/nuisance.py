@@ -112,6 +112,10 @@ VIEW_KEYS = ("cell_diameter_px", "blur_px", "junction_width_px", "snr", "illumin
              "nuclei", "psf_anisotropy", "psf_angle_deg", "field")
 
 
+#: What can drive a preparation (the tissue key ``prep``).
+PREPARATIONS = ("motility", "noise", "tension")
+
+
 @dataclass(frozen=True)
 class NuisancePrior:
     """Distributions of the nuisance of one tissue and of each of its ``n_views`` image views.
@@ -135,9 +139,13 @@ class NuisancePrior:
         if bad:
             raise LibraryError(f"unknown nuisance key(s) {', '.join(sorted(bad))}; tissue keys: "
                                f"{', '.join(TISSUE_KEYS)}; view keys: {', '.join(VIEW_KEYS)}")
-        if "prep" in self.tissue and "prep_temperature" not in self.tissue:
-            raise LibraryError("a prior that draws prep must also draw prep_temperature (for 'noise' preparations)")
-        preps = getattr(self.tissue.get("prep"), "options", ())
+        preps = tuple(getattr(self.tissue.get("prep"), "options", ()))
+        unknown = [p for p in preps if p not in PREPARATIONS]
+        if unknown:
+            raise LibraryError(f"prep option(s) {', '.join(map(repr, unknown))} unknown; expected "
+                               f"{', '.join(map(repr, PREPARATIONS))}")
+        if "noise" in preps and "prep_temperature" not in self.tissue:
+            raise LibraryError("a prior that draws 'noise' preparations must also draw prep_temperature")
         if "tension" in preps and "prep_tension" not in self.tissue:
             raise LibraryError("a prior that draws 'tension' preparations must also draw prep_tension")
         if int(self.n_views) < 1:
@@ -219,10 +227,6 @@ DEFAULT_PRIOR = NuisancePrior(
 
 #: No nuisance: the scene as it is, measured in the library's fixed default views.
 NO_NUISANCE = NuisancePrior(tissue={}, view={}, n_views=1)
-
-
-#: What can drive a preparation (the tissue key ``prep``).
-PREPARATIONS = ("motility", "noise", "tension")
 
 
 def apply(scene, values: Mapping[str, Any]):

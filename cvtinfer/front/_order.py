@@ -77,14 +77,18 @@ def _check_against_numpy() -> bool:
     global _agrees_with_numpy
     if _agrees_with_numpy is None:
         _agrees_with_numpy = True  # the check itself runs the fast path
-        rng = np.random.default_rng(0)
-        ok = True
-        for dtype in (np.float32, np.float64):
-            x = rng.random(MIN_SIZE + 7).astype(dtype)
-            for q in (0.5, 99.8, [1.0, 99.5]):
-                a, b = percentile(x, q), np.percentile(x, q)
-                ok &= bool(np.array_equal(a, b)) and np.asarray(a).dtype == np.asarray(b).dtype and type(a) is type(b)
-        _agrees_with_numpy = ok
+        ok = False
+        try:
+            rng = np.random.default_rng(0)
+            ok = True
+            for dtype in (np.float32, np.float64):
+                x = rng.random(MIN_SIZE + 7).astype(dtype)
+                for q in (0.5, 99.8, [1.0, 99.5]):
+                    a, b = percentile(x, q), np.percentile(x, q)
+                    ok &= (bool(np.array_equal(a, b)) and np.asarray(a).dtype == np.asarray(b).dtype
+                           and type(a) is type(b))
+        finally:
+            _agrees_with_numpy = ok
     return _agrees_with_numpy
 
 
@@ -97,6 +101,8 @@ def _quantile(a, q, quantiles, fallback):
         return fallback(arr, q)
     flat = arr.reshape(-1)
     if not (np.isfinite(flat.max()) and np.isfinite(flat.min())):  # NaN or inf: numpy's own rules
+        return fallback(arr, q)
+    if quantiles.dtype not in (np.float32, np.float64):  # integer or float16 q: numpy's own paths
         return fallback(arr, q)
     if not (np.all(quantiles >= 0) and np.all(quantiles <= 1)):
         return fallback(arr, q)  # let numpy raise its error
