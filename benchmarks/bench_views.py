@@ -414,7 +414,12 @@ def write_markdown(views: dict | None, rg: dict | None, profs: tuple = ()) -> st
         "over), certified (periodic: every circumcircle inside the tiled margin; open: only strict hull vertices "
         "next to a ghost) and rebuilt by Qhull where the certificate fails. The regions are summed over the "
         "triangles in another order, so the values move in the last bits (relative 1e-15), and the steepness "
-        "costs ~0.4x what it did (0.07 → 0.03 CPU s per grid tissue, table below);",
+        "costs ~0.4x what it did (0.07 → 0.03 CPU s per grid tissue, table below; that run's report is kept "
+        "as `views_flips.md`);",
+        "* **tail percentiles of raw images** (`front._order`, since commit 7342ac9): the order statistics from "
+        "the pixels between two thresholds read off a strided sample, interpolated as numpy does, bit for bit "
+        "`np.percentile` at 0.21–0.56x its time (`benchmarks/bench_percentile.py`); `junction_sigma` takes the "
+        "Hessian eigenvalue of its other scales only on the pixels it scores;",
         "* **library rows** (`front.measurement.image_observables`): `measure_image`'s observables without the "
         "per-cell table, label IDs and provenance a row does not keep; nuclei drawn without full-image index grids.",
         "",

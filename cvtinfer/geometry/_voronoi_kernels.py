@@ -1,10 +1,12 @@
 """Numba kernels behind :func:`cvtinfer.geometry.voronoi.perturbed_polar` (private: call the wrappers there).
 
-They repeat, operation for operation and in the same order, the numpy code of
-:mod:`cvtinfer.geometry.voronoi` (``_ccw``, ``_circumcentres`` and the polar moment of
-``_region_moments``), so that their results are bit-for-bit the same; they only skip numpy's
-temporaries, which cost more than the arithmetic for the few hundred triangles of a tissue.
-The kernels trust their inputs: C-contiguous float64 points, int64 triangles.
+``ccw_circumcentres`` and ``region_polar`` repeat, operation for operation and in the same order,
+the numpy code of :mod:`cvtinfer.geometry.voronoi` (``_ccw``, ``_circumcentres`` and the polar
+moment of ``_region_moments``), so that their results are bit-for-bit the same; they only skip
+numpy's temporaries, which cost more than the arithmetic for the few hundred triangles of a
+tissue. ``lawson_flips`` moves a Delaunay triangulation with its points by edge flips and
+``strict_hull`` marks the convex-hull vertices (the certificate of an open diagram). The kernels
+trust their inputs: C-contiguous float64 points, int64 triangles.
 """
 
 from __future__ import annotations
@@ -85,12 +87,7 @@ def region_polar(tiled, simp, cc, n, bad):  # pragma: no cover - numba
 
 
 @njit(cache=True, error_model="numpy")
-def _orient(p, i, j, k):  # pragma: no cover - numba
-    return (p[j, 0] - p[i, 0]) * (p[k, 1] - p[i, 1]) - (p[j, 1] - p[i, 1]) * (p[k, 0] - p[i, 0])
-
-
-@njit(cache=True, error_model="numpy")
-def _ccw(p, i, j, k):  # pragma: no cover - numba
+def _left_turn(p, i, j, k):  # pragma: no cover - numba
     """True where ``i, j, k`` turn counter-clockwise beyond round-off (flat or inverted: False)."""
     a = (p[j, 0] - p[i, 0]) * (p[k, 1] - p[i, 1])
     b = (p[j, 1] - p[i, 1]) * (p[k, 0] - p[i, 0])
@@ -126,7 +123,7 @@ def lawson_flips(points, simp, nbr, max_flips):  # pragma: no cover - numba
     tri = simp.copy()
     nb = nbr.copy()
     for t in range(t_n):
-        if not _ccw(points, tri[t, 0], tri[t, 1], tri[t, 2]):
+        if not _left_turn(points, tri[t, 0], tri[t, 1], tri[t, 2]):
             return 1, tri, nb
     stack = np.empty(3 * t_n + 4 * max_flips + 4, np.int64)
     top = 0
@@ -159,7 +156,7 @@ def lawson_flips(points, simp, nbr, max_flips):  # pragma: no cover - numba
         nb[t, 0], nb[t, 1], nb[t, 2] = n_bd, u, n_ab
         tri[u, 0], tri[u, 1], tri[u, 2] = a, d, c
         nb[u, 0], nb[u, 1], nb[u, 2] = n_dc, n_ca, t
-        if not (_ccw(points, a, b, d) and _ccw(points, a, d, c)):
+        if not (_left_turn(points, a, b, d) and _left_turn(points, a, d, c)):
             return 1, tri, nb
         if n_bd >= 0:
             for m in range(3):
@@ -191,7 +188,7 @@ def strict_hull(points, order):  # pragma: no cover - numba
         start = top
         for s in range(m):
             i = order[s] if sweep == 0 else order[m - 1 - s]
-            while top - start >= 2 and not _ccw(points, chain[top - 2], chain[top - 1], i):
+            while top - start >= 2 and not _left_turn(points, chain[top - 2], chain[top - 1], i):
                 top -= 1
             chain[top] = i
             top += 1

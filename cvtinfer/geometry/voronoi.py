@@ -426,19 +426,20 @@ def _flip_base(vor: CentroidVoronoi) -> tuple[np.ndarray, np.ndarray, np.ndarray
     nbr = np.ascontiguousarray(tri.neighbors, dtype=np.int64)
     base = None
     if np.unique(simp).size == len(ext):
-        cw = _ccw(ext, simp)[:, 1] != simp[:, 1]
-        simp[cw, 1], simp[cw, 2] = simp[cw, 2], simp[cw, 1].copy()
+        ccw = _ccw(ext, simp)
+        cw = ccw[:, 1] != simp[:, 1]  # swapped corners 1 and 2: swap the triangles opposite them too
         nbr[cw, 1], nbr[cw, 2] = nbr[cw, 2], nbr[cw, 1].copy()
-        base = (ext, simp, nbr)
+        base = (ext, ccw, nbr)
     object.__setattr__(vor, "_flips", base)
     return base
 
 
-def _unsure(vor: CentroidVoronoi, pts: np.ndarray, simp: np.ndarray) -> np.ndarray:
-    """Generators of an open diagram that touch a ghost without being strict hull vertices."""
+def _near_and_unsure(pts: np.ndarray, simp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Generators ``pts`` of an open diagram that touch a ghost (index >= n) in ``simp``, and those
+    of them that are not strict hull vertices (their regions are not certified)."""
     from cvtinfer.geometry import _voronoi_kernels as K
 
-    n = vor.n_points
+    n = len(pts)
     corners = simp[(simp >= n).any(axis=1)]
     near = np.zeros(n, bool)
     near[corners[corners < n]] = True
@@ -447,14 +448,15 @@ def _unsure(vor: CentroidVoronoi, pts: np.ndarray, simp: np.ndarray) -> np.ndarr
     sub = pts[idx]
     unsure = near.copy()
     unsure[idx[K.strict_hull(sub, np.lexsort((sub[:, 1], sub[:, 0])))]] = False
-    return unsure
+    return near, unsure
 
 
 def _unsure_at_rest(vor: CentroidVoronoi) -> np.ndarray | None:
-    """:func:`_unsure` of the unmoved diagram (cached): regions flips will almost never certify."""
+    """The unsure generators of the unmoved open diagram (cached): regions flips will almost
+    never certify."""
     if "_unsure0" not in vor.__dict__:
         base = _flip_base(vor)
-        object.__setattr__(vor, "_unsure0", None if base is None else _unsure(vor, vor.points, base[1]))
+        object.__setattr__(vor, "_unsure0", None if base is None else _near_and_unsure(vor.points, base[1])[1])
     return vor.__dict__["_unsure0"]
 
 
@@ -517,14 +519,11 @@ def perturbed_polar(vor: CentroidVoronoi, delta: np.ndarray, need: np.ndarray | 
     if not vor.space.periodic:
         if flipped is not None:
             moved, simp = flipped
-            ghost = (simp >= n).any(axis=1)
-            unsure = _unsure(vor, moved[:n], simp)  # a region that may reach past the ring: not certified
+            # near: the hull's (unbounded) regions and the unsure ones, which may reach past the ring
+            near, unsure = _near_and_unsure(moved[:n], simp)
             if not (unsure if need is None else unsure & need).any():
-                corners = simp[ghost]
-                bad = np.zeros(n, bool)
-                bad[corners[corners < n]] = True  # the hull's (unbounded) regions, and the unsure ones
-                simp, cc = K.ccw_circumcentres(moved, np.ascontiguousarray(simp[~ghost]))
-                return K.region_polar(moved, simp, cc, n, bad)
+                simp, cc = K.ccw_circumcentres(moved, np.ascontiguousarray(simp[~(simp >= n).any(axis=1)]))
+                return K.region_polar(moved, simp, cc, n, near)
         pts = np.ascontiguousarray(vor.points + delta, dtype=np.float64)
         if not np.all(np.isfinite(pts)):
             raise InputError("network: generators must be finite")
@@ -534,14 +533,13 @@ def perturbed_polar(vor: CentroidVoronoi, delta: np.ndarray, need: np.ndarray | 
         bad[simp.ravel()] = False
         bad[tri.convex_hull.ravel()] = True
         return K.region_polar(pts, simp, cc, n, bad)
+    simp = None
     if flipped is not None:
         tiled, simp = flipped
         simp = simp[(simp < n).any(axis=1)]
         if (simp >= len(vor.tiled)).any():  # a ghost next to a generator: rebuild
-            tiled = None
-    else:
-        tiled = None
-    if tiled is None:
+            simp = None
+    if simp is None:
         tiled = np.ascontiguousarray(vor.tiled + delta[vor.tiled_id])
         tri = triangulate(tiled, "eq_steepness")
         simp = np.ascontiguousarray(tri.simplices, dtype=np.int64)
